@@ -1,0 +1,352 @@
+//! Framing: how a message becomes bytes on the wire, and back.
+//!
+//! ```text
+//! raw frame   = version:u8 | seq:u8 | postcard body | crc16 (little-endian)
+//! wire frame  = COBS(raw frame) | 0x00
+//! ```
+//!
+//! The CRC is CRC-16/IBM-SDLC over version, seq and body. [`FrameEncoder`] builds wire frames
+//! into a caller's buffer; [`FrameDecoder`] takes bytes in any slicing and hands out complete,
+//! verified frames, resynchronising on the next delimiter after any error.
+
+use core::marker::PhantomData;
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::{MAX_FRAME_LEN, PROTOCOL_VERSION};
+
+/// Bytes of the raw frame that are not body: version, sequence number, CRC.
+pub const FRAME_HEADER_LEN: usize = 2;
+/// Length of the CRC trailer.
+pub const FRAME_CRC_LEN: usize = 2;
+/// Largest raw frame (before COBS) that fits [`MAX_FRAME_LEN`] on the wire.
+pub const MAX_RAW_LEN: usize = MAX_FRAME_LEN - 2;
+/// Largest postcard body a frame can carry.
+pub const MAX_BODY_LEN: usize = MAX_RAW_LEN - FRAME_HEADER_LEN - FRAME_CRC_LEN;
+
+const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_SDLC);
+
+/// CRC-16/IBM-SDLC of `bytes`, as used in the frame trailer.
+pub fn frame_crc(bytes: &[u8]) -> u16 {
+    CRC16.checksum(bytes)
+}
+
+/// Why a message could not be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    /// The message body is longer than [`MAX_BODY_LEN`].
+    #[error("message body does not fit in a frame ({max} bytes at most)", max = MAX_BODY_LEN)]
+    TooLong,
+}
+
+/// Why received bytes did not make a frame. Each kind is counted in [`LinkCounters`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// The bytes between two delimiters are not valid COBS.
+    #[error("invalid COBS encoding")]
+    Cobs,
+    /// The frame is shorter than header plus CRC.
+    #[error("frame too short ({len} bytes)")]
+    TooShort {
+        /// Raw length after COBS decoding.
+        len: usize,
+    },
+    /// More than [`MAX_FRAME_LEN`] bytes arrived without a delimiter; they were discarded.
+    #[error("frame longer than {max} bytes discarded", max = MAX_FRAME_LEN)]
+    Oversize,
+    /// The CRC trailer does not match the content.
+    #[error("CRC mismatch (frame says {received:#06x}, content gives {computed:#06x})")]
+    Crc {
+        /// CRC carried by the frame.
+        received: u16,
+        /// CRC computed over the received content.
+        computed: u16,
+    },
+    /// The frame is intact but written in another protocol version.
+    #[error("protocol version {received} (this end speaks {expected})")]
+    Version {
+        /// Version in the frame header.
+        received: u8,
+        /// Version this decoder accepts.
+        expected: u8,
+    },
+    /// The frame is intact but its body is not a valid message.
+    #[error("undecodable message body")]
+    Body,
+}
+
+/// A verified frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame<M> {
+    /// Sender's sequence number (wraps at 256).
+    pub seq: u8,
+    /// The message.
+    pub message: M,
+}
+
+/// Builds wire frames and numbers them.
+#[derive(Debug, Clone)]
+pub struct FrameEncoder {
+    version: u8,
+    next_seq: u8,
+}
+
+impl Default for FrameEncoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FrameEncoder {
+    /// An encoder for [`PROTOCOL_VERSION`], starting at sequence number 0.
+    pub fn new() -> Self {
+        Self::with_version(PROTOCOL_VERSION)
+    }
+
+    /// An encoder that writes another protocol version in its headers (for testing peers).
+    pub fn with_version(version: u8) -> Self {
+        Self {
+            version,
+            next_seq: 0,
+        }
+    }
+
+    /// Encodes `message` as a complete wire frame (delimiter included) into `out` and returns
+    /// the bytes written. The sequence number advances only on success.
+    pub fn encode<'b, M: Serialize>(
+        &mut self,
+        message: &M,
+        out: &'b mut [u8; MAX_FRAME_LEN],
+    ) -> Result<&'b [u8], EncodeError> {
+        let len = encode_frame(self.version, self.next_seq, message, out)?;
+        self.next_seq = self.next_seq.wrapping_add(1);
+        Ok(&out[..len])
+    }
+}
+
+/// Encodes one wire frame with an explicit version and sequence number; returns its length.
+pub fn encode_frame<M: Serialize>(
+    version: u8,
+    seq: u8,
+    message: &M,
+    out: &mut [u8; MAX_FRAME_LEN],
+) -> Result<usize, EncodeError> {
+    let mut raw = [0u8; MAX_RAW_LEN];
+    raw[0] = version;
+    raw[1] = seq;
+    let body_len = postcard::to_slice(
+        message,
+        &mut raw[FRAME_HEADER_LEN..MAX_RAW_LEN - FRAME_CRC_LEN],
+    )
+    .map_err(|_| EncodeError::TooLong)?
+    .len();
+    let crc_at = FRAME_HEADER_LEN + body_len;
+    let crc = frame_crc(&raw[..crc_at]);
+    raw[crc_at..crc_at + FRAME_CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    let raw_len = crc_at + FRAME_CRC_LEN;
+    let encoded = cobs::encode(&raw[..raw_len], &mut out[..MAX_FRAME_LEN - 1]);
+    out[encoded] = 0;
+    Ok(encoded + 1)
+}
+
+/// Link-quality counters kept by a [`FrameDecoder`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize))]
+pub struct LinkCounters {
+    /// Bytes fed to the decoder.
+    pub bytes: u64,
+    /// Frames decoded successfully.
+    pub frames: u64,
+    /// Frames with invalid COBS.
+    pub cobs_errors: u64,
+    /// Frames shorter than header plus CRC (often a fragment of a corrupted frame).
+    pub too_short: u64,
+    /// Runs of bytes longer than a frame, discarded.
+    pub oversize: u64,
+    /// Frames whose CRC did not match.
+    pub crc_errors: u64,
+    /// Intact frames of another protocol version.
+    pub version_errors: u64,
+    /// Intact frames whose body did not decode.
+    pub body_errors: u64,
+    /// Frames missing according to gaps in the sequence numbers.
+    pub lost: u64,
+    /// Intact frames that arrived with an older sequence number than one already seen
+    /// (duplicates or reordering).
+    pub out_of_order: u64,
+}
+
+impl LinkCounters {
+    /// Sum of every kind of decoding error (lost frames excluded).
+    pub fn errors(&self) -> u64 {
+        self.cobs_errors
+            + self.too_short
+            + self.oversize
+            + self.crc_errors
+            + self.version_errors
+            + self.body_errors
+    }
+}
+
+/// Counts lost and out-of-order frames from 8-bit sequence numbers.
+#[derive(Debug, Clone, Copy, Default)]
+struct SeqTracker {
+    expected: Option<u8>,
+}
+
+impl SeqTracker {
+    fn observe(&mut self, seq: u8, counters: &mut LinkCounters) {
+        match self.expected {
+            None => self.expected = Some(seq.wrapping_add(1)),
+            Some(expected) => {
+                let gap = seq.wrapping_sub(expected);
+                if gap < 128 {
+                    counters.lost += u64::from(gap);
+                    self.expected = Some(seq.wrapping_add(1));
+                } else {
+                    counters.out_of_order += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Turns a byte stream into verified frames of message type `M`.
+///
+/// Feed it whatever the link delivered, in any slicing; it buffers at most one frame
+/// ([`MAX_FRAME_LEN`] bytes) and never allocates.
+#[derive(Debug, Clone)]
+pub struct FrameDecoder<M> {
+    buf: [u8; MAX_FRAME_LEN],
+    len: usize,
+    discarding: bool,
+    expected_version: u8,
+    seq: SeqTracker,
+    counters: LinkCounters,
+    _message: PhantomData<fn() -> M>,
+}
+
+impl<M: DeserializeOwned> Default for FrameDecoder<M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<M: DeserializeOwned> FrameDecoder<M> {
+    /// A decoder for [`PROTOCOL_VERSION`].
+    pub fn new() -> Self {
+        Self::with_version(PROTOCOL_VERSION)
+    }
+
+    /// A decoder that accepts another protocol version.
+    pub fn with_version(expected_version: u8) -> Self {
+        Self {
+            buf: [0; MAX_FRAME_LEN],
+            len: 0,
+            discarding: false,
+            expected_version,
+            seq: SeqTracker::default(),
+            counters: LinkCounters::default(),
+            _message: PhantomData,
+        }
+    }
+
+    /// Counters since creation or the last [`reset`](Self::reset).
+    pub fn counters(&self) -> &LinkCounters {
+        &self.counters
+    }
+
+    /// Forgets any partial frame, the sequence history and the counters (for a new connection).
+    pub fn reset(&mut self) {
+        *self = Self::with_version(self.expected_version);
+    }
+
+    /// Consumes bytes from the front of `input` up to and including the next frame delimiter
+    /// and returns what that frame was, or `None` once `input` is used up (a partial frame
+    /// stays buffered for the next call).
+    ///
+    /// ```
+    /// # use waylink_protocol::{FrameDecoder, RobotMessage};
+    /// let mut decoder = FrameDecoder::<RobotMessage>::new();
+    /// let mut input: &[u8] = &[0x13, 0x37, 0x00];
+    /// while let Some(result) = decoder.decode_next(&mut input) {
+    ///     assert!(result.is_err());
+    /// }
+    /// ```
+    pub fn decode_next(&mut self, input: &mut &[u8]) -> Option<Result<Frame<M>, FrameError>> {
+        while let Some((&byte, rest)) = input.split_first() {
+            *input = rest;
+            self.counters.bytes += 1;
+            if byte != 0 {
+                if self.discarding {
+                    continue;
+                }
+                if self.len == MAX_FRAME_LEN - 1 {
+                    self.discarding = true;
+                    self.len = 0;
+                    continue;
+                }
+                self.buf[self.len] = byte;
+                self.len += 1;
+                continue;
+            }
+            if self.discarding {
+                self.discarding = false;
+                self.counters.oversize += 1;
+                return Some(Err(FrameError::Oversize));
+            }
+            if self.len == 0 {
+                continue;
+            }
+            let len = core::mem::take(&mut self.len);
+            let result = self.parse(len);
+            if let Err(error) = &result {
+                self.count(error);
+            } else {
+                self.counters.frames += 1;
+            }
+            return Some(result);
+        }
+        None
+    }
+
+    fn count(&mut self, error: &FrameError) {
+        let counter = match error {
+            FrameError::Cobs => &mut self.counters.cobs_errors,
+            FrameError::TooShort { .. } => &mut self.counters.too_short,
+            FrameError::Oversize => &mut self.counters.oversize,
+            FrameError::Crc { .. } => &mut self.counters.crc_errors,
+            FrameError::Version { .. } => &mut self.counters.version_errors,
+            FrameError::Body => &mut self.counters.body_errors,
+        };
+        *counter += 1;
+    }
+
+    fn parse(&mut self, encoded_len: usize) -> Result<Frame<M>, FrameError> {
+        let raw_len =
+            cobs::decode_in_place(&mut self.buf[..encoded_len]).map_err(|_| FrameError::Cobs)?;
+        let raw = &self.buf[..raw_len];
+        if raw_len < FRAME_HEADER_LEN + FRAME_CRC_LEN {
+            return Err(FrameError::TooShort { len: raw_len });
+        }
+        let (content, trailer) = raw.split_at(raw_len - FRAME_CRC_LEN);
+        let received = u16::from_le_bytes([trailer[0], trailer[1]]);
+        let computed = frame_crc(content);
+        if received != computed {
+            return Err(FrameError::Crc { received, computed });
+        }
+        let (version, seq) = (content[0], content[1]);
+        self.seq.observe(seq, &mut self.counters);
+        if version != self.expected_version {
+            return Err(FrameError::Version {
+                received: version,
+                expected: self.expected_version,
+            });
+        }
+        match postcard::take_from_bytes::<M>(&content[FRAME_HEADER_LEN..]) {
+            Ok((message, [])) => Ok(Frame { seq, message }),
+            _ => Err(FrameError::Body),
+        }
+    }
+}
