@@ -444,7 +444,10 @@ mod uploader {
     /// The ground's end of mission transfer: one upload at a time.
     pub struct MissionUploader {
         config: UploadConfig,
-        rtt: RttEstimator,
+        /// Round trips of begin and commit: small frames on an otherwise idle link.
+        control_rtt: RttEstimator,
+        /// Round trips of chunks, which queue behind each other on the wire.
+        chunk_rtt: RttEstimator,
         mission_id: u32,
         points: Vec<Point>,
         crc: u32,
@@ -453,6 +456,7 @@ mod uploader {
         chunks: Vec<ChunkState>,
         transmissions: u32,
         highest_acked_order: u32,
+        last_progress: Millis,
         started_at: Millis,
         status: UploadStatus,
         retransmissions: u64,
@@ -464,7 +468,8 @@ mod uploader {
         pub fn new(config: UploadConfig) -> Self {
             Self {
                 config,
-                rtt: RttEstimator::new(config.retry),
+                control_rtt: RttEstimator::new(config.retry),
+                chunk_rtt: RttEstimator::new(config.retry),
                 mission_id: 0,
                 points: Vec::new(),
                 crc: 0,
@@ -473,6 +478,7 @@ mod uploader {
                 chunks: Vec::new(),
                 transmissions: 0,
                 highest_acked_order: 0,
+                last_progress: 0,
                 started_at: 0,
                 status: UploadStatus::Idle,
                 retransmissions: 0,
@@ -492,6 +498,7 @@ mod uploader {
             self.control = Pending::default();
             self.transmissions = 0;
             self.highest_acked_order = 0;
+            self.last_progress = now;
             self.started_at = now;
             self.cancel_pending = false;
             self.phase = Phase::Begin;
@@ -535,9 +542,9 @@ mod uploader {
             self.retransmissions
         }
 
-        /// Smoothed round-trip time of the transfer messages, ms.
+        /// Smoothed round-trip time of begin and commit messages, ms.
         pub fn srtt_ms(&self) -> Option<f32> {
-            self.rtt.srtt_ms()
+            self.control_rtt.srtt_ms()
         }
 
         fn fail(&mut self, error: UploadError) {
@@ -564,14 +571,14 @@ mod uploader {
                     } else {
                         "commit"
                     };
-                    if self.control.exhausted(now, &self.rtt) {
+                    if self.control.exhausted(now, &self.control_rtt) {
                         self.fail(UploadError::Timeout {
                             stage,
                             attempts: self.control.attempts,
                         });
                         return None;
                     }
-                    if now < self.control.due_at(&self.rtt) {
+                    if now < self.control.due_at(&self.control_rtt) {
                         return None;
                     }
                     if self.control.attempts > 0 {
@@ -607,7 +614,8 @@ mod uploader {
                     continue;
                 }
                 in_flight += 1;
-                if chunk.pending.exhausted(now, &self.rtt) {
+                let due = self.chunk_due(chunk);
+                if chunk.pending.attempts >= self.config.retry.max_attempts && now >= due {
                     let attempts = chunk.pending.attempts;
                     self.fail(UploadError::Timeout {
                         stage: "chunk",
@@ -617,17 +625,21 @@ mod uploader {
                 }
                 let overtaken = self.highest_acked_order
                     >= chunk.order + u32::from(self.config.fast_resend_after);
-                let timed_out = now >= chunk.pending.due_at(&self.rtt);
+                let timed_out = now >= due;
                 if resend.is_none()
                     && (timed_out || overtaken)
                     && chunk.pending.attempts < self.config.retry.max_attempts
                 {
-                    resend = Some(index);
+                    resend = Some((index, timed_out));
                 }
             }
             let index = match (resend, fresh) {
-                (Some(index), _) => {
+                (Some((index, timed_out)), _) => {
                     self.retransmissions += 1;
+                    if timed_out {
+                        // One resend per expiry, as TCP: the others' timers restart from now.
+                        self.last_progress = now;
+                    }
                     index
                 }
                 (None, Some(index)) if in_flight < usize::from(self.config.window) => index,
@@ -647,6 +659,15 @@ mod uploader {
             })
         }
 
+        /// When an unacknowledged chunk counts as lost: its timeout runs from its latest
+        /// transmission or from the latest acknowledgement that made progress, whichever is
+        /// later (as TCP restarts its timer on every new ack), so chunks queued behind others
+        /// on a slow wire are not resent while the transfer is flowing.
+        fn chunk_due(&self, chunk: &ChunkState) -> Millis {
+            let sent_at = chunk.pending.sent_at.unwrap_or(0);
+            sent_at.max(self.last_progress) + self.chunk_rtt.timeout_ms(chunk.pending.attempts)
+        }
+
         /// The next instant at which [`poll_transmit`](Self::poll_transmit) may have something
         /// to send, if no message arrives before.
         pub fn poll_timeout(&self) -> Option<Millis> {
@@ -655,12 +676,12 @@ mod uploader {
             }
             match self.phase {
                 Phase::Finished => None,
-                Phase::Begin | Phase::Commit => Some(self.control.due_at(&self.rtt)),
+                Phase::Begin | Phase::Commit => Some(self.control.due_at(&self.control_rtt)),
                 Phase::Chunks => self
                     .chunks
                     .iter()
                     .filter(|c| !c.acked && c.pending.attempts > 0)
-                    .map(|c| c.pending.due_at(&self.rtt))
+                    .map(|c| self.chunk_due(c))
                     .min(),
             }
         }
@@ -672,10 +693,13 @@ mod uploader {
                     mission_id,
                     refusal,
                 } if mission_id == self.mission_id && self.phase == Phase::Begin => {
-                    self.control.answered(now, &mut self.rtt);
+                    self.control.answered(now, &mut self.control_rtt);
                     match refusal {
                         Some(refusal) => self.fail(UploadError::Refused(refusal)),
-                        None => self.phase = Phase::Chunks,
+                        None => {
+                            self.phase = Phase::Chunks;
+                            self.last_progress = now;
+                        }
                     }
                 }
                 RobotMessage::MissionChunkAck {
@@ -689,7 +713,7 @@ mod uploader {
                     mission_id,
                     refusal,
                 } if mission_id == self.mission_id && self.phase == Phase::Commit => {
-                    self.control.answered(now, &mut self.rtt);
+                    self.control.answered(now, &mut self.control_rtt);
                     match refusal {
                         None => {
                             self.phase = Phase::Finished;
@@ -726,8 +750,12 @@ mod uploader {
                     continue;
                 }
                 chunk.acked = true;
-                chunk.pending.answered(now, &mut self.rtt);
-                self.highest_acked_order = self.highest_acked_order.max(chunk.order);
+                chunk.pending.answered(now, &mut self.chunk_rtt);
+                self.last_progress = now;
+                if chunk.pending.attempts == 1 {
+                    // Only an unambiguous ack says which transmission got through.
+                    self.highest_acked_order = self.highest_acked_order.max(chunk.order);
+                }
             }
             let count = self.points.len();
             let acked = (0..total)

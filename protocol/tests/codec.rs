@@ -100,7 +100,11 @@ fn every_single_byte_corruption_is_detected() {
                     frames.iter().all(|f| f.seq == 10 && &f.message == message),
                     "byte {at} set to {value:#04x} in {frame:02x?} decoded as {frames:?}"
                 );
-                assert_eq!(frames.len(), 1, "byte {at} set to {value:#04x}: good frame lost");
+                assert_eq!(
+                    frames.len(),
+                    1,
+                    "byte {at} set to {value:#04x}: good frame lost"
+                );
             }
         }
     }
@@ -141,7 +145,13 @@ fn each_error_kind_is_counted() {
     let mut bad_crc = wire(5, &GroundMessage::Heartbeat { time_ms: 1000 });
     bad_crc[4] ^= 0x01;
     let mut other_version = [0u8; MAX_FRAME_LEN];
-    let len = encode_frame(PROTOCOL_VERSION + 1, 1, &GroundMessage::Heartbeat { time_ms: 1 }, &mut other_version).unwrap();
+    let len = encode_frame(
+        PROTOCOL_VERSION + 1,
+        1,
+        &GroundMessage::Heartbeat { time_ms: 1 },
+        &mut other_version,
+    )
+    .unwrap();
     // A valid frame whose body is not a GroundMessage (variant 200 does not exist).
     let mut body = [0u8; MAX_FRAME_LEN];
     let body_len = encode_frame(PROTOCOL_VERSION, 2, &(200u8, 0u8), &mut body).unwrap();
@@ -161,7 +171,13 @@ fn each_error_kind_is_counted() {
     assert_eq!(counters.version_errors, 1);
     assert_eq!(counters.body_errors, 1);
     assert_eq!(counters.cobs_errors, 1);
-    assert!(matches!(errors[2], FrameError::Version { received: 2, expected: 1 }));
+    assert!(matches!(
+        errors[2],
+        FrameError::Version {
+            received: 2,
+            expected: 1
+        }
+    ));
 }
 
 #[test]
@@ -178,9 +194,19 @@ fn sequence_gaps_count_lost_frames_and_repeats_count_out_of_order() {
 
 #[test]
 fn nan_coordinates_survive_the_wire_for_the_receiver_to_refuse() {
-    let points = heapless::Vec::from_slice(&[Point { x: f32::NAN, y: 1.0 }]).unwrap();
-    let message = GroundMessage::MissionChunk { mission_id: 1, chunk: 0, points };
+    let points = heapless::Vec::from_slice(&[Point {
+        x: f32::NAN,
+        y: 1.0,
+    }])
+    .unwrap();
+    let message = GroundMessage::MissionChunk {
+        mission_id: 1,
+        chunk: 0,
+        points,
+    };
     let (frames, _, _) = decode_all::<GroundMessage>(&wire(0, &message), 64);
-    let GroundMessage::MissionChunk { points, .. } = &frames[0].message else { panic!() };
+    let GroundMessage::MissionChunk { points, .. } = &frames[0].message else {
+        panic!()
+    };
     assert!(points[0].x.is_nan());
 }

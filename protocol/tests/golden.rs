@@ -92,10 +92,16 @@ fn documented_crcs_and_catalogue_check_values() {
     // The heartbeat example's trailer: CRC over 01 05 01 e8 07, sent little-endian (5e a3).
     assert_eq!(frame::frame_crc(&[0x01, 0x05, 0x01, 0xe8, 0x07]), 0xa35e);
     // CRC-32/ISO-HDLC's check value, and the mission CRC of the paper's rectangle.
-    let rectangle: Vec<Point> = [(200.0, 200.0), (600.0, 200.0), (600.0, 500.0), (200.0, 500.0), (200.0, 200.0)]
-        .into_iter()
-        .map(|(x, y)| Point { x, y })
-        .collect();
+    let rectangle: Vec<Point> = [
+        (200.0, 200.0),
+        (600.0, 200.0),
+        (600.0, 500.0),
+        (200.0, 500.0),
+        (200.0, 200.0),
+    ]
+    .into_iter()
+    .map(|(x, y)| Point { x, y })
+    .collect();
     assert_eq!(mission_crc(&rectangle), RECTANGLE_CRC);
 }
 

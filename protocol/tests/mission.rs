@@ -12,14 +12,23 @@ fn ground(message: GroundMessage) -> GroundMessage {
 }
 
 fn begin(receiver: &mut Receiver, id: u32, points: &[Point], busy: bool) -> Option<MissionRefusal> {
-    let message = GroundMessage::MissionBegin { mission_id: id, count: points.len() as u16, crc: mission_crc(points) };
+    let message = GroundMessage::MissionBegin {
+        mission_id: id,
+        count: points.len() as u16,
+        crc: mission_crc(points),
+    };
     match receiver.on_message(0, &message, busy).reply {
         Some(RobotMessage::MissionBeginAck { refusal, .. }) => refusal,
         other => panic!("unexpected reply {other:?}"),
     }
 }
 
-fn send_chunks(receiver: &mut Receiver, id: u32, points: &[Point], skip: Option<usize>) -> Option<RobotMessage> {
+fn send_chunks(
+    receiver: &mut Receiver,
+    id: u32,
+    points: &[Point],
+    skip: Option<usize>,
+) -> Option<RobotMessage> {
     let mut last = None;
     for (chunk, part) in points.chunks(CHUNK_POINTS).enumerate() {
         if Some(chunk) == skip {
@@ -57,13 +66,26 @@ fn receiver_switches_in_only_a_complete_verified_mission() {
     let ack = send_chunks(&mut receiver, 2, &new, Some(2));
     assert_eq!(
         ack,
-        Some(RobotMessage::MissionChunkAck { mission_id: 2, next_missing: 2, received: 0b11 })
+        Some(RobotMessage::MissionChunkAck {
+            mission_id: 2,
+            next_missing: 2,
+            received: 0b11
+        })
     );
     assert_eq!(
         commit(&mut receiver, 2),
-        (Some(MissionRefusal::Incomplete { first_missing_chunk: 2 }), false)
+        (
+            Some(MissionRefusal::Incomplete {
+                first_missing_chunk: 2
+            }),
+            false
+        )
     );
-    assert_eq!(receiver.mission(), &old[..], "previous mission kept while incomplete");
+    assert_eq!(
+        receiver.mission(),
+        &old[..],
+        "previous mission kept while incomplete"
+    );
     send_chunks(&mut receiver, 2, &new, None);
     assert_eq!(commit(&mut receiver, 2), (None, true));
     assert_eq!(receiver.mission(), &new[..]);
@@ -76,11 +98,20 @@ fn receiver_switches_in_only_a_complete_verified_mission() {
 fn receiver_refuses_a_list_whose_crc_differs() {
     let mut receiver = Receiver::new(1024, 10_000);
     let points = waypoints(10, 3);
-    let message = GroundMessage::MissionBegin { mission_id: 5, count: 10, crc: mission_crc(&points) ^ 1 };
+    let message = GroundMessage::MissionBegin {
+        mission_id: 5,
+        count: 10,
+        crc: mission_crc(&points) ^ 1,
+    };
     receiver.on_message(0, &message, false);
     send_chunks(&mut receiver, 5, &points, None);
     let (refusal, switched) = commit(&mut receiver, 5);
-    assert_eq!(refusal, Some(MissionRefusal::CrcMismatch { actual: mission_crc(&points) }));
+    assert_eq!(
+        refusal,
+        Some(MissionRefusal::CrcMismatch {
+            actual: mission_crc(&points)
+        })
+    );
     assert!(!switched);
     assert!(receiver.mission().is_empty());
 }
@@ -92,15 +123,27 @@ fn receiver_refuses_nan_waypoints_with_their_index() {
     points[7].y = f32::NAN;
     begin(&mut receiver, 5, &points, false);
     send_chunks(&mut receiver, 5, &points, None);
-    assert_eq!(commit(&mut receiver, 5).0, Some(MissionRefusal::InvalidPoint { index: 7 }));
+    assert_eq!(
+        commit(&mut receiver, 5).0,
+        Some(MissionRefusal::InvalidPoint { index: 7 })
+    );
 }
 
 #[test]
 fn receiver_refuses_over_capacity_too_few_and_busy() {
     let mut receiver = Receiver::new(100, 10_000);
-    assert_eq!(begin(&mut receiver, 1, &waypoints(101, 0), false), Some(MissionRefusal::OverCapacity { capacity: 100 }));
-    assert_eq!(begin(&mut receiver, 1, &waypoints(1, 0), false), Some(MissionRefusal::TooFew));
-    assert_eq!(begin(&mut receiver, 1, &waypoints(5, 0), true), Some(MissionRefusal::Busy));
+    assert_eq!(
+        begin(&mut receiver, 1, &waypoints(101, 0), false),
+        Some(MissionRefusal::OverCapacity { capacity: 100 })
+    );
+    assert_eq!(
+        begin(&mut receiver, 1, &waypoints(1, 0), false),
+        Some(MissionRefusal::TooFew)
+    );
+    assert_eq!(
+        begin(&mut receiver, 1, &waypoints(5, 0), true),
+        Some(MissionRefusal::Busy)
+    );
 }
 
 #[test]
@@ -116,7 +159,10 @@ fn receiver_drops_a_stalled_upload_after_the_staging_timeout() {
     begin(&mut receiver, 9, &points, false);
     receiver.poll(1001);
     send_chunks(&mut receiver, 9, &points, None);
-    assert_eq!(commit(&mut receiver, 9).0, Some(MissionRefusal::UnknownMission));
+    assert_eq!(
+        commit(&mut receiver, 9).0,
+        Some(MissionRefusal::UnknownMission)
+    );
 }
 
 #[test]
@@ -124,8 +170,22 @@ fn receiver_ignores_cancelled_uploads_and_non_mission_messages() {
     let mut receiver = Receiver::new(1024, 1000);
     let points = waypoints(10, 6);
     begin(&mut receiver, 9, &points, false);
-    assert_eq!(receiver.on_message(0, &ground(GroundMessage::MissionCancel { mission_id: 9 }), false).reply, None);
-    assert_eq!(receiver.on_message(0, &GroundMessage::Heartbeat { time_ms: 0 }, false).reply, None);
+    assert_eq!(
+        receiver
+            .on_message(
+                0,
+                &ground(GroundMessage::MissionCancel { mission_id: 9 }),
+                false
+            )
+            .reply,
+        None
+    );
+    assert_eq!(
+        receiver
+            .on_message(0, &GroundMessage::Heartbeat { time_ms: 0 }, false)
+            .reply,
+        None
+    );
     assert_eq!(send_chunks(&mut receiver, 9, &points, None), None);
 }
 
@@ -135,11 +195,23 @@ fn uploader_refuses_what_cannot_fit_before_sending_anything() {
     uploader.start(0, 1, waypoints(2000, 1), 1024);
     assert_eq!(
         uploader.status(),
-        UploadStatus::Failed { mission_id: 1, error: UploadError::OverCapacity { count: 2000, capacity: 1024 } }
+        UploadStatus::Failed {
+            mission_id: 1,
+            error: UploadError::OverCapacity {
+                count: 2000,
+                capacity: 1024
+            }
+        }
     );
     assert_eq!(uploader.poll_transmit(0), None);
     uploader.start(0, 2, waypoints(1, 1), 1024);
-    assert!(matches!(uploader.status(), UploadStatus::Failed { error: UploadError::TooFew { count: 1 }, .. }));
+    assert!(matches!(
+        uploader.status(),
+        UploadStatus::Failed {
+            error: UploadError::TooFew { count: 1 },
+            ..
+        }
+    ));
 }
 
 #[test]
@@ -157,7 +229,13 @@ fn uploader_backs_off_exponentially_and_gives_up_when_nobody_answers() {
     assert_eq!(sent_at, vec![0, 250, 750, 1750, 3750, 5750, 7750, 9750]);
     assert_eq!(
         uploader.status(),
-        UploadStatus::Failed { mission_id: 1, error: UploadError::Timeout { stage: "begin", attempts: 8 } }
+        UploadStatus::Failed {
+            mission_id: 1,
+            error: UploadError::Timeout {
+                stage: "begin",
+                attempts: 8
+            }
+        }
     );
     assert_eq!(uploader.retransmissions(), 7);
 }
@@ -167,7 +245,13 @@ fn uploader_keeps_no_more_than_the_window_in_flight() {
     let mut uploader = MissionUploader::new(UploadConfig::default());
     uploader.start(0, 1, waypoints(500, 1), 1024);
     assert!(uploader.poll_transmit(0).is_some());
-    uploader.on_message(1, &RobotMessage::MissionBeginAck { mission_id: 1, refusal: None });
+    uploader.on_message(
+        1,
+        &RobotMessage::MissionBeginAck {
+            mission_id: 1,
+            refusal: None,
+        },
+    );
     let chunks = std::iter::from_fn(|| uploader.poll_transmit(1)).count();
     assert_eq!(chunks, 8);
 }
@@ -177,10 +261,19 @@ fn uploader_reports_a_refusal() {
     let mut uploader = MissionUploader::new(UploadConfig::default());
     uploader.start(0, 1, waypoints(5, 1), 1024);
     uploader.poll_transmit(0);
-    uploader.on_message(3, &RobotMessage::MissionBeginAck { mission_id: 1, refusal: Some(MissionRefusal::Busy) });
+    uploader.on_message(
+        3,
+        &RobotMessage::MissionBeginAck {
+            mission_id: 1,
+            refusal: Some(MissionRefusal::Busy),
+        },
+    );
     assert_eq!(
         uploader.status(),
-        UploadStatus::Failed { mission_id: 1, error: UploadError::Refused(MissionRefusal::Busy) }
+        UploadStatus::Failed {
+            mission_id: 1,
+            error: UploadError::Refused(MissionRefusal::Busy)
+        }
     );
 }
 
@@ -190,9 +283,18 @@ fn uploader_cancel_tells_the_robot() {
     uploader.start(0, 4, waypoints(5, 1), 1024);
     uploader.poll_transmit(0);
     uploader.cancel();
-    assert_eq!(uploader.poll_transmit(1), Some(GroundMessage::MissionCancel { mission_id: 4 }));
+    assert_eq!(
+        uploader.poll_transmit(1),
+        Some(GroundMessage::MissionCancel { mission_id: 4 })
+    );
     assert_eq!(uploader.poll_transmit(2), None);
-    assert!(matches!(uploader.status(), UploadStatus::Failed { error: UploadError::Cancelled, .. }));
+    assert!(matches!(
+        uploader.status(),
+        UploadStatus::Failed {
+            error: UploadError::Cancelled,
+            ..
+        }
+    ));
 }
 
 #[test]
@@ -200,12 +302,17 @@ fn clean_link_upload_is_near_the_wire_time_bound() {
     let mut pair = Pair::new(LinkModel::clean(), LinkModel::clean(), 1);
     let points = waypoints(500, 7);
     let status = pair.upload(1, points.clone(), 60_000);
-    let UploadStatus::Completed { elapsed_ms, .. } = status else { panic!("{status:?}") };
+    let UploadStatus::Completed { elapsed_ms, .. } = status else {
+        panic!("{status:?}")
+    };
     assert_eq!(pair.receiver.mission(), &points[..]);
     // Lower bound: the waypoints' own 8 bytes each at 11.52 bytes/ms is 347 ms.
     let bound = 500.0 * 8.0 / 11.52;
     let ratio = elapsed_ms as f64 / bound;
-    assert!(ratio < 1.5, "upload took {elapsed_ms} ms, {ratio:.2}× the bound");
+    assert!(
+        ratio < 1.5,
+        "upload took {elapsed_ms} ms, {ratio:.2}× the bound"
+    );
     assert_eq!(pair.uploader.retransmissions(), 0);
 }
 
@@ -228,7 +335,10 @@ fn uploads_through_a_hostile_link_are_exact_or_fail_with_a_reason() {
         // The robot already holds a mission: it must keep it unless the new one is complete.
         let previous = waypoints(20, seed + 1000);
         let mut setup = Pair::new(LinkModel::clean(), LinkModel::clean(), seed);
-        assert!(matches!(setup.upload(1, previous.clone(), 10_000), UploadStatus::Completed { .. }));
+        assert!(matches!(
+            setup.upload(1, previous.clone(), 10_000),
+            UploadStatus::Completed { .. }
+        ));
         pair.receiver = setup.receiver;
 
         let points = waypoints(count, seed);
@@ -243,14 +353,29 @@ fn uploads_through_a_hostile_link_are_exact_or_fail_with_a_reason() {
             }
             UploadStatus::Failed { error, .. } => {
                 failed += 1;
-                assert!(matches!(error, UploadError::Timeout { .. }), "seed {seed}: {error}");
-                assert!(held == &previous[..] || held == &points[..], "seed {seed}: partial mission");
+                assert!(
+                    matches!(error, UploadError::Timeout { .. }),
+                    "seed {seed}: {error}"
+                );
+                assert!(
+                    held == &previous[..] || held == &points[..],
+                    "seed {seed}: partial mission"
+                );
             }
             other => panic!("seed {seed}: upload did not finish: {other:?}"),
         }
-        assert!(pair.switches <= 1, "seed {seed}: mission switched {} times", pair.switches);
-        if up.loss < 0.1 && down.loss < 0.1 {
-            assert!(matches!(status, UploadStatus::Completed { .. }), "seed {seed}: {status:?} at low loss");
+        assert!(
+            pair.switches <= 1,
+            "seed {seed}: mission switched {} times",
+            pair.switches
+        );
+        // Chance that a full chunk frame (~208 bytes) is lost or corrupted.
+        let chunk_loss = |m: LinkModel| 1.0 - (1.0 - m.loss) * (1.0 - m.corrupt_byte).powi(208);
+        if chunk_loss(up) < 0.1 && chunk_loss(down) < 0.1 {
+            assert!(
+                matches!(status, UploadStatus::Completed { .. }),
+                "seed {seed}: {status:?} at low loss"
+            );
         }
     }
     assert!(completed > 270, "{completed} completed, {failed} failed");

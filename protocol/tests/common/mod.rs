@@ -8,7 +8,13 @@ use proptest::prelude::*;
 use waylink_protocol::*;
 
 pub fn coord() -> impl Strategy<Value = f32> {
-    prop_oneof![-1.0e6f32..1.0e6f32, Just(0.0), Just(-0.0), Just(f32::MAX), Just(f32::MIN_POSITIVE)]
+    prop_oneof![
+        -1.0e6f32..1.0e6f32,
+        Just(0.0),
+        Just(-0.0),
+        Just(f32::MAX),
+        Just(f32::MIN_POSITIVE)
+    ]
 }
 
 pub fn point() -> impl Strategy<Value = Point> {
@@ -64,7 +70,9 @@ pub fn mission_refusal() -> impl Strategy<Value = MissionRefusal> {
         Just(MissionRefusal::TooFew),
         Just(MissionRefusal::Busy),
         Just(MissionRefusal::UnknownMission),
-        any::<u16>().prop_map(|first_missing_chunk| MissionRefusal::Incomplete { first_missing_chunk }),
+        any::<u16>().prop_map(|first_missing_chunk| MissionRefusal::Incomplete {
+            first_missing_chunk
+        }),
         any::<u32>().prop_map(|actual| MissionRefusal::CrcMismatch { actual }),
         any::<u16>().prop_map(|index| MissionRefusal::InvalidPoint { index }),
     ]
@@ -74,15 +82,22 @@ pub fn ground_message() -> impl Strategy<Value = GroundMessage> {
     prop_oneof![
         any::<u8>().prop_map(|protocol_version| GroundMessage::Hello { protocol_version }),
         any::<u32>().prop_map(|time_ms| GroundMessage::Heartbeat { time_ms }),
-        (any::<u32>(), any::<u16>(), any::<u32>())
-            .prop_map(|(mission_id, count, crc)| GroundMessage::MissionBegin { mission_id, count, crc }),
-        (any::<u32>(), any::<u16>(), vec(point(), 1..=CHUNK_POINTS)).prop_map(|(mission_id, chunk, points)| {
-            GroundMessage::MissionChunk {
+        (any::<u32>(), any::<u16>(), any::<u32>()).prop_map(|(mission_id, count, crc)| {
+            GroundMessage::MissionBegin {
                 mission_id,
-                chunk,
-                points: heapless::Vec::from_slice(&points).unwrap(),
+                count,
+                crc,
             }
         }),
+        (any::<u32>(), any::<u16>(), vec(point(), 1..=CHUNK_POINTS)).prop_map(
+            |(mission_id, chunk, points)| {
+                GroundMessage::MissionChunk {
+                    mission_id,
+                    chunk,
+                    points: heapless::Vec::from_slice(&points).unwrap(),
+                }
+            }
+        ),
         any::<u32>().prop_map(|mission_id| GroundMessage::MissionCommit { mission_id }),
         any::<u32>().prop_map(|mission_id| GroundMessage::MissionCancel { mission_id }),
         (any::<u16>(), command()).prop_map(|(id, command)| GroundMessage::Command { id, command }),
@@ -90,8 +105,14 @@ pub fn ground_message() -> impl Strategy<Value = GroundMessage> {
 }
 
 pub fn summary() -> impl Strategy<Value = MissionSummary> {
-    (any::<u32>(), any::<u16>(), any::<u32>(), state())
-        .prop_map(|(mission_id, count, crc, state)| MissionSummary { mission_id, count, crc, state })
+    (any::<u32>(), any::<u16>(), any::<u32>(), state()).prop_map(
+        |(mission_id, count, crc, state)| MissionSummary {
+            mission_id,
+            count,
+            crc,
+            state,
+        },
+    )
 }
 
 pub fn telemetry() -> impl Strategy<Value = Telemetry> {
@@ -105,31 +126,46 @@ pub fn telemetry() -> impl Strategy<Value = Telemetry> {
         any::<i32>(),
         any::<i32>(),
     )
-        .prop_map(|(time_ms, pose, v, target_index, mission_id, state, steps_right, steps_left)| Telemetry {
-            time_ms,
-            pose,
-            v_cmd: v[0],
-            omega_cmd: v[1],
-            v_meas: v[2],
-            omega_meas: v[3],
-            target_index,
-            mission_id,
-            state,
-            steps_right,
-            steps_left,
-        })
+        .prop_map(
+            |(time_ms, pose, v, target_index, mission_id, state, steps_right, steps_left)| {
+                Telemetry {
+                    time_ms,
+                    pose,
+                    v_cmd: v[0],
+                    omega_cmd: v[1],
+                    v_meas: v[2],
+                    omega_meas: v[3],
+                    target_index,
+                    mission_id,
+                    state,
+                    steps_right,
+                    steps_left,
+                }
+            },
+        )
 }
 
 pub fn event() -> impl Strategy<Value = MissionEvent> {
     prop_oneof![
-        (any::<u32>(), any::<u16>(), any::<u32>())
-            .prop_map(|(mission_id, count, crc)| MissionEvent::Accepted { mission_id, count, crc }),
+        (any::<u32>(), any::<u16>(), any::<u32>()).prop_map(|(mission_id, count, crc)| {
+            MissionEvent::Accepted {
+                mission_id,
+                count,
+                crc,
+            }
+        }),
         any::<u32>().prop_map(|mission_id| MissionEvent::Started { mission_id }),
-        (any::<u32>(), any::<u16>()).prop_map(|(mission_id, index)| MissionEvent::WaypointReached { mission_id, index }),
+        (any::<u32>(), any::<u16>())
+            .prop_map(|(mission_id, index)| MissionEvent::WaypointReached { mission_id, index }),
         any::<u32>().prop_map(|mission_id| MissionEvent::Completed { mission_id }),
         any::<u32>().prop_map(|mission_id| MissionEvent::Aborted { mission_id }),
-        (any::<u32>(), any::<u32>(), any::<bool>())
-            .prop_map(|(mission_id, silent_ms, stopped)| MissionEvent::Failsafe { mission_id, silent_ms, stopped }),
+        (any::<u32>(), any::<u32>(), any::<bool>()).prop_map(|(mission_id, silent_ms, stopped)| {
+            MissionEvent::Failsafe {
+                mission_id,
+                silent_ms,
+                stopped,
+            }
+        }),
     ]
 }
 
@@ -152,16 +188,35 @@ pub fn robot_message() -> impl Strategy<Value = RobotMessage> {
                 mission
             }
         ),
-        (any::<u32>(), any::<u32>(), summary())
-            .prop_map(|(echo_ms, time_ms, mission)| RobotMessage::Heartbeat { echo_ms, time_ms, mission }),
-        (any::<u16>(), ack_result()).prop_map(|(id, result)| RobotMessage::Ack { id, result }),
-        (any::<u32>(), proptest::option::of(mission_refusal()))
-            .prop_map(|(mission_id, refusal)| RobotMessage::MissionBeginAck { mission_id, refusal }),
-        (any::<u32>(), any::<u16>(), any::<u32>()).prop_map(|(mission_id, next_missing, received)| {
-            RobotMessage::MissionChunkAck { mission_id, next_missing, received }
+        (any::<u32>(), any::<u32>(), summary()).prop_map(|(echo_ms, time_ms, mission)| {
+            RobotMessage::Heartbeat {
+                echo_ms,
+                time_ms,
+                mission,
+            }
         }),
-        (any::<u32>(), proptest::option::of(mission_refusal()))
-            .prop_map(|(mission_id, refusal)| RobotMessage::MissionCommitAck { mission_id, refusal }),
+        (any::<u16>(), ack_result()).prop_map(|(id, result)| RobotMessage::Ack { id, result }),
+        (any::<u32>(), proptest::option::of(mission_refusal())).prop_map(
+            |(mission_id, refusal)| RobotMessage::MissionBeginAck {
+                mission_id,
+                refusal
+            }
+        ),
+        (any::<u32>(), any::<u16>(), any::<u32>()).prop_map(
+            |(mission_id, next_missing, received)| {
+                RobotMessage::MissionChunkAck {
+                    mission_id,
+                    next_missing,
+                    received,
+                }
+            }
+        ),
+        (any::<u32>(), proptest::option::of(mission_refusal())).prop_map(
+            |(mission_id, refusal)| RobotMessage::MissionCommitAck {
+                mission_id,
+                refusal
+            }
+        ),
         telemetry().prop_map(RobotMessage::Telemetry),
         event().prop_map(RobotMessage::Event),
     ]

@@ -25,7 +25,14 @@ pub struct LinkModel {
 
 impl LinkModel {
     pub fn clean() -> Self {
-        Self { loss: 0.0, corrupt_byte: 0.0, duplicate: 0.0, delay_ms: 0, jitter_ms: 0, bytes_per_ms: 11.52 }
+        Self {
+            loss: 0.0,
+            corrupt_byte: 0.0,
+            duplicate: 0.0,
+            delay_ms: 0,
+            jitter_ms: 0,
+            bytes_per_ms: 11.52,
+        }
     }
 }
 
@@ -40,7 +47,13 @@ pub struct Channel {
 
 impl Channel {
     pub fn new(model: LinkModel, seed: u64) -> Self {
-        Self { model, rng: ChaCha8Rng::seed_from_u64(seed), wire_free_at: 0.0, in_flight: Vec::new(), bytes_sent: 0 }
+        Self {
+            model,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            wire_free_at: 0.0,
+            in_flight: Vec::new(),
+            bytes_sent: 0,
+        }
     }
 
     pub fn send(&mut self, now: u64, frame: &[u8]) {
@@ -50,7 +63,11 @@ impl Channel {
         if self.rng.random_bool(self.model.loss) {
             return;
         }
-        let copies = if self.rng.random_bool(self.model.duplicate) { 2 } else { 1 };
+        let copies = if self.rng.random_bool(self.model.duplicate) {
+            2
+        } else {
+            1
+        };
         for _ in 0..copies {
             let mut bytes = frame.to_vec();
             for byte in &mut bytes {
@@ -68,7 +85,10 @@ impl Channel {
     pub fn receive(&mut self, now: u64) -> Vec<u8> {
         self.in_flight.sort_by_key(|(at, _)| *at);
         let due = self.in_flight.partition_point(|(at, _)| *at <= now);
-        self.in_flight.drain(..due).flat_map(|(_, bytes)| bytes).collect()
+        self.in_flight
+            .drain(..due)
+            .flat_map(|(_, bytes)| bytes)
+            .collect()
     }
 }
 
@@ -136,7 +156,8 @@ impl Pair {
 
     /// Runs an upload to its end (or `limit_ms`) and returns its final status.
     pub fn upload(&mut self, mission_id: u32, points: Vec<Point>, limit_ms: u64) -> UploadStatus {
-        self.uploader.start(self.now, mission_id, points, self.receiver.capacity());
+        self.uploader
+            .start(self.now, mission_id, points, self.receiver.capacity());
         let deadline = self.now + limit_ms;
         while self.now < deadline {
             if !matches!(self.uploader.status(), UploadStatus::Uploading { .. }) {
@@ -158,6 +179,9 @@ impl Pair {
 pub fn waypoints(count: usize, seed: u64) -> Vec<Point> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
-        .map(|_| Point { x: rng.random_range(0.0..2000.0), y: rng.random_range(0.0..2000.0) })
+        .map(|_| Point {
+            x: rng.random_range(0.0..2000.0),
+            y: rng.random_range(0.0..2000.0),
+        })
         .collect()
 }

@@ -1,0 +1,80 @@
+//! Frames encoded and decoded per second, for telemetry and mission-chunk frames.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use waylink_protocol::*;
+
+fn telemetry() -> RobotMessage {
+    RobotMessage::Telemetry(Telemetry {
+        time_ms: 1_234_567,
+        pose: Pose {
+            x: 412.5,
+            y: 288.25,
+            theta: 1.25,
+        },
+        v_cmd: 40.0,
+        omega_cmd: -0.747,
+        v_meas: 39.0,
+        omega_meas: -0.72,
+        target_index: 17,
+        mission_id: 0x1234_5678,
+        state: MissionState::Running,
+        steps_right: 123_456,
+        steps_left: 120_001,
+    })
+}
+
+fn chunk() -> GroundMessage {
+    let points = (0..CHUNK_POINTS)
+        .map(|i| Point {
+            x: 100.0 + i as f32 * 13.7,
+            y: 900.0 - i as f32 * 7.3,
+        })
+        .collect();
+    GroundMessage::MissionChunk {
+        mission_id: 0x1234_5678,
+        chunk: 3,
+        points,
+    }
+}
+
+fn bench_message<M>(c: &mut Criterion, name: &str, message: M)
+where
+    M: serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut group = c.benchmark_group(name);
+    group.throughput(Throughput::Elements(1));
+    let mut encoder = FrameEncoder::new();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    group.bench_function("encode", |b| {
+        b.iter(|| black_box(encoder.encode(black_box(&message), &mut buf).unwrap().len()))
+    });
+    let frame = encoder.encode(&message, &mut buf).unwrap().to_vec();
+    let stream: Vec<u8> = frame
+        .iter()
+        .copied()
+        .cycle()
+        .take(frame.len() * 100)
+        .collect();
+    let mut decoder = FrameDecoder::<M>::new();
+    group.throughput(Throughput::Elements(100));
+    group.bench_function("decode_x100", |b| {
+        b.iter(|| {
+            let mut input = black_box(&stream[..]);
+            let mut frames = 0;
+            while let Some(result) = decoder.decode_next(&mut input) {
+                frames += usize::from(result.is_ok());
+            }
+            black_box(frames)
+        })
+    });
+    group.finish();
+}
+
+fn codec(c: &mut Criterion) {
+    bench_message(c, "telemetry_frame", telemetry());
+    bench_message(c, "chunk_frame", chunk());
+}
+
+criterion_group!(benches, codec);
+criterion_main!(benches);
