@@ -1,4 +1,5 @@
 //! Frames encoded and decoded per second, for telemetry and mission-chunk frames.
+#![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;

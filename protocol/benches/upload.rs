@@ -6,6 +6,7 @@
 mod sim;
 
 use sim::*;
+use waylink_protocol::sim::LinkModel;
 use waylink_protocol::*;
 
 /// MAVLink v2 unsigned frame overhead: STX, len, incompat, compat, seq, sysid, compid,
@@ -67,15 +68,15 @@ fn main() {
         for seed in 0..runs {
             let model = LinkModel {
                 loss,
-                ..LinkModel::clean()
+                ..LinkModel::default()
             };
-            let mut pair = Pair::new(model, model, seed);
+            let mut pair = Pair::new(model.clone(), model, seed);
             if let UploadStatus::Completed { elapsed_ms, .. } =
                 pair.upload(1, waypoints(500, seed), 120_000)
             {
                 completed += 1;
                 total += elapsed_ms;
-                bytes += pair.up.bytes_sent;
+                bytes += pair.bytes_up;
                 retransmissions += pair.uploader.retransmissions();
             }
         }

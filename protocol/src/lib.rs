@@ -13,7 +13,8 @@
 //!
 //! `#![no_std]`; the `alloc` feature adds the ground-side state machines that own their data
 //! ([`MissionUploader`], [`CommandClient`]), and `std` (default) implies it. The wire format
-//! is specified byte by byte in `docs/PROTOCOL.md`.
+//! is specified byte by byte in `docs/PROTOCOL.md`. With `std` comes [`sim`], a seeded
+//! simulated link for tests and the robot emulator's fault injection.
 #![no_std]
 
 #[cfg(feature = "alloc")]
@@ -25,6 +26,8 @@ pub mod liveness;
 pub mod message;
 pub mod mission;
 pub mod retry;
+#[cfg(feature = "std")]
+pub mod sim;
 
 #[cfg(feature = "alloc")]
 pub use command::CommandClient;

@@ -5,6 +5,7 @@ mod common;
 use common::sim::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use waylink_protocol::sim::LinkModel;
 use waylink_protocol::*;
 
 fn ground(message: GroundMessage) -> GroundMessage {
@@ -299,7 +300,7 @@ fn uploader_cancel_tells_the_robot() {
 
 #[test]
 fn clean_link_upload_is_near_the_wire_time_bound() {
-    let mut pair = Pair::new(LinkModel::clean(), LinkModel::clean(), 1);
+    let mut pair = Pair::new(LinkModel::default(), LinkModel::default(), 1);
     let points = waypoints(500, 7);
     let status = pair.upload(1, points.clone(), 60_000);
     let UploadStatus::Completed { elapsed_ms, .. } = status else {
@@ -325,16 +326,17 @@ fn uploads_through_a_hostile_link_are_exact_or_fail_with_a_reason() {
             loss: rng.random_range(0.0..0.3),
             corrupt_byte: rng.random_range(0.0..0.003),
             duplicate: rng.random_range(0.0..0.1),
-            delay_ms: rng.random_range(0..40),
+            latency_ms: rng.random_range(0..40),
             jitter_ms: rng.random_range(0..30),
-            bytes_per_ms: 11.52,
+            ..LinkModel::default()
         };
         let (up, down) = (model(), model());
+        let (up_model, down_model) = (up.clone(), down.clone());
         let count = rng.random_range(2..700);
         let mut pair = Pair::new(up, down, seed);
         // The robot already holds a mission: it must keep it unless the new one is complete.
         let previous = waypoints(20, seed + 1000);
-        let mut setup = Pair::new(LinkModel::clean(), LinkModel::clean(), seed);
+        let mut setup = Pair::new(LinkModel::default(), LinkModel::default(), seed);
         assert!(matches!(
             setup.upload(1, previous.clone(), 10_000),
             UploadStatus::Completed { .. }
@@ -370,8 +372,8 @@ fn uploads_through_a_hostile_link_are_exact_or_fail_with_a_reason() {
             pair.switches
         );
         // Chance that a full chunk frame (~208 bytes) is lost or corrupted.
-        let chunk_loss = |m: LinkModel| 1.0 - (1.0 - m.loss) * (1.0 - m.corrupt_byte).powi(208);
-        if chunk_loss(up) < 0.1 && chunk_loss(down) < 0.1 {
+        let chunk_loss = |m: &LinkModel| 1.0 - (1.0 - m.loss) * (1.0 - m.corrupt_byte).powi(208);
+        if chunk_loss(&up_model) < 0.1 && chunk_loss(&down_model) < 0.1 {
             assert!(
                 matches!(status, UploadStatus::Completed { .. }),
                 "seed {seed}: {status:?} at low loss"
