@@ -1,0 +1,581 @@
+//! The control loop of CONTROL.md, equation by equation: pure, deterministic, no IO, no
+//! clock and no allocation. Only `core` arithmetic and the float functions `sqrt`,
+//! `sin_cos` and `atan2` are used, so it ports to a microcontroller with `libm`.
+//!
+//! Every control period ([`Drive::run_period`]): waypoint selector (eq 8), pose error
+//! (eqs 5–6), Kanayama law (eq 7), user limits (eqs 9–16), motor limit (eqs 17–24), wheel
+//! increments (eqs 4, 26), pipelined by the command delay. Every tick within it: stepper
+//! accumulators (eqs 27–30) and dead reckoning (eqs 3, 31).
+
+use core::f64::consts::PI;
+
+use crate::params::{IncrementMode, MAX_COMMAND_DELAY, RobotParams};
+
+/// A point of the path, mm.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Point {
+    /// X, mm.
+    pub x: f64,
+    /// Y, mm.
+    pub y: f64,
+}
+
+/// Pose of the axle midpoint (eq 1): mm, mm, rad.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Pose {
+    /// X, mm.
+    pub x: f64,
+    /// Y, mm.
+    pub y: f64,
+    /// Heading, rad, counter-clockwise from +x.
+    pub theta: f64,
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(angle: f64) -> f64 {
+    let mut a = angle % (2.0 * PI);
+    if a > PI {
+        a -= 2.0 * PI;
+    } else if a <= -PI {
+        a += 2.0 * PI;
+    }
+    a
+}
+
+/// Eq 8: advances `target` past every waypoint within `d_t` of `pose`. Returns the new target;
+/// a value of `path.len()` means the last waypoint was reached (mission complete).
+pub fn select_target(pose: &Pose, path: &[Point], mut target: usize, d_t: f64) -> usize {
+    let d_t2 = d_t * d_t;
+    while let Some(p) = path.get(target) {
+        let (dx, dy) = (p.x - pose.x, p.y - pose.y);
+        if dx * dx + dy * dy > d_t2 {
+            break;
+        }
+        target += 1;
+    }
+    target
+}
+
+/// Tracking error in the robot frame (eqs 5–6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseError {
+    /// Longitudinal error x_e, mm.
+    pub x: f64,
+    /// Lateral error y_e, mm.
+    pub y: f64,
+    /// Distance to the target, mm.
+    pub distance: f64,
+}
+
+impl PoseError {
+    /// Heading error θ_e = atan2(Δy, Δx) − θ wrapped to (−π, π]; equal to atan2(y_e, x_e),
+    /// since (x_e, y_e) is the error vector rotated by −θ.
+    pub fn theta(&self) -> f64 {
+        self.y.atan2(self.x)
+    }
+
+    /// (cos θ_e, sin θ_e) = (x_e, y_e) / distance, exactly, without trigonometry (1, 0 at
+    /// zero distance).
+    pub fn cos_sin_theta(&self) -> (f64, f64) {
+        if self.distance > 0.0 { (self.x / self.distance, self.y / self.distance) } else { (1.0, 0.0) }
+    }
+}
+
+/// Eqs 5–6, with `cos θ` and `sin θ` of the pose given (the caller keeps them cached).
+pub fn pose_error(pose: &Pose, cos_theta: f64, sin_theta: f64, target: Point) -> PoseError {
+    let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+    PoseError {
+        x: cos_theta * dx + sin_theta * dy,
+        y: -sin_theta * dx + cos_theta * dy,
+        distance: (dx * dx + dy * dy).sqrt(),
+    }
+}
+
+/// Eq 7, the Kanayama tracking law, errors in mm: returns (v_c, ω_c).
+pub fn kanayama(error: &PoseError, p: &RobotParams) -> (f64, f64) {
+    let (cos_e, sin_e) = error.cos_sin_theta();
+    let v = p.v_r * cos_e + p.k1 * error.x;
+    let omega = p.omega_r + p.k2 * p.v_r * error.y + p.k3 * p.v_r * sin_e;
+    (v, omega)
+}
+
+/// Eqs 9–16, the user limits: clamps of v and of |ω| keeping ω's sign.
+pub fn user_limits(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
+    let v = v.clamp(p.v_min, p.v_max);
+    let omega = if omega == 0.0 {
+        0.0
+    } else {
+        omega.signum() * omega.abs().clamp(p.omega_min, p.omega_max)
+    };
+    (v, omega)
+}
+
+/// Eqs 17–24, the motor limit: if v + |w_T ω / 2| exceeds a, scales both by a/S, which keeps
+/// the curvature (eq 23 with "− v_im").
+pub fn motor_limit(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
+    let a = p.motor_speed_limit();
+    let s = v + (p.track_width * omega / 2.0).abs();
+    if s > a {
+        (v * a / s, omega * a / s)
+    } else {
+        (v, omega)
+    }
+}
+
+/// Eq 4: body velocities to wheel angular velocities (ω1 right, ω2 left), rad/s.
+pub fn wheel_speeds(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
+    let w1 = (2.0 * v + p.track_width * omega) / p.wheel_diameter;
+    let w2 = (2.0 * v - p.track_width * omega) / p.wheel_diameter;
+    (w1, w2)
+}
+
+/// Eq 3: wheel angular velocities to body velocities (v, ω).
+pub fn body_velocity(w1: f64, w2: f64, p: &RobotParams) -> (f64, f64) {
+    let v = p.wheel_diameter * (w1 + w2) / 4.0;
+    let omega = p.wheel_diameter * (w1 - w2) / (2.0 * p.track_width);
+    (v, omega)
+}
+
+/// Eqs 28–29, both ways: a wheel steps forward when its accumulator reaches β, backward when
+/// it reaches −β, at most once per tick. Returns the step (−1, 0, +1).
+pub fn stepper_tick(accumulator: &mut f64, beta: f64) -> i32 {
+    if *accumulator >= beta {
+        *accumulator -= beta;
+        1
+    } else if *accumulator <= -beta {
+        *accumulator += beta;
+        -1
+    } else {
+        0
+    }
+}
+
+/// The command of one control period: body velocities after the limits and the wheel-angle
+/// increments for the period (eq 26).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WheelCommand {
+    /// Commanded linear velocity, mm/s.
+    pub v: f64,
+    /// Commanded angular velocity, rad/s.
+    pub omega: f64,
+    /// Right-wheel increment Δθ1 = ω1·T_lag, rad.
+    pub dtheta_right: f64,
+    /// Left-wheel increment Δθ2 = ω2·T_lag, rad.
+    pub dtheta_left: f64,
+}
+
+/// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26.
+pub fn command_for(pose: &Pose, cos_theta: f64, sin_theta: f64, target: Point, p: &RobotParams) -> WheelCommand {
+    let error = pose_error(pose, cos_theta, sin_theta, target);
+    let (v, omega) = kanayama(&error, p);
+    let (v, omega) = user_limits(v, omega, p);
+    let (v, omega) = motor_limit(v, omega, p);
+    let (w1, w2) = wheel_speeds(v, omega, p);
+    let period = p.period();
+    WheelCommand { v, omega, dtheta_right: w1 * period, dtheta_left: w2 * period }
+}
+
+/// What one control period did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeriodReport {
+    /// Pose sampled at the start of the period (the controller's input).
+    pub pose: Pose,
+    /// Target index after this period's selector update (`path.len()` once complete).
+    pub target: usize,
+    /// Target index before the update: waypoints `previous_target..target` were reached.
+    pub previous_target: usize,
+    /// The command computed this period (output of the motor limit), or zero once complete.
+    pub command: WheelCommand,
+    /// Steps taken this period, right and left.
+    pub steps: [i32; 2],
+    /// True if the last waypoint was reached this period; the robot has stopped.
+    pub completed: bool,
+}
+
+/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
+#[derive(Debug, Clone)]
+pub struct Drive {
+    params: RobotParams,
+    beta: f64,
+    half_step: f64,
+    turn_step: f64,
+    pose: Pose,
+    cos_theta: f64,
+    sin_theta: f64,
+    target: usize,
+    accumulators: [f64; 2],
+    pipeline: [WheelCommand; MAX_COMMAND_DELAY as usize + 1],
+    pipeline_head: usize,
+    steps: [i64; 2],
+}
+
+impl Drive {
+    /// A drive at `pose` with the first target P_w1.
+    pub fn new(params: RobotParams, pose: Pose) -> Self {
+        let mut drive = Self {
+            params,
+            beta: params.step_angle(),
+            half_step: params.step_size / 2.0,
+            turn_step: params.step_size / params.track_width,
+            pose,
+            cos_theta: 1.0,
+            sin_theta: 0.0,
+            target: 1,
+            accumulators: [0.0; 2],
+            pipeline: [WheelCommand::default(); MAX_COMMAND_DELAY as usize + 1],
+            pipeline_head: 0,
+            steps: [0; 2],
+        };
+        drive.set_pose(pose);
+        drive
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &RobotParams {
+        &self.params
+    }
+
+    /// Replaces the parameters (between missions); pending motion is discarded.
+    pub fn set_params(&mut self, params: RobotParams) {
+        let (pose, steps, target) = (self.pose, self.steps, self.target);
+        *self = Self::new(params, pose);
+        self.steps = steps;
+        self.target = target;
+    }
+
+    /// The dead-reckoned pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// Overwrites the dead-reckoned pose.
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = Pose { theta: wrap_angle(pose.theta), ..pose };
+        (self.sin_theta, self.cos_theta) = self.pose.theta.sin_cos();
+    }
+
+    /// The current target index.
+    pub fn target(&self) -> usize {
+        self.target
+    }
+
+    /// Cumulative steps since creation, right and left.
+    pub fn steps(&self) -> [i64; 2] {
+        self.steps
+    }
+
+    /// Starts over at the first target P_w1.
+    pub fn restart(&mut self) {
+        self.target = 1;
+        self.halt();
+    }
+
+    /// Discards pending motion: accumulators and the command pipeline (the robot stands still).
+    pub fn halt(&mut self) {
+        self.accumulators = [0.0; 2];
+        self.pipeline = [WheelCommand::default(); MAX_COMMAND_DELAY as usize + 1];
+    }
+
+    /// Runs one control period along `path` (P_w0 is the start, the first target P_w1).
+    pub fn run_period(&mut self, path: &[Point]) -> PeriodReport {
+        self.run_period_observed(path, |_, _| {})
+    }
+
+    /// As [`run_period`](Self::run_period), calling `on_tick(right, left)` with every tick's
+    /// steps (for a true-pose model beside the dead-reckoned one).
+    pub fn run_period_observed(&mut self, path: &[Point], mut on_tick: impl FnMut(i32, i32)) -> PeriodReport {
+        let pose = self.pose;
+        let previous_target = self.target;
+        self.target = select_target(&pose, path, self.target, self.params.d_t);
+        let Some(&target_point) = path.get(self.target) else {
+            self.halt();
+            return PeriodReport {
+                pose,
+                target: self.target,
+                previous_target,
+                command: WheelCommand::default(),
+                steps: [0; 2],
+                completed: true,
+            };
+        };
+        let command = command_for(&pose, self.cos_theta, self.sin_theta, target_point, &self.params);
+        let slots = self.params.command_delay as usize + 1;
+        self.pipeline[self.pipeline_head] = command;
+        let applied = self.pipeline[(self.pipeline_head + 1) % slots];
+        self.pipeline_head = (self.pipeline_head + 1) % slots;
+        let steps = self.run_ticks(&applied, &mut on_tick);
+        PeriodReport { pose, target: self.target, previous_target, command, steps, completed: false }
+    }
+
+    fn run_ticks(&mut self, command: &WheelCommand, on_tick: &mut impl FnMut(i32, i32)) -> [i32; 2] {
+        let ticks = self.params.ticks_per_period;
+        let (per_tick_right, per_tick_left) = match self.params.increment {
+            IncrementMode::PerPeriod => {
+                self.accumulators[0] += command.dtheta_right;
+                self.accumulators[1] += command.dtheta_left;
+                (0.0, 0.0)
+            }
+            IncrementMode::PerTick => {
+                let n = f64::from(ticks);
+                (command.dtheta_right / n, command.dtheta_left / n)
+            }
+        };
+        let mut period_steps = [0; 2];
+        for _ in 0..ticks {
+            self.accumulators[0] += per_tick_right;
+            self.accumulators[1] += per_tick_left;
+            let right = stepper_tick(&mut self.accumulators[0], self.beta);
+            let left = stepper_tick(&mut self.accumulators[1], self.beta);
+            if right == 0 && left == 0 {
+                on_tick(0, 0);
+                continue;
+            }
+            period_steps[0] += right;
+            period_steps[1] += left;
+            self.integrate(right, left);
+            on_tick(right, left);
+        }
+        self.steps[0] += i64::from(period_steps[0]);
+        self.steps[1] += i64::from(period_steps[1]);
+        period_steps
+    }
+
+    /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
+    /// from the start of the tick. (v·Δt = d_w/4·β·(s1+s2) = step/2·(s1+s2);
+    /// ω·Δt = d_w·β·(s1−s2)/(2 w_T) = step·(s1−s2)/w_T.)
+    fn integrate(&mut self, right: i32, left: i32) {
+        let advance = self.half_step * f64::from(right + left);
+        self.pose.x += advance * self.cos_theta;
+        self.pose.y += advance * self.sin_theta;
+        let turn = right - left;
+        if turn != 0 {
+            self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(turn));
+            (self.sin_theta, self.cos_theta) = self.pose.theta.sin_cos();
+        }
+    }
+}
+
+/// Dead reckoning from steps alone (eqs 3, 31), for a pose kept beside the drive's own, such
+/// as the true pose of a slipping robot.
+#[derive(Debug, Clone, Copy)]
+pub struct Odometry {
+    pose: Pose,
+    half_step: f64,
+    turn_step: f64,
+}
+
+impl Odometry {
+    /// Odometry at `pose` for the geometry in `params`.
+    pub fn new(params: &RobotParams, pose: Pose) -> Self {
+        Self { pose, half_step: params.step_size / 2.0, turn_step: params.step_size / params.track_width }
+    }
+
+    /// The integrated pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// One tick with the given wheel steps.
+    pub fn step(&mut self, right: i32, left: i32) {
+        if right == 0 && left == 0 {
+            return;
+        }
+        let advance = self.half_step * f64::from(right + left);
+        let (sin, cos) = self.pose.theta.sin_cos();
+        self.pose.x += advance * cos;
+        self.pose.y += advance * sin;
+        self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p() -> RobotParams {
+        RobotParams::default()
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-9
+    }
+
+    #[test]
+    fn wrap_angle_maps_to_minus_pi_exclusive_pi_inclusive() {
+        assert!(close(wrap_angle(3.0 * PI), PI));
+        assert!(close(wrap_angle(-PI), PI));
+        assert!(close(wrap_angle(-3.0 * PI / 2.0), PI / 2.0));
+        assert!(close(wrap_angle(0.5), 0.5));
+    }
+
+    #[test]
+    fn eq8_selector_skips_every_waypoint_within_dt() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 10.0, y: 0.0 }, Point { x: 20.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
+        let pose = Pose { x: 0.0, y: 0.0, theta: 0.0 };
+        // 10 and 20 mm are within d_T = 27 mm: both skipped in one period.
+        assert_eq!(select_target(&pose, &path, 1, 27.0), 3);
+        // Exactly d_T counts as reached (≤).
+        assert_eq!(select_target(&pose, &path[..2], 1, 10.0), 2);
+        assert_eq!(select_target(&pose, &path, 3, 27.0), 3);
+    }
+
+    #[test]
+    fn eqs5_6_rotate_the_error_into_the_robot_frame() {
+        // Robot at the origin facing +y; target 10 mm ahead and 5 mm to its right.
+        let pose = Pose { x: 0.0, y: 0.0, theta: PI / 2.0 };
+        let e = pose_error(&pose, 0.0, 1.0, Point { x: 5.0, y: 10.0 });
+        assert!(close(e.x, 10.0));
+        assert!(close(e.y, -5.0));
+        assert!(close(e.theta(), wrap_angle((10.0f64).atan2(5.0) - PI / 2.0)));
+        let (c, s) = e.cos_sin_theta();
+        assert!(close(c, e.theta().cos()) && close(s, e.theta().sin()));
+        // θ_e wraps to π for a target straight behind.
+        let e = pose_error(&Pose::default(), 1.0, 0.0, Point { x: -1.0, y: 0.0 });
+        assert!(close(e.theta(), PI));
+        // Wrapping across ±π: facing 170°, target at −170° is 20° to the left.
+        let theta = 170f64.to_radians();
+        let pose = Pose { x: 0.0, y: 0.0, theta };
+        let target = Point { x: (-170f64).to_radians().cos(), y: (-170f64).to_radians().sin() };
+        let e = pose_error(&pose, theta.cos(), theta.sin(), target);
+        assert!(close(e.theta(), 20f64.to_radians()));
+    }
+
+    #[test]
+    fn eq7_kanayama_in_millimetres() {
+        let theta_e = 0.1f64;
+        let e = PoseError { x: 10.0, y: 10.0 * theta_e.tan(), distance: 10.0 / theta_e.cos() };
+        let (v, w) = kanayama(&e, &p());
+        // x_e = 10, y_e = 10 tan 0.1 = 1.00335, θ_e = 0.1:
+        // v = 40 cos 0.1 + 0.0247·10 = 39.800 + 0.247 = 40.047
+        assert!(close(v, 40.0 * 0.1f64.cos() + 0.247));
+        assert!((v - 40.047).abs() < 1e-3);
+        // ω = 0 + 2.9671·40·1.00335 + 0.552·40·sin 0.1 = 119.082 + 2.204 = 121.286
+        assert!(close(w, 2.9671 * 40.0 * 10.0 * 0.1f64.tan() + 0.552 * 40.0 * 0.1f64.sin()));
+        assert!((w - 121.286).abs() < 1e-3);
+    }
+
+    #[test]
+    fn eqs9_16_user_limits_are_clamps_keeping_the_sign() {
+        let params = p();
+        assert_eq!(user_limits(50.0, 118.0, &params), (41.0, 0.747));
+        assert_eq!(user_limits(-3.0, -118.0, &params), (0.0, -0.747));
+        assert_eq!(user_limits(20.0, 0.5, &params), (20.0, 0.5));
+        let floor = RobotParams { omega_min: 0.1, ..params };
+        assert_eq!(user_limits(20.0, -0.01, &floor), (20.0, -0.1));
+        assert_eq!(user_limits(20.0, 0.0, &floor), (20.0, 0.0));
+    }
+
+    #[test]
+    fn eqs17_24_motor_limit_scales_both_and_keeps_curvature() {
+        let params = p();
+        // Paper's numbers: S = 41 + 27·0.747 = 61.17 < 65, no change.
+        assert_eq!(motor_limit(41.0, 0.747, &params), (41.0, 0.747));
+        // S = 60 + 27·1 = 87 > 65: scale by 65/87.
+        let (v, w) = motor_limit(60.0, -1.0, &params);
+        assert!(close(v, 60.0 * 65.0 / 87.0));
+        assert!(close(w, -65.0 / 87.0));
+        assert!(close(v / w, -60.0));
+        assert!(close(v + (27.0 * w).abs(), 65.0));
+    }
+
+    #[test]
+    fn eqs3_4_wheel_and_body_velocities_are_inverse() {
+        let params = p();
+        let (w1, w2) = wheel_speeds(40.0, 0.5, &params);
+        // ω1 = (80 + 27)/40 = 2.675, ω2 = (80 − 27)/40 = 1.325
+        assert!(close(w1, 2.675));
+        assert!(close(w2, 1.325));
+        let (v, w) = body_velocity(w1, w2, &params);
+        assert!(close(v, 40.0) && close(w, 0.5));
+    }
+
+    #[test]
+    fn eqs28_29_steppers_step_both_ways_at_most_once_per_tick() {
+        let beta = 0.0065;
+        let mut acc = 0.016;
+        assert_eq!(stepper_tick(&mut acc, beta), 1);
+        assert_eq!(stepper_tick(&mut acc, beta), 1);
+        assert_eq!(stepper_tick(&mut acc, beta), 0);
+        assert!(close(acc, 0.016 - 2.0 * beta));
+        let mut acc = -0.007;
+        assert_eq!(stepper_tick(&mut acc, beta), -1);
+        assert!(close(acc, -0.0005));
+    }
+
+    #[test]
+    fn eq26_27_a_period_turns_velocity_into_steps() {
+        // Straight ahead: ω1 = ω2 = 2v/d_w; at 41 mm/s Δθ = 0.01025 rad = 1.58 β per period.
+        let params = RobotParams { command_delay: 0, ..p() };
+        let mut drive = Drive::new(params, Pose::default());
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
+        let mut total = [0; 2];
+        for _ in 0..200 {
+            let report = drive.run_period(&path);
+            // v clamps at v_max = 41 (v_r + k1·x_e > 41): Δθ = 2v/d_w·T_lag on both wheels.
+            assert!(close(report.command.dtheta_right, 2.0 * report.command.v / 40.0 * 0.005));
+            assert_eq!(report.command.dtheta_right, report.command.dtheta_left);
+            total[0] += report.steps[0];
+            total[1] += report.steps[1];
+        }
+        // 1 s at 41 mm/s, one period of delay: at most 41/0.13 = 315 steps.
+        assert!((300..=316).contains(&total[0]), "{total:?}");
+        assert_eq!(total[0], total[1]);
+        // Eq 31: 0.13 mm per wheel step, straight ahead.
+        assert!(close(drive.pose().x, 0.13 * f64::from(total[0])));
+        assert!(close(drive.pose().y, 0.0));
+    }
+
+    #[test]
+    fn eq31_one_wheel_step_turns_and_advances_half_a_step() {
+        let mut drive = Drive::new(p(), Pose::default());
+        drive.integrate(1, 0);
+        assert!(close(drive.pose().x, 0.065));
+        assert!(close(drive.pose().theta, 0.13 / 54.0));
+        // θ from the start of the tick: the next advance uses the new heading.
+        drive.integrate(1, 1);
+        assert!(close(drive.pose().y, 0.13 * (0.13f64 / 54.0).sin()));
+    }
+
+    #[test]
+    fn command_delay_applies_each_command_one_period_later() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
+        let mut drive = Drive::new(p(), Pose::default());
+        let first = drive.run_period(&path);
+        assert_eq!(first.steps, [0, 0], "first period drives the empty pipeline");
+        let second = drive.run_period(&path);
+        assert_eq!(second.steps, [1, 1], "1.54 β from the first command gives one step");
+        let mut immediate = Drive::new(RobotParams { command_delay: 0, ..p() }, Pose::default());
+        assert_eq!(immediate.run_period(&path).steps, [1, 1]);
+    }
+
+    #[test]
+    fn per_tick_increment_mode_feeds_the_same_total() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
+        let params = RobotParams { increment: IncrementMode::PerTick, ..p() };
+        let mut drive = Drive::new(params, Pose::default());
+        let total: i32 = (0..200).map(|_| drive.run_period(&path).steps[0]).sum();
+        assert!((300..=316).contains(&total), "{total}");
+    }
+
+    #[test]
+    fn completing_the_last_waypoint_stops_at_once() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 20.0, y: 0.0 }];
+        let mut drive = Drive::new(p(), Pose::default());
+        let report = drive.run_period(&path);
+        assert!(report.completed);
+        assert_eq!(report.steps, [0, 0]);
+        assert_eq!(report.target, 2);
+    }
+
+    #[test]
+    fn pivoting_reverses_the_inner_wheel() {
+        // Target straight behind: ω saturates, v = v_r cos π + ... clamps to 0: pure rotation.
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: -500.0, y: 1.0 }];
+        let mut drive = Drive::new(RobotParams { command_delay: 0, ..p() }, Pose::default());
+        let report = drive.run_period(&path);
+        assert_eq!(report.command.v, 0.0);
+        assert!(close(report.command.omega, 0.747));
+        let total: Vec<[i32; 2]> = (0..20).map(|_| drive.run_period(&path).steps).collect();
+        assert!(total.iter().any(|s| s[1] < 0), "left wheel steps backward: {total:?}");
+    }
+}

@@ -1,0 +1,26 @@
+//! The Waylink robot emulator: a software e-puck that runs the control loop of
+//! Mathew & Hiremath (2018) and speaks the Waylink wire protocol as real firmware would.
+//!
+//! Data flows from the link to the wheels:
+//!
+//! ```text
+//! transport (PTY | serial | TCP | in-memory) ─▶ link::LinkShaper (baud pacing, faults)
+//!   ─▶ firmware::Firmware (protocol, mission state, failsafe, telemetry)
+//!   ─▶ control::Drive (CONTROL.md: eqs 3–31, 200 Hz control, 1 kHz steppers)
+//! ```
+//!
+//! - [`params`]: every parameter of the robot and controller, the paper's values as default.
+//! - [`control`]: the control loop, pure and deterministic.
+//! - [`metrics`]: the paper's tracking metrics, shared with the daemon's live scoring.
+//! - [`sim`]: runs a path as fast as the CPU allows and scores it.
+//! - [`paths`]: built-in paths, CSV/JSON files, validity rules.
+//! - [`firmware`]: the robot side of the protocol, sans-IO.
+//! - [`link`]: the async serve loop over a PTY, serial device or TCP, with pacing and faults.
+//! - [`plot`]: SVG plots of a simulated run.
+
+pub mod control;
+pub mod firmware;
+pub mod metrics;
+pub mod params;
+pub mod paths;
+pub mod sim;

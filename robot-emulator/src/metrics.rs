@@ -1,0 +1,146 @@
+//! The paper's tracking metrics (CONTROL.md, "Metrics"), accumulated one sample per control
+//! period. The simulator and the daemon's live run scoring both use this module.
+
+use crate::control::Point;
+
+/// Distance from `p` to the infinite line through `a` and `b` (to `a` if they coincide), mm.
+pub fn cross_track_error(p: Point, a: Point, b: Point) -> f64 {
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    let length = (dx * dx + dy * dy).sqrt();
+    if length == 0.0 {
+        return distance(p, a);
+    }
+    ((p.x - a.x) * dy - (p.y - a.y) * dx).abs() / length
+}
+
+fn distance(p: Point, q: Point) -> f64 {
+    ((p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y)).sqrt()
+}
+
+/// Distance from `p` to the nearest point of the polyline `path`, mm.
+pub fn distance_to_polyline(p: Point, path: &[Point]) -> f64 {
+    if let [only] = path {
+        return distance(p, *only);
+    }
+    path.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let (dx, dy) = (b.x - a.x, b.y - a.y);
+            let len2 = dx * dx + dy * dy;
+            let t = if len2 == 0.0 { 0.0 } else { (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0) };
+            distance(p, Point { x: a.x + t * dx, y: a.y + t * dy })
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Running sums of the tracking metrics.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrackingMetrics {
+    samples: u64,
+    cross_track_sum: f64,
+    cross_track_max: f64,
+    polyline_sum: f64,
+    velocity_error_sum: f64,
+    measured_error_sum: f64,
+    measured_samples: u64,
+}
+
+/// Averages of [`TrackingMetrics`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct MetricsSummary {
+    /// Samples averaged.
+    pub samples: u64,
+    /// Average distance to the line through the previous and current target, mm (Table 3).
+    pub avg_cross_track_error_mm: f64,
+    /// Largest cross-track error, mm.
+    pub max_cross_track_error_mm: f64,
+    /// Average distance to the nearest point of the whole path, mm.
+    pub avg_path_distance_mm: f64,
+    /// Average |v − v_r| of the commanded velocity, mm/s (Table 3).
+    pub avg_velocity_error_mm_s: f64,
+    /// Average |v − v_r| of the velocity measured from steps, mm/s.
+    pub avg_measured_velocity_error_mm_s: f64,
+}
+
+impl TrackingMetrics {
+    /// No samples yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds one sample: the robot at `position`, heading for `path[target]` (target ≥ 1) with
+    /// commanded linear velocity `v_cmd` and, if known, measured `v_meas`, reference `v_r`.
+    pub fn add(&mut self, position: Point, path: &[Point], target: usize, v_cmd: f64, v_meas: Option<f64>, v_r: f64) {
+        let Some(&to) = path.get(target) else { return };
+        let from = path[target.saturating_sub(1)];
+        let error = cross_track_error(position, from, to);
+        self.samples += 1;
+        self.cross_track_sum += error;
+        self.cross_track_max = self.cross_track_max.max(error);
+        self.polyline_sum += distance_to_polyline(position, path);
+        self.velocity_error_sum += (v_cmd - v_r).abs();
+        if let Some(v) = v_meas {
+            self.measured_error_sum += (v - v_r).abs();
+            self.measured_samples += 1;
+        }
+    }
+
+    /// Samples so far.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// The averages so far (zeros before the first sample).
+    pub fn summary(&self) -> MetricsSummary {
+        let n = self.samples.max(1) as f64;
+        MetricsSummary {
+            samples: self.samples,
+            avg_cross_track_error_mm: self.cross_track_sum / n,
+            max_cross_track_error_mm: self.cross_track_max,
+            avg_path_distance_mm: self.polyline_sum / n,
+            avg_velocity_error_mm_s: self.velocity_error_sum / n,
+            avg_measured_velocity_error_mm_s: self.measured_error_sum / self.measured_samples.max(1) as f64,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pt(x: f64, y: f64) -> Point {
+        Point { x, y }
+    }
+
+    #[test]
+    fn cross_track_error_is_the_distance_to_the_infinite_line() {
+        assert_eq!(cross_track_error(pt(5.0, 3.0), pt(0.0, 0.0), pt(10.0, 0.0)), 3.0);
+        // Beyond the segment's end: still the line distance.
+        assert_eq!(cross_track_error(pt(50.0, -4.0), pt(0.0, 0.0), pt(10.0, 0.0)), 4.0);
+        assert_eq!(cross_track_error(pt(3.0, 4.0), pt(0.0, 0.0), pt(0.0, 0.0)), 5.0);
+    }
+
+    #[test]
+    fn polyline_distance_uses_the_nearest_segment_point() {
+        let path = [pt(0.0, 0.0), pt(10.0, 0.0), pt(10.0, 10.0)];
+        assert_eq!(distance_to_polyline(pt(50.0, -4.0), &path), (40.0f64).hypot(4.0));
+        assert_eq!(distance_to_polyline(pt(12.0, 5.0), &path), 2.0);
+    }
+
+    #[test]
+    fn averages_follow_the_samples() {
+        let path = [pt(0.0, 0.0), pt(100.0, 0.0)];
+        let mut m = TrackingMetrics::new();
+        m.add(pt(10.0, 2.0), &path, 1, 40.0, Some(39.0), 40.0);
+        m.add(pt(20.0, -4.0), &path, 1, 37.0, None, 40.0);
+        let s = m.summary();
+        assert_eq!(s.samples, 2);
+        assert_eq!(s.avg_cross_track_error_mm, 3.0);
+        assert_eq!(s.max_cross_track_error_mm, 4.0);
+        assert_eq!(s.avg_velocity_error_mm_s, 1.5);
+        assert_eq!(s.avg_measured_velocity_error_mm_s, 1.0);
+        // A target past the end (mission complete) adds nothing.
+        m.add(pt(0.0, 0.0), &path, 2, 0.0, None, 40.0);
+        assert_eq!(m.samples(), 2);
+    }
+}

@@ -1,0 +1,254 @@
+//! The simulator: drives a waypoint path from a start pose to completion (or a time limit)
+//! as fast as the CPU allows and scores the run with the paper's metrics.
+//!
+//! Without realism options the dead-reckoned pose is the true pose, as in the paper's
+//! simulation. With [`Realism`], a separate true pose loses a fraction of each wheel's steps
+//! (slip) and may start away from where the robot believes it is; the metrics then score the
+//! true pose, as the paper's overhead camera did.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::control::{Drive, Odometry, Point, Pose};
+use crate::metrics::{MetricsSummary, TrackingMetrics};
+use crate::params::RobotParams;
+
+/// Optional realism, off by default.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Realism {
+    /// Fraction of right-wheel steps that slip (do not move the true pose), 0 to 1.
+    pub slip_right: f64,
+    /// Fraction of left-wheel steps that slip, 0 to 1.
+    pub slip_left: f64,
+    /// The true start pose minus the believed one (x mm, y mm, θ rad).
+    pub start_error: Pose,
+    /// Seed of the slip draws.
+    pub seed: u64,
+}
+
+impl Realism {
+    fn is_ideal(&self) -> bool {
+        *self == Self { seed: self.seed, ..Self::default() }
+    }
+}
+
+/// What to simulate.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// Robot and controller parameters.
+    pub params: RobotParams,
+    /// The believed start pose.
+    pub start: Pose,
+    /// Stop after this much simulated time, s.
+    pub time_limit_s: f64,
+    /// Optional slip and start-pose error.
+    pub realism: Realism,
+    /// Record a trajectory sample every this many periods (0: none).
+    pub record_every: u32,
+}
+
+impl Default for SimConfig {
+    /// The paper's robot at (200, 200, 0), 600 s limit, ideal, no recording.
+    fn default() -> Self {
+        Self {
+            params: RobotParams::default(),
+            start: Pose { x: 200.0, y: 200.0, theta: 0.0 },
+            time_limit_s: 600.0,
+            realism: Realism::default(),
+            record_every: 0,
+        }
+    }
+}
+
+/// One recorded period.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TrajectorySample {
+    /// Time at the start of the period, s.
+    pub t: f64,
+    /// Dead-reckoned pose.
+    pub pose: Pose,
+    /// True pose (equal to `pose` without realism).
+    pub true_pose: Pose,
+    /// Commanded linear velocity, mm/s.
+    pub v_cmd: f64,
+    /// Commanded angular velocity, rad/s.
+    pub omega_cmd: f64,
+    /// Linear velocity measured from the period's steps, mm/s.
+    pub v_meas: f64,
+    /// Linear velocity measured from steps over the last 100 ms, mm/s.
+    pub v_meas_100ms: f64,
+    /// Target index.
+    pub target: usize,
+}
+
+/// The outcome of a simulated run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SimResult {
+    /// Tracking metrics (of the true pose).
+    #[serde(flatten)]
+    pub metrics: MetricsSummary,
+    /// Average |v − v_r| of the velocity measured from steps over 100 ms windows, mm/s.
+    pub avg_measured_velocity_error_100ms_mm_s: f64,
+    /// Simulated time until completion (or the limit), s.
+    pub duration_s: f64,
+    /// Distance driven by the true pose, mm.
+    pub path_length_mm: f64,
+    /// Length of the reference polyline, mm.
+    pub reference_length_mm: f64,
+    /// True if the last waypoint was reached.
+    pub reached_all_waypoints: bool,
+    /// Targets reached (the start P_w0 not counted).
+    pub waypoints_reached: usize,
+    /// Stepper ticks simulated.
+    pub ticks: u64,
+    /// Final dead-reckoned pose.
+    pub final_pose: Pose,
+    /// Final true pose.
+    pub final_true_pose: Pose,
+    /// Recorded periods, if asked for.
+    #[serde(skip)]
+    pub trajectory: Vec<TrajectorySample>,
+}
+
+/// Length of a polyline, mm.
+pub fn polyline_length(path: &[Point]) -> f64 {
+    path.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).sum()
+}
+
+const WINDOW_PERIODS: usize = 20;
+
+/// Runs `path` (P_w0 first) to completion or the time limit.
+pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
+    let params = &config.params;
+    let period = params.period();
+    let max_periods = (config.time_limit_s / period).ceil() as u64;
+    let mut drive = Drive::new(*params, config.start);
+    let realism = config.realism;
+    let ideal = realism.is_ideal();
+    let true_start = Pose {
+        x: config.start.x + realism.start_error.x,
+        y: config.start.y + realism.start_error.y,
+        theta: config.start.theta + realism.start_error.theta,
+    };
+    let mut truth = Odometry::new(params, true_start);
+    let mut rng = ChaCha8Rng::seed_from_u64(realism.seed);
+    let mut metrics = TrackingMetrics::new();
+    let step_velocity = params.step_size / 2.0 / period;
+    let mut window = [0i32; WINDOW_PERIODS];
+    let (mut window_sum, mut window_error_sum, mut window_samples) = (0i32, 0.0, 0u64);
+    let mut trajectory = Vec::new();
+    let mut driven = 0.0;
+    let mut periods = 0u64;
+    let mut completed = false;
+    let mut target = 1;
+    while periods < max_periods {
+        let before = truth.pose();
+        let report = if ideal {
+            drive.run_period(path)
+        } else {
+            drive.run_period_observed(path, |right, left| {
+                let keep = |step: i32, slip: f64, rng: &mut ChaCha8Rng| if step != 0 && rng.random_bool(slip) { 0 } else { step };
+                let right = keep(right, realism.slip_right, &mut rng);
+                let left = keep(left, realism.slip_left, &mut rng);
+                truth.step(right, left);
+            })
+        };
+        target = report.target;
+        if report.completed {
+            completed = true;
+            break;
+        }
+        let sample_pose = if ideal { report.pose } else { before };
+        let steps = report.steps[0] + report.steps[1];
+        let v_meas = step_velocity * f64::from(steps);
+        let slot = (periods % WINDOW_PERIODS as u64) as usize;
+        window_sum += steps - window[slot];
+        window[slot] = steps;
+        let v_window = step_velocity * f64::from(window_sum) / WINDOW_PERIODS as f64;
+        if periods + 1 >= WINDOW_PERIODS as u64 {
+            window_error_sum += (v_window - params.v_r).abs();
+            window_samples += 1;
+        }
+        let position = Point { x: sample_pose.x, y: sample_pose.y };
+        metrics.add(position, path, report.target, report.command.v, Some(v_meas), params.v_r);
+        if config.record_every > 0 && periods % u64::from(config.record_every) == 0 {
+            trajectory.push(TrajectorySample {
+                t: periods as f64 * period,
+                pose: report.pose,
+                true_pose: sample_pose,
+                v_cmd: report.command.v,
+                omega_cmd: report.command.omega,
+                v_meas,
+                v_meas_100ms: v_window,
+                target: report.target,
+            });
+        }
+        let after = if ideal { drive.pose() } else { truth.pose() };
+        driven += (after.x - sample_pose.x).hypot(after.y - sample_pose.y);
+        periods += 1;
+    }
+    let final_pose = drive.pose();
+    SimResult {
+        metrics: metrics.summary(),
+        avg_measured_velocity_error_100ms_mm_s: window_error_sum / window_samples.max(1) as f64,
+        duration_s: periods as f64 * period,
+        path_length_mm: driven,
+        reference_length_mm: polyline_length(path),
+        reached_all_waypoints: completed,
+        waypoints_reached: target.min(path.len()).saturating_sub(1),
+        ticks: periods * u64::from(params.ticks_per_period),
+        final_pose,
+        final_true_pose: if ideal { final_pose } else { truth.pose() },
+        trajectory,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paths;
+
+    #[test]
+    fn rectangle_with_the_papers_gains_reaches_every_waypoint_below_the_experiment() {
+        let result = simulate(&paths::rectangle(), &SimConfig::default());
+        assert!(result.reached_all_waypoints);
+        assert_eq!(result.waypoints_reached, 4);
+        // The experiment (with slip) measured 6.75 mm and 2.91 mm/s.
+        assert!(result.metrics.avg_cross_track_error_mm < 6.75, "{result:?}");
+        assert!(result.metrics.avg_velocity_error_mm_s < 6.0, "{result:?}");
+        // ~1400 mm at ~40 mm/s, plus the corners.
+        assert!((30.0..60.0).contains(&result.duration_s), "{result:?}");
+    }
+
+    #[test]
+    fn simulation_is_deterministic() {
+        let config = SimConfig { realism: Realism { slip_right: 0.05, slip_left: 0.02, seed: 9, ..Realism::default() }, ..SimConfig::default() };
+        assert_eq!(simulate(&paths::trapezoid(), &config), simulate(&paths::trapezoid(), &config));
+    }
+
+    #[test]
+    fn slip_separates_the_true_pose_and_raises_the_error() {
+        let ideal = simulate(&paths::rectangle(), &SimConfig::default());
+        let config = SimConfig { realism: Realism { slip_right: 0.04, slip_left: 0.0, seed: 1, ..Realism::default() }, ..SimConfig::default() };
+        let slipping = simulate(&paths::rectangle(), &config);
+        assert_ne!(slipping.final_pose, slipping.final_true_pose);
+        assert!(slipping.metrics.avg_cross_track_error_mm > ideal.metrics.avg_cross_track_error_mm);
+    }
+
+    #[test]
+    fn time_limit_stops_an_unfinished_run() {
+        let config = SimConfig { time_limit_s: 2.0, ..SimConfig::default() };
+        let result = simulate(&paths::rectangle(), &config);
+        assert!(!result.reached_all_waypoints);
+        assert_eq!(result.ticks, 2000);
+        assert!((result.duration_s - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn trajectory_recording_samples_every_n_periods() {
+        let config = SimConfig { time_limit_s: 1.0, record_every: 10, ..SimConfig::default() };
+        let result = simulate(&paths::rectangle(), &config);
+        assert_eq!(result.trajectory.len(), 20);
+        assert!((result.trajectory[1].t - 0.05).abs() < 1e-12);
+    }
+}
