@@ -169,6 +169,11 @@ impl SimLink {
         }
     }
 
+    /// Frames in flight.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
     /// When the next frame arrives, if any is in flight.
     pub fn next_arrival(&self) -> Option<Millis> {
         self.in_flight.peek().map(|Reverse((at, _, _))| *at)

@@ -77,7 +77,11 @@ impl PoseError {
     /// (cos θ_e, sin θ_e) = (x_e, y_e) / distance, exactly, without trigonometry (1, 0 at
     /// zero distance).
     pub fn cos_sin_theta(&self) -> (f64, f64) {
-        if self.distance > 0.0 { (self.x / self.distance, self.y / self.distance) } else { (1.0, 0.0) }
+        if self.distance > 0.0 {
+            (self.x / self.distance, self.y / self.distance)
+        } else {
+            (1.0, 0.0)
+        }
     }
 }
 
@@ -165,14 +169,25 @@ pub struct WheelCommand {
 }
 
 /// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26.
-pub fn command_for(pose: &Pose, cos_theta: f64, sin_theta: f64, target: Point, p: &RobotParams) -> WheelCommand {
+pub fn command_for(
+    pose: &Pose,
+    cos_theta: f64,
+    sin_theta: f64,
+    target: Point,
+    p: &RobotParams,
+) -> WheelCommand {
     let error = pose_error(pose, cos_theta, sin_theta, target);
     let (v, omega) = kanayama(&error, p);
     let (v, omega) = user_limits(v, omega, p);
     let (v, omega) = motor_limit(v, omega, p);
     let (w1, w2) = wheel_speeds(v, omega, p);
     let period = p.period();
-    WheelCommand { v, omega, dtheta_right: w1 * period, dtheta_left: w2 * period }
+    WheelCommand {
+        v,
+        omega,
+        dtheta_right: w1 * period,
+        dtheta_left: w2 * period,
+    }
 }
 
 /// What one control period did.
@@ -250,7 +265,10 @@ impl Drive {
 
     /// Overwrites the dead-reckoned pose.
     pub fn set_pose(&mut self, pose: Pose) {
-        self.pose = Pose { theta: wrap_angle(pose.theta), ..pose };
+        self.pose = Pose {
+            theta: wrap_angle(pose.theta),
+            ..pose
+        };
         (self.sin_theta, self.cos_theta) = self.pose.theta.sin_cos();
     }
 
@@ -283,7 +301,11 @@ impl Drive {
 
     /// As [`run_period`](Self::run_period), calling `on_tick(right, left)` with every tick's
     /// steps (for a true-pose model beside the dead-reckoned one).
-    pub fn run_period_observed(&mut self, path: &[Point], mut on_tick: impl FnMut(i32, i32)) -> PeriodReport {
+    pub fn run_period_observed(
+        &mut self,
+        path: &[Point],
+        mut on_tick: impl FnMut(i32, i32),
+    ) -> PeriodReport {
         let pose = self.pose;
         let previous_target = self.target;
         self.target = select_target(&pose, path, self.target, self.params.d_t);
@@ -298,16 +320,33 @@ impl Drive {
                 completed: true,
             };
         };
-        let command = command_for(&pose, self.cos_theta, self.sin_theta, target_point, &self.params);
+        let command = command_for(
+            &pose,
+            self.cos_theta,
+            self.sin_theta,
+            target_point,
+            &self.params,
+        );
         let slots = self.params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
         let applied = self.pipeline[(self.pipeline_head + 1) % slots];
         self.pipeline_head = (self.pipeline_head + 1) % slots;
         let steps = self.run_ticks(&applied, &mut on_tick);
-        PeriodReport { pose, target: self.target, previous_target, command, steps, completed: false }
+        PeriodReport {
+            pose,
+            target: self.target,
+            previous_target,
+            command,
+            steps,
+            completed: false,
+        }
     }
 
-    fn run_ticks(&mut self, command: &WheelCommand, on_tick: &mut impl FnMut(i32, i32)) -> [i32; 2] {
+    fn run_ticks(
+        &mut self,
+        command: &WheelCommand,
+        on_tick: &mut impl FnMut(i32, i32),
+    ) -> [i32; 2] {
         let ticks = self.params.ticks_per_period;
         let (per_tick_right, per_tick_left) = match self.params.increment {
             IncrementMode::PerPeriod => {
@@ -367,7 +406,11 @@ pub struct Odometry {
 impl Odometry {
     /// Odometry at `pose` for the geometry in `params`.
     pub fn new(params: &RobotParams, pose: Pose) -> Self {
-        Self { pose, half_step: params.step_size / 2.0, turn_step: params.step_size / params.track_width }
+        Self {
+            pose,
+            half_step: params.step_size / 2.0,
+            turn_step: params.step_size / params.track_width,
+        }
     }
 
     /// The integrated pose.
@@ -410,8 +453,17 @@ mod tests {
 
     #[test]
     fn eq8_selector_skips_every_waypoint_within_dt() {
-        let path = [Point { x: 0.0, y: 0.0 }, Point { x: 10.0, y: 0.0 }, Point { x: 20.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
-        let pose = Pose { x: 0.0, y: 0.0, theta: 0.0 };
+        let path = [
+            Point { x: 0.0, y: 0.0 },
+            Point { x: 10.0, y: 0.0 },
+            Point { x: 20.0, y: 0.0 },
+            Point { x: 100.0, y: 0.0 },
+        ];
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        };
         // 10 and 20 mm are within d_T = 27 mm: both skipped in one period.
         assert_eq!(select_target(&pose, &path, 1, 27.0), 3);
         // Exactly d_T counts as reached (≤).
@@ -422,11 +474,18 @@ mod tests {
     #[test]
     fn eqs5_6_rotate_the_error_into_the_robot_frame() {
         // Robot at the origin facing +y; target 10 mm ahead and 5 mm to its right.
-        let pose = Pose { x: 0.0, y: 0.0, theta: PI / 2.0 };
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: PI / 2.0,
+        };
         let e = pose_error(&pose, 0.0, 1.0, Point { x: 5.0, y: 10.0 });
         assert!(close(e.x, 10.0));
         assert!(close(e.y, -5.0));
-        assert!(close(e.theta(), wrap_angle((10.0f64).atan2(5.0) - PI / 2.0)));
+        assert!(close(
+            e.theta(),
+            wrap_angle((10.0f64).atan2(5.0) - PI / 2.0)
+        ));
         let (c, s) = e.cos_sin_theta();
         assert!(close(c, e.theta().cos()) && close(s, e.theta().sin()));
         // θ_e wraps to π for a target straight behind.
@@ -434,8 +493,15 @@ mod tests {
         assert!(close(e.theta(), PI));
         // Wrapping across ±π: facing 170°, target at −170° is 20° to the left.
         let theta = 170f64.to_radians();
-        let pose = Pose { x: 0.0, y: 0.0, theta };
-        let target = Point { x: (-170f64).to_radians().cos(), y: (-170f64).to_radians().sin() };
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta,
+        };
+        let target = Point {
+            x: (-170f64).to_radians().cos(),
+            y: (-170f64).to_radians().sin(),
+        };
         let e = pose_error(&pose, theta.cos(), theta.sin(), target);
         assert!(close(e.theta(), 20f64.to_radians()));
     }
@@ -443,14 +509,21 @@ mod tests {
     #[test]
     fn eq7_kanayama_in_millimetres() {
         let theta_e = 0.1f64;
-        let e = PoseError { x: 10.0, y: 10.0 * theta_e.tan(), distance: 10.0 / theta_e.cos() };
+        let e = PoseError {
+            x: 10.0,
+            y: 10.0 * theta_e.tan(),
+            distance: 10.0 / theta_e.cos(),
+        };
         let (v, w) = kanayama(&e, &p());
         // x_e = 10, y_e = 10 tan 0.1 = 1.00335, θ_e = 0.1:
         // v = 40 cos 0.1 + 0.0247·10 = 39.800 + 0.247 = 40.047
         assert!(close(v, 40.0 * 0.1f64.cos() + 0.247));
         assert!((v - 40.047).abs() < 1e-3);
         // ω = 0 + 2.9671·40·1.00335 + 0.552·40·sin 0.1 = 119.082 + 2.204 = 121.286
-        assert!(close(w, 2.9671 * 40.0 * 10.0 * 0.1f64.tan() + 0.552 * 40.0 * 0.1f64.sin()));
+        assert!(close(
+            w,
+            2.9671 * 40.0 * 10.0 * 0.1f64.tan() + 0.552 * 40.0 * 0.1f64.sin()
+        ));
         assert!((w - 121.286).abs() < 1e-3);
     }
 
@@ -460,7 +533,10 @@ mod tests {
         assert_eq!(user_limits(50.0, 118.0, &params), (41.0, 0.747));
         assert_eq!(user_limits(-3.0, -118.0, &params), (0.0, -0.747));
         assert_eq!(user_limits(20.0, 0.5, &params), (20.0, 0.5));
-        let floor = RobotParams { omega_min: 0.1, ..params };
+        let floor = RobotParams {
+            omega_min: 0.1,
+            ..params
+        };
         assert_eq!(user_limits(20.0, -0.01, &floor), (20.0, -0.1));
         assert_eq!(user_limits(20.0, 0.0, &floor), (20.0, 0.0));
     }
@@ -505,14 +581,20 @@ mod tests {
     #[test]
     fn eq26_27_a_period_turns_velocity_into_steps() {
         // Straight ahead: ω1 = ω2 = 2v/d_w; at 41 mm/s Δθ = 0.01025 rad = 1.58 β per period.
-        let params = RobotParams { command_delay: 0, ..p() };
+        let params = RobotParams {
+            command_delay: 0,
+            ..p()
+        };
         let mut drive = Drive::new(params, Pose::default());
         let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
         let mut total = [0; 2];
         for _ in 0..200 {
             let report = drive.run_period(&path);
             // v clamps at v_max = 41 (v_r + k1·x_e > 41): Δθ = 2v/d_w·T_lag on both wheels.
-            assert!(close(report.command.dtheta_right, 2.0 * report.command.v / 40.0 * 0.005));
+            assert!(close(
+                report.command.dtheta_right,
+                2.0 * report.command.v / 40.0 * 0.005
+            ));
             assert_eq!(report.command.dtheta_right, report.command.dtheta_left);
             total[0] += report.steps[0];
             total[1] += report.steps[1];
@@ -541,17 +623,34 @@ mod tests {
         let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
         let mut drive = Drive::new(p(), Pose::default());
         let first = drive.run_period(&path);
-        assert_eq!(first.steps, [0, 0], "first period drives the empty pipeline");
+        assert_eq!(
+            first.steps,
+            [0, 0],
+            "first period drives the empty pipeline"
+        );
         let second = drive.run_period(&path);
-        assert_eq!(second.steps, [1, 1], "1.54 β from the first command gives one step");
-        let mut immediate = Drive::new(RobotParams { command_delay: 0, ..p() }, Pose::default());
+        assert_eq!(
+            second.steps,
+            [1, 1],
+            "1.54 β from the first command gives one step"
+        );
+        let mut immediate = Drive::new(
+            RobotParams {
+                command_delay: 0,
+                ..p()
+            },
+            Pose::default(),
+        );
         assert_eq!(immediate.run_period(&path).steps, [1, 1]);
     }
 
     #[test]
     fn per_tick_increment_mode_feeds_the_same_total() {
         let path = [Point { x: 0.0, y: 0.0 }, Point { x: 1000.0, y: 0.0 }];
-        let params = RobotParams { increment: IncrementMode::PerTick, ..p() };
+        let params = RobotParams {
+            increment: IncrementMode::PerTick,
+            ..p()
+        };
         let mut drive = Drive::new(params, Pose::default());
         let total: i32 = (0..200).map(|_| drive.run_period(&path).steps[0]).sum();
         assert!((300..=316).contains(&total), "{total}");
@@ -571,11 +670,20 @@ mod tests {
     fn pivoting_reverses_the_inner_wheel() {
         // Target straight behind: ω saturates, v = v_r cos π + ... clamps to 0: pure rotation.
         let path = [Point { x: 0.0, y: 0.0 }, Point { x: -500.0, y: 1.0 }];
-        let mut drive = Drive::new(RobotParams { command_delay: 0, ..p() }, Pose::default());
+        let mut drive = Drive::new(
+            RobotParams {
+                command_delay: 0,
+                ..p()
+            },
+            Pose::default(),
+        );
         let report = drive.run_period(&path);
         assert_eq!(report.command.v, 0.0);
         assert!(close(report.command.omega, 0.747));
         let total: Vec<[i32; 2]> = (0..20).map(|_| drive.run_period(&path).steps).collect();
-        assert!(total.iter().any(|s| s[1] < 0), "left wheel steps backward: {total:?}");
+        assert!(
+            total.iter().any(|s| s[1] < 0),
+            "left wheel steps backward: {total:?}"
+        );
     }
 }

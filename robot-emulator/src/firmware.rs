@@ -12,8 +12,9 @@ use std::collections::VecDeque;
 use waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS;
 use waylink_protocol::mission::DEFAULT_STAGING_TIMEOUT_MS;
 use waylink_protocol::{
-    AckResult, Command, CommandDeduper, CommandRefusal, FrameDecoder, FrameEncoder, GroundMessage, Liveness,
-    MAX_FRAME_LEN, MissionEvent, MissionReceiver, MissionState, Millis, PROTOCOL_VERSION, RobotMessage, Telemetry,
+    AckResult, Command, CommandDeduper, CommandRefusal, FrameDecoder, FrameEncoder, GroundMessage,
+    Liveness, MAX_FRAME_LEN, Millis, MissionEvent, MissionReceiver, MissionState, PROTOCOL_VERSION,
+    RobotMessage, Telemetry,
 };
 
 use crate::control::{Drive, PeriodReport, Point, Pose};
@@ -62,7 +63,11 @@ impl Default for FirmwareConfig {
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
-            start_pose: Pose { x: 200.0, y: 200.0, theta: 0.0 },
+            start_pose: Pose {
+                x: 200.0,
+                y: 200.0,
+                theta: 0.0,
+            },
             capacity: 1024,
             telemetry_hz: 50,
             failsafe_timeout_ms: DEFAULT_LINK_TIMEOUT_MS,
@@ -105,7 +110,10 @@ impl Firmware {
     pub fn new(config: FirmwareConfig) -> Self {
         let mut firmware = Self {
             drive: Drive::new(config.params, config.start_pose),
-            receiver: Box::new(MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS)),
+            receiver: Box::new(MissionReceiver::new(
+                config.capacity,
+                DEFAULT_STAGING_TIMEOUT_MS,
+            )),
             mission: Vec::new(),
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),
@@ -171,9 +179,17 @@ impl Firmware {
 
     fn queue(&mut self, message: RobotMessage) {
         if matches!(message, RobotMessage::Telemetry(_)) {
-            let waiting = self.outbox.iter().filter(|m| matches!(m, RobotMessage::Telemetry(_))).count();
+            let waiting = self
+                .outbox
+                .iter()
+                .filter(|m| matches!(m, RobotMessage::Telemetry(_)))
+                .count();
             if waiting >= TELEMETRY_BACKLOG {
-                if let Some(oldest) = self.outbox.iter().position(|m| matches!(m, RobotMessage::Telemetry(_))) {
+                if let Some(oldest) = self
+                    .outbox
+                    .iter()
+                    .position(|m| matches!(m, RobotMessage::Telemetry(_)))
+                {
                     self.outbox.remove(oldest);
                     self.telemetry_dropped += 1;
                 }
@@ -260,13 +276,20 @@ impl Firmware {
             .receiver
             .mission()
             .iter()
-            .map(|p| Point { x: f64::from(p.x), y: f64::from(p.y) })
+            .map(|p| Point {
+                x: f64::from(p.x),
+                y: f64::from(p.y),
+            })
             .collect();
         self.state = MissionState::Ready;
         self.drive.restart();
         self.last_period = None;
         let summary = self.receiver.summary(self.state);
-        self.event(MissionEvent::Accepted { mission_id: summary.mission_id, count: summary.count, crc: summary.crc });
+        self.event(MissionEvent::Accepted {
+            mission_id: summary.mission_id,
+            count: summary.count,
+            crc: summary.crc,
+        });
     }
 
     fn execute(&mut self, command: Command) -> AckResult {
@@ -304,7 +327,11 @@ impl Firmware {
             (Command::Resume, state) => wrong(state),
             (Command::SetPose(_) | Command::SetParams(_), Running) => wrong(Running),
             (Command::SetPose(pose), _) => {
-                self.drive.set_pose(Pose { x: f64::from(pose.x), y: f64::from(pose.y), theta: f64::from(pose.theta) });
+                self.drive.set_pose(Pose {
+                    x: f64::from(pose.x),
+                    y: f64::from(pose.y),
+                    theta: f64::from(pose.theta),
+                });
                 AckResult::Done
             }
             (Command::SetParams(params), _) => match self.drive.params().with_controller(&params) {
@@ -358,7 +385,10 @@ impl Firmware {
         let mission_id = self.receiver.mission_id();
         let last = self.mission.len();
         for index in report.previous_target..report.target.min(last) {
-            self.event(MissionEvent::WaypointReached { mission_id, index: index as u16 });
+            self.event(MissionEvent::WaypointReached {
+                mission_id,
+                index: index as u16,
+            });
         }
         if report.completed {
             self.state = MissionState::Completed;
@@ -371,7 +401,9 @@ impl Firmware {
         if self.state != MissionState::Running || self.failsafe.is_some() {
             return;
         }
-        let Some(silent) = self.ground.silent_for(now) else { return };
+        let Some(silent) = self.ground.silent_for(now) else {
+            return;
+        };
         if silent <= u64::from(self.config.failsafe_timeout_ms) {
             return;
         }
@@ -380,9 +412,20 @@ impl Firmware {
             self.drive.halt();
             self.state = MissionState::Failsafe;
         }
-        let event = MissionEvent::Failsafe { mission_id: self.receiver.mission_id(), silent_ms: silent as u32, stopped };
-        tracing::warn!(silent_ms = silent, stopped, "failsafe: ground station silent");
-        self.failsafe = Some(FailsafeReport { event, pending: true });
+        let event = MissionEvent::Failsafe {
+            mission_id: self.receiver.mission_id(),
+            silent_ms: silent as u32,
+            stopped,
+        };
+        tracing::warn!(
+            silent_ms = silent,
+            stopped,
+            "failsafe: ground station silent"
+        );
+        self.failsafe = Some(FailsafeReport {
+            event,
+            pending: true,
+        });
         self.event(event);
     }
 
@@ -397,12 +440,21 @@ impl Firmware {
         let total = self.drive.steps();
         Telemetry {
             time_ms: self.robot_ms as u32,
-            pose: waylink_protocol::Pose { x: pose.x as f32, y: pose.y as f32, theta: pose.theta as f32 },
+            pose: waylink_protocol::Pose {
+                x: pose.x as f32,
+                y: pose.y as f32,
+                theta: pose.theta as f32,
+            },
             v_cmd: command.v as f32,
             omega_cmd: command.omega as f32,
             v_meas: (step_velocity * f64::from(steps[0] + steps[1])) as f32,
-            omega_meas: (params.step_size / params.track_width / params.period() * f64::from(steps[0] - steps[1])) as f32,
-            target_index: if self.mission.is_empty() { 0 } else { self.drive.target().min(self.mission.len()) as u16 },
+            omega_meas: (params.step_size / params.track_width / params.period()
+                * f64::from(steps[0] - steps[1])) as f32,
+            target_index: if self.mission.is_empty() {
+                0
+            } else {
+                self.drive.target().min(self.mission.len()) as u16
+            },
             mission_id: self.receiver.mission_id(),
             state: self.state,
             steps_right: total[0] as i32,

@@ -15,12 +15,18 @@
 //! - [`sim`]: runs a path as fast as the CPU allows and scores it.
 //! - [`paths`]: built-in paths, CSV/JSON files, validity rules.
 //! - [`firmware`]: the robot side of the protocol, sans-IO.
-//! - [`link`]: the async serve loop over a PTY, serial device or TCP, with pacing and faults.
+//! - [`link`]: the async robot host: link shaping (pacing, faults) and connections.
+//! - [`transport`]: PTY, serial device and TCP transports.
+//! - [`options`]: emulator settings as CLI flags or `key=value` address options.
 //! - [`plot`]: SVG plots of a simulated run.
 
 pub mod control;
 pub mod firmware;
+pub mod link;
 pub mod metrics;
+pub mod options;
 pub mod params;
 pub mod paths;
+pub mod plot;
 pub mod sim;
+pub mod transport;

@@ -1,1 +1,317 @@
-fn main() {}
+//! `robot-emulator`: a software e-puck.
+//!
+//! - `serve` runs the robot firmware behind a pseudo-terminal, a serial device or a TCP port,
+//!   with the link paced at the baud rate and faults injected as asked.
+//! - `sim` drives a path as fast as the CPU allows and prints the paper's metrics.
+
+use std::io::Write;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use tokio::sync::watch;
+use waylink_robot::control::Pose;
+use waylink_robot::firmware::Firmware;
+use waylink_robot::link::spawn_robot;
+use waylink_robot::options::{EmulatorOptions, apply_params, pose};
+use waylink_robot::params::RobotParams;
+use waylink_robot::sim::{Realism, SimConfig, SimResult, simulate};
+use waylink_robot::{paths, plot, transport};
+
+#[derive(Parser)]
+#[command(
+    name = "robot-emulator",
+    version,
+    about = "A software e-puck running the Kanayama waypoint controller"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Commands,
+}
+
+#[derive(Subcommand)]
+enum Commands {
+    /// Serve the robot firmware over a PTY, a serial device or TCP.
+    Serve(ServeArgs),
+    /// Simulate a path and print the tracking metrics.
+    Sim(SimArgs),
+}
+
+#[derive(clap::Args)]
+#[group(id = "transport", required = true, multiple = false, args = ["pty", "serial", "tcp"])]
+struct ServeArgs {
+    /// Create a pseudo-terminal; the first line on stdout is `pty: <path>`.
+    #[arg(long)]
+    pty: bool,
+    /// Serve an existing serial device (opened at --baud).
+    #[arg(long, value_name = "PATH")]
+    serial: Option<String>,
+    /// Listen for one TCP client at a time.
+    #[arg(long, value_name = "ADDR")]
+    tcp: Option<SocketAddr>,
+    #[command(flatten)]
+    options: EmulatorOptions,
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    /// `rectangle`, `trapezoid`, or a CSV (`x,y` header) or JSON (`{"waypoints":[..]}`) file.
+    #[arg(long, default_value = "trapezoid")]
+    path: String,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Run N times and report ticks per second.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    repeat: Option<u32>,
+    /// Write the trajectory (every control period) as CSV.
+    #[arg(long, value_name = "OUT.csv")]
+    trajectory: Option<PathBuf>,
+    /// Draw the path, trajectory and velocity as SVG.
+    #[arg(long, value_name = "OUT.svg")]
+    plot: Option<PathBuf>,
+    /// Override a robot parameter, NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+    /// Start pose x,y,theta (mm, mm, rad).
+    #[arg(long, default_value = "200,200,0", value_parser = pose)]
+    start: Pose,
+    /// Fraction of right-wheel steps that slip (true pose only).
+    #[arg(long, default_value_t = 0.0)]
+    slip_right: f64,
+    /// Fraction of left-wheel steps that slip.
+    #[arg(long, default_value_t = 0.0)]
+    slip_left: f64,
+    /// True start pose minus believed start pose: dx,dy,dtheta.
+    #[arg(long, value_parser = pose)]
+    start_error: Option<Pose>,
+    /// Seed of the slip draws.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Give up after this much simulated time, s.
+    #[arg(long, default_value_t = 600.0)]
+    time_limit: f64,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match Cli::parse().command {
+        Commands::Serve(args) => serve(args),
+        Commands::Sim(args) => sim(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn serve(args: ServeArgs) -> Result<()> {
+    let (firmware_config, link) = args.options.configs().map_err(anyhow::Error::msg)?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let (stop_tx, stop_rx) = watch::channel(false);
+        let boot_id = firmware_config.boot_id;
+        let (robot, task) = spawn_robot(Firmware::new(firmware_config), link, stop_rx);
+        let _pty = if args.pty {
+            let (master, pty) =
+                transport::Pty::open().context("cannot create a pseudo-terminal")?;
+            let mut stdout = std::io::stdout().lock();
+            writeln!(stdout, "pty: {}", pty.path())?;
+            stdout.flush()?;
+            robot.connect(master).await;
+            Some(pty)
+        } else if let Some(path) = &args.serial {
+            let port = transport::open_serial(path, args.options.baud)
+                .with_context(|| format!("cannot open {path}"))?;
+            robot.connect(port).await;
+            None
+        } else if let Some(addr) = args.tcp {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen on {addr}"))?;
+            tracing::info!(addr = %listener.local_addr()?, "listening");
+            tokio::spawn(transport::serve_tcp(listener, robot.clone()));
+            None
+        } else {
+            bail!("choose --pty, --serial PATH or --tcp ADDR");
+        };
+        tracing::info!(
+            boot_id = format!("{boot_id:08x}"),
+            speed = args.options.speed,
+            "robot running"
+        );
+        shutdown_signal().await;
+        stop_tx.send_replace(true);
+        task.await?;
+        let report = robot.report();
+        tracing::info!(?report, "stopped");
+        Ok(())
+    })
+}
+
+async fn shutdown_signal() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
+    }
+}
+
+fn sim(args: SimArgs) -> Result<()> {
+    let path = paths::load(&args.path)?;
+    let params = apply_params(RobotParams::default(), &args.params).map_err(anyhow::Error::msg)?;
+    for (name, slip) in [
+        ("slip-right", args.slip_right),
+        ("slip-left", args.slip_left),
+    ] {
+        if !(0.0..1.0).contains(&slip) {
+            bail!("--{name} {slip} is not a fraction in [0, 1)");
+        }
+    }
+    if !(args.time_limit > 0.0 && args.time_limit.is_finite()) {
+        bail!(
+            "--time-limit {} is not a positive number of seconds",
+            args.time_limit
+        );
+    }
+    let config = SimConfig {
+        params,
+        start: args.start,
+        time_limit_s: args.time_limit,
+        realism: Realism {
+            slip_right: args.slip_right,
+            slip_left: args.slip_left,
+            start_error: args.start_error.unwrap_or_default(),
+            seed: args.seed,
+        },
+        record_every: u32::from(args.trajectory.is_some() || args.plot.is_some()),
+    };
+    let started = Instant::now();
+    let mut result = simulate(&path, &config);
+    let mut ticks_per_second = None;
+    if let Some(n) = args.repeat {
+        let quiet = SimConfig {
+            record_every: 0,
+            ..config.clone()
+        };
+        let started = Instant::now();
+        let ticks: u64 = (0..n).map(|_| simulate(&path, &quiet).ticks).sum();
+        ticks_per_second = Some(ticks as f64 / started.elapsed().as_secs_f64());
+    }
+    let elapsed = started.elapsed();
+    if let Some(out) = &args.trajectory {
+        write_trajectory(out, &result)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    if let Some(out) = &args.plot {
+        let svg = plot::run_svg(&args.path, &path, &result.trajectory, &params)?;
+        std::fs::write(out, svg).with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    result.trajectory.clear();
+    if args.json {
+        let mut value = serde_json::to_value(&result)?;
+        if let Some(rate) = ticks_per_second {
+            value["ticks_per_second"] = rate.into();
+        }
+        println!("{value}");
+    } else {
+        print_summary(
+            &args.path,
+            path.len() - 1,
+            &result,
+            ticks_per_second,
+            elapsed.as_secs_f64(),
+        );
+    }
+    Ok(())
+}
+
+fn print_summary(
+    name: &str,
+    targets: usize,
+    r: &SimResult,
+    ticks_per_second: Option<f64>,
+    wall_s: f64,
+) {
+    let m = &r.metrics;
+    println!(
+        "path {name}: {} of {targets} waypoints reached{}",
+        r.waypoints_reached,
+        if r.reached_all_waypoints {
+            " (complete)"
+        } else {
+            " (time limit)"
+        }
+    );
+    println!(
+        "  average cross-track error      {:8.3} mm   (max {:.2} mm)",
+        m.avg_cross_track_error_mm, m.max_cross_track_error_mm
+    );
+    println!(
+        "  average distance to the path   {:8.3} mm",
+        m.avg_path_distance_mm
+    );
+    println!(
+        "  average velocity error         {:8.3} mm/s (commanded)",
+        m.avg_velocity_error_mm_s
+    );
+    println!(
+        "  measured from steps, 5 ms      {:8.3} mm/s",
+        m.avg_measured_velocity_error_mm_s
+    );
+    println!(
+        "  measured from steps, 100 ms    {:8.3} mm/s",
+        r.avg_measured_velocity_error_100ms_mm_s
+    );
+    println!(
+        "  duration {:.2} s, driven {:.1} mm (reference {:.1} mm), {} ticks in {:.1} ms",
+        r.duration_s,
+        r.path_length_mm,
+        r.reference_length_mm,
+        r.ticks,
+        wall_s * 1000.0
+    );
+    if let Some(rate) = ticks_per_second {
+        println!("  {:.1} million ticks per second", rate / 1e6);
+    }
+}
+
+fn write_trajectory(out: &PathBuf, result: &SimResult) -> std::io::Result<()> {
+    let mut file = std::io::BufWriter::new(std::fs::File::create(out)?);
+    writeln!(
+        file,
+        "t,x,y,theta,true_x,true_y,true_theta,v_cmd,omega_cmd,v_meas,v_meas_100ms,target"
+    )?;
+    for s in &result.trajectory {
+        writeln!(
+            file,
+            "{:.3},{:.3},{:.3},{:.5},{:.3},{:.3},{:.5},{:.3},{:.4},{:.3},{:.3},{}",
+            s.t,
+            s.pose.x,
+            s.pose.y,
+            s.pose.theta,
+            s.true_pose.x,
+            s.true_pose.y,
+            s.true_pose.theta,
+            s.v_cmd,
+            s.omega_cmd,
+            s.v_meas,
+            s.v_meas_100ms,
+            s.target
+        )?;
+    }
+    file.flush()
+}

@@ -27,8 +27,18 @@ pub fn distance_to_polyline(p: Point, path: &[Point]) -> f64 {
             let (a, b) = (w[0], w[1]);
             let (dx, dy) = (b.x - a.x, b.y - a.y);
             let len2 = dx * dx + dy * dy;
-            let t = if len2 == 0.0 { 0.0 } else { (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0) };
-            distance(p, Point { x: a.x + t * dx, y: a.y + t * dy })
+            let t = if len2 == 0.0 {
+                0.0
+            } else {
+                (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0)
+            };
+            distance(
+                p,
+                Point {
+                    x: a.x + t * dx,
+                    y: a.y + t * dy,
+                },
+            )
         })
         .fold(f64::INFINITY, f64::min)
 }
@@ -70,7 +80,15 @@ impl TrackingMetrics {
 
     /// Adds one sample: the robot at `position`, heading for `path[target]` (target ≥ 1) with
     /// commanded linear velocity `v_cmd` and, if known, measured `v_meas`, reference `v_r`.
-    pub fn add(&mut self, position: Point, path: &[Point], target: usize, v_cmd: f64, v_meas: Option<f64>, v_r: f64) {
+    pub fn add(
+        &mut self,
+        position: Point,
+        path: &[Point],
+        target: usize,
+        v_cmd: f64,
+        v_meas: Option<f64>,
+        v_r: f64,
+    ) {
         let Some(&to) = path.get(target) else { return };
         let from = path[target.saturating_sub(1)];
         let error = cross_track_error(position, from, to);
@@ -99,7 +117,8 @@ impl TrackingMetrics {
             max_cross_track_error_mm: self.cross_track_max,
             avg_path_distance_mm: self.polyline_sum / n,
             avg_velocity_error_mm_s: self.velocity_error_sum / n,
-            avg_measured_velocity_error_mm_s: self.measured_error_sum / self.measured_samples.max(1) as f64,
+            avg_measured_velocity_error_mm_s: self.measured_error_sum
+                / self.measured_samples.max(1) as f64,
         }
     }
 }
@@ -114,16 +133,28 @@ mod tests {
 
     #[test]
     fn cross_track_error_is_the_distance_to_the_infinite_line() {
-        assert_eq!(cross_track_error(pt(5.0, 3.0), pt(0.0, 0.0), pt(10.0, 0.0)), 3.0);
+        assert_eq!(
+            cross_track_error(pt(5.0, 3.0), pt(0.0, 0.0), pt(10.0, 0.0)),
+            3.0
+        );
         // Beyond the segment's end: still the line distance.
-        assert_eq!(cross_track_error(pt(50.0, -4.0), pt(0.0, 0.0), pt(10.0, 0.0)), 4.0);
-        assert_eq!(cross_track_error(pt(3.0, 4.0), pt(0.0, 0.0), pt(0.0, 0.0)), 5.0);
+        assert_eq!(
+            cross_track_error(pt(50.0, -4.0), pt(0.0, 0.0), pt(10.0, 0.0)),
+            4.0
+        );
+        assert_eq!(
+            cross_track_error(pt(3.0, 4.0), pt(0.0, 0.0), pt(0.0, 0.0)),
+            5.0
+        );
     }
 
     #[test]
     fn polyline_distance_uses_the_nearest_segment_point() {
         let path = [pt(0.0, 0.0), pt(10.0, 0.0), pt(10.0, 10.0)];
-        assert_eq!(distance_to_polyline(pt(50.0, -4.0), &path), (40.0f64).hypot(4.0));
+        assert_eq!(
+            distance_to_polyline(pt(50.0, -4.0), &path),
+            (40.0f64).hypot(4.0)
+        );
         assert_eq!(distance_to_polyline(pt(12.0, 5.0), &path), 2.0);
     }
 

@@ -100,15 +100,34 @@ pub struct ParamError {
     pub index: u8,
 }
 
-fn check(name: &'static str, index: u8, value: f64, ok: bool, range: &'static str) -> Result<(), ParamError> {
+fn check(
+    name: &'static str,
+    index: u8,
+    value: f64,
+    ok: bool,
+    range: &'static str,
+) -> Result<(), ParamError> {
     if ok && value.is_finite() {
         Ok(())
     } else {
-        Err(ParamError { name, value, range, index })
+        Err(ParamError {
+            name,
+            value,
+            range,
+            index,
+        })
     }
 }
 
 impl RobotParams {
+    /// Names of every parameter, as used in overrides and JSON.
+    pub fn names() -> Vec<String> {
+        match serde_json::to_value(Self::default()) {
+            Ok(serde_json::Value::Object(map)) => map.keys().cloned().collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// Step angle β, rad.
     pub fn step_angle(&self) -> f64 {
         self.step_size / (self.wheel_diameter / 2.0)
@@ -127,11 +146,41 @@ impl RobotParams {
     /// Checks every parameter against its valid range.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.validate_controller()?;
-        check("track_width", 0, self.track_width, self.track_width > 0.0, "> 0 mm")?;
-        check("wheel_diameter", 0, self.wheel_diameter, self.wheel_diameter > 0.0, "> 0 mm")?;
-        check("step_size", 0, self.step_size, self.step_size > 0.0, "> 0 mm")?;
-        check("max_motor_speed", 0, self.max_motor_speed, self.max_motor_speed > 0.0, "> 0 rad/s")?;
-        check("tick", 0, self.tick, self.tick > 0.0 && self.tick <= 1.0, "(0, 1] s")?;
+        check(
+            "track_width",
+            0,
+            self.track_width,
+            self.track_width > 0.0,
+            "> 0 mm",
+        )?;
+        check(
+            "wheel_diameter",
+            0,
+            self.wheel_diameter,
+            self.wheel_diameter > 0.0,
+            "> 0 mm",
+        )?;
+        check(
+            "step_size",
+            0,
+            self.step_size,
+            self.step_size > 0.0,
+            "> 0 mm",
+        )?;
+        check(
+            "max_motor_speed",
+            0,
+            self.max_motor_speed,
+            self.max_motor_speed > 0.0,
+            "> 0 rad/s",
+        )?;
+        check(
+            "tick",
+            0,
+            self.tick,
+            self.tick > 0.0 && self.tick <= 1.0,
+            "(0, 1] s",
+        )?;
         check(
             "ticks_per_period",
             0,
@@ -139,7 +188,13 @@ impl RobotParams {
             (1..=1000).contains(&self.ticks_per_period),
             "1 to 1000",
         )?;
-        check("omega_r", 0, self.omega_r, self.omega_r.abs() <= 10.0, "[-10, 10] rad/s")?;
+        check(
+            "omega_r",
+            0,
+            self.omega_r,
+            self.omega_r.abs() <= 10.0,
+            "[-10, 10] rad/s",
+        )?;
         check(
             "command_delay",
             0,
@@ -154,9 +209,27 @@ impl RobotParams {
         check("k1", 0, self.k1, (0.0..=5.0).contains(&self.k1), "[0, 5]")?;
         check("k2", 1, self.k2, (0.0..=5.0).contains(&self.k2), "[0, 5]")?;
         check("k3", 2, self.k3, (0.0..=5.0).contains(&self.k3), "[0, 5]")?;
-        check("v_r", 3, self.v_r, (0.0..=200.0).contains(&self.v_r), "[0, 200] mm/s")?;
-        check("v_min", 4, self.v_min, (0.0..=self.v_max).contains(&self.v_min), "[0, v_max] mm/s")?;
-        check("v_max", 5, self.v_max, (self.v_min..=200.0).contains(&self.v_max), "[v_min, 200] mm/s")?;
+        check(
+            "v_r",
+            3,
+            self.v_r,
+            (0.0..=200.0).contains(&self.v_r),
+            "[0, 200] mm/s",
+        )?;
+        check(
+            "v_min",
+            4,
+            self.v_min,
+            (0.0..=self.v_max).contains(&self.v_min),
+            "[0, v_max] mm/s",
+        )?;
+        check(
+            "v_max",
+            5,
+            self.v_max,
+            (self.v_min..=200.0).contains(&self.v_max),
+            "[v_min, 200] mm/s",
+        )?;
         check(
             "omega_min",
             6,
@@ -171,7 +244,13 @@ impl RobotParams {
             (self.omega_min..=10.0).contains(&self.omega_max),
             "[omega_min, 10] rad/s",
         )?;
-        check("d_t", 8, self.d_t, self.d_t > 0.0 && self.d_t <= 500.0, "(0, 500] mm")
+        check(
+            "d_t",
+            8,
+            self.d_t,
+            self.d_t > 0.0 && self.d_t <= 500.0,
+            "(0, 500] mm",
+        )
     }
 
     /// These parameters with the controller fields replaced by `c`, validated.
@@ -223,13 +302,28 @@ mod tests {
 
     #[test]
     fn out_of_range_names_the_field_and_its_protocol_index() {
-        let p = RobotParams { v_min: 50.0, ..RobotParams::default() };
+        let p = RobotParams {
+            v_min: 50.0,
+            ..RobotParams::default()
+        };
         let error = p.validate().unwrap_err();
         assert_eq!((error.name, error.index), ("v_min", 4));
-        let error = RobotParams { k2: f64::NAN, ..RobotParams::default() }.validate().unwrap_err();
+        let error = RobotParams {
+            k2: f64::NAN,
+            ..RobotParams::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(error.name, "k2");
         assert!(error.to_string().contains("k2 = NaN"));
-        assert!(RobotParams { command_delay: 9, ..RobotParams::default() }.validate().is_err());
+        assert!(
+            RobotParams {
+                command_delay: 9,
+                ..RobotParams::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]

@@ -48,7 +48,9 @@ impl PathError {
     pub fn index(&self) -> Option<usize> {
         match self {
             Self::TooFew { .. } => None,
-            Self::NotFinite { index } | Self::OutOfRange { index, .. } | Self::Duplicate { index, .. } => Some(*index),
+            Self::NotFinite { index }
+            | Self::OutOfRange { index, .. }
+            | Self::Duplicate { index, .. } => Some(*index),
         }
     }
 }
@@ -57,17 +59,27 @@ impl PathError {
 /// ones equal.
 pub fn validate_path(points: &[Point]) -> Result<(), PathError> {
     if points.len() < 2 {
-        return Err(PathError::TooFew { count: points.len() });
+        return Err(PathError::TooFew {
+            count: points.len(),
+        });
     }
     for (index, p) in points.iter().enumerate() {
         if !p.x.is_finite() || !p.y.is_finite() {
             return Err(PathError::NotFinite { index });
         }
         if p.x.abs() > MAX_COORDINATE_MM || p.y.abs() > MAX_COORDINATE_MM {
-            return Err(PathError::OutOfRange { index, x: p.x, y: p.y });
+            return Err(PathError::OutOfRange {
+                index,
+                x: p.x,
+                y: p.y,
+            });
         }
         if index > 0 && points[index - 1] == *p {
-            return Err(PathError::Duplicate { index, x: p.x, y: p.y });
+            return Err(PathError::Duplicate {
+                index,
+                x: p.x,
+                y: p.y,
+            });
         }
     }
     Ok(())
@@ -79,20 +91,32 @@ fn points(coords: &[(f64, f64)]) -> Vec<Point> {
 
 /// The paper's closed rectangle: (200,200) (600,200) (600,500) (200,500) and back to (200,200).
 pub fn rectangle() -> Vec<Point> {
-    points(&[(200.0, 200.0), (600.0, 200.0), (600.0, 500.0), (200.0, 500.0), (200.0, 200.0)])
+    points(&[
+        (200.0, 200.0),
+        (600.0, 200.0),
+        (600.0, 500.0),
+        (200.0, 500.0),
+        (200.0, 200.0),
+    ])
 }
 
 /// Our closed isosceles trapezoid (the paper does not give its size): base (200,200)–(800,200),
 /// top (650,500)–(350,500), legs of 335 mm at 63.4°, and back to the start.
 pub fn trapezoid() -> Vec<Point> {
-    points(&[(200.0, 200.0), (800.0, 200.0), (650.0, 500.0), (350.0, 500.0), (200.0, 200.0)])
+    points(&[
+        (200.0, 200.0),
+        (800.0, 200.0),
+        (650.0, 500.0),
+        (350.0, 500.0),
+        (200.0, 200.0),
+    ])
 }
 
 /// Why a path file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum PathFileError {
     /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io {
         /// File name.
         path: String,
@@ -108,7 +132,7 @@ pub enum PathFileError {
         message: String,
     },
     /// The waypoints are not a valid path.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Invalid {
         /// File name.
         path: String,
@@ -125,29 +149,48 @@ struct JsonPath {
 
 /// Parses CSV with an `x,y` header (millimetres), one waypoint per line.
 pub fn parse_csv(text: &str) -> Result<Vec<Point>, String> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     match lines.next() {
         Some((_, header)) if header.split(',').map(str::trim).eq(["x", "y"]) => {}
-        Some((n, header)) => return Err(format!("line {}: expected the header `x,y`, found `{header}`", n + 1)),
+        Some((n, header)) => {
+            return Err(format!(
+                "line {}: expected the header `x,y`, found `{header}`",
+                n + 1
+            ));
+        }
         None => return Err("empty file: expected the header `x,y`".into()),
     }
     lines
         .map(|(n, line)| {
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
             let [x, y] = fields[..] else {
-                return Err(format!("line {}: expected 2 fields `x,y`, found {}", n + 1, fields.len()));
+                return Err(format!(
+                    "line {}: expected 2 fields `x,y`, found {}",
+                    n + 1,
+                    fields.len()
+                ));
             };
             let parse = |field: &str, name: &str| {
-                field.parse::<f64>().map_err(|_| format!("line {}: {name} `{field}` is not a number", n + 1))
+                field
+                    .parse::<f64>()
+                    .map_err(|_| format!("line {}: {name} `{field}` is not a number", n + 1))
             };
-            Ok(Point { x: parse(x, "x")?, y: parse(y, "y")? })
+            Ok(Point {
+                x: parse(x, "x")?,
+                y: parse(y, "y")?,
+            })
         })
         .collect()
 }
 
 /// Parses `{"waypoints":[{"x":..,"y":..},..]}`.
 pub fn parse_json(text: &str) -> Result<Vec<Point>, String> {
-    serde_json::from_str::<JsonPath>(text).map(|p| p.waypoints).map_err(|e| e.to_string())
+    serde_json::from_str::<JsonPath>(text)
+        .map(|p| p.waypoints)
+        .map_err(|e| e.to_string())
 }
 
 /// Reads a path: `rectangle`, `trapezoid`, or a CSV or JSON file (JSON if it starts with `{`).
@@ -156,12 +199,25 @@ pub fn load(spec: &str) -> Result<Vec<Point>, PathFileError> {
         "rectangle" => rectangle(),
         "trapezoid" => trapezoid(),
         path => {
-            let text = std::fs::read_to_string(path).map_err(|source| PathFileError::Io { path: path.into(), source })?;
-            let parsed = if text.trim_start().starts_with('{') { parse_json(&text) } else { parse_csv(&text) };
-            parsed.map_err(|message| PathFileError::Format { path: path.into(), message })?
+            let text = std::fs::read_to_string(path).map_err(|source| PathFileError::Io {
+                path: path.into(),
+                source,
+            })?;
+            let parsed = if text.trim_start().starts_with('{') {
+                parse_json(&text)
+            } else {
+                parse_csv(&text)
+            };
+            parsed.map_err(|message| PathFileError::Format {
+                path: path.into(),
+                message,
+            })?
         }
     };
-    validate_path(&points).map_err(|source| PathFileError::Invalid { path: spec.into(), source })?;
+    validate_path(&points).map_err(|source| PathFileError::Invalid {
+        path: spec.into(),
+        source,
+    })?;
     Ok(points)
 }
 
@@ -180,21 +236,39 @@ mod tests {
     #[test]
     fn validation_names_the_offending_waypoint() {
         let p = |x, y| Point { x, y };
-        assert_eq!(validate_path(&[p(0.0, 0.0)]), Err(PathError::TooFew { count: 1 }));
-        assert_eq!(validate_path(&[p(0.0, 0.0), p(f64::NAN, 1.0)]), Err(PathError::NotFinite { index: 1 }));
+        assert_eq!(
+            validate_path(&[p(0.0, 0.0)]),
+            Err(PathError::TooFew { count: 1 })
+        );
+        assert_eq!(
+            validate_path(&[p(0.0, 0.0), p(f64::NAN, 1.0)]),
+            Err(PathError::NotFinite { index: 1 })
+        );
         let dup = validate_path(&[p(0.0, 0.0), p(1.0, 1.0), p(1.0, 1.0)]).unwrap_err();
         assert_eq!(dup.index(), Some(2));
         assert_eq!(dup.to_string(), "waypoint 2 repeats waypoint 1 at (1, 1)");
-        assert!(matches!(validate_path(&[p(0.0, 0.0), p(2e5, 0.0)]), Err(PathError::OutOfRange { index: 1, .. })));
+        assert!(matches!(
+            validate_path(&[p(0.0, 0.0), p(2e5, 0.0)]),
+            Err(PathError::OutOfRange { index: 1, .. })
+        ));
     }
 
     #[test]
     fn csv_and_json_parse_with_line_numbers_in_errors() {
-        assert_eq!(parse_csv("x,y\n1,2\n3.5, 4\n").unwrap(), vec![Point { x: 1.0, y: 2.0 }, Point { x: 3.5, y: 4.0 }]);
-        assert_eq!(parse_csv("x,y\n1,2\n3,abc\n").unwrap_err(), "line 3: y `abc` is not a number");
+        assert_eq!(
+            parse_csv("x,y\n1,2\n3.5, 4\n").unwrap(),
+            vec![Point { x: 1.0, y: 2.0 }, Point { x: 3.5, y: 4.0 }]
+        );
+        assert_eq!(
+            parse_csv("x,y\n1,2\n3,abc\n").unwrap_err(),
+            "line 3: y `abc` is not a number"
+        );
         assert!(parse_csv("a,b\n").unwrap_err().contains("header"));
         assert!(parse_csv("x,y\n1,2,3\n").unwrap_err().contains("line 2"));
-        assert_eq!(parse_json(r#"{"waypoints":[{"x":1,"y":2}]}"#).unwrap(), vec![Point { x: 1.0, y: 2.0 }]);
+        assert_eq!(
+            parse_json(r#"{"waypoints":[{"x":1,"y":2}]}"#).unwrap(),
+            vec![Point { x: 1.0, y: 2.0 }]
+        );
         assert!(parse_json(r#"{"points":[]}"#).is_err());
     }
 }

@@ -28,7 +28,11 @@ pub struct Realism {
 
 impl Realism {
     fn is_ideal(&self) -> bool {
-        *self == Self { seed: self.seed, ..Self::default() }
+        *self
+            == Self {
+                seed: self.seed,
+                ..Self::default()
+            }
     }
 }
 
@@ -52,7 +56,11 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
-            start: Pose { x: 200.0, y: 200.0, theta: 0.0 },
+            start: Pose {
+                x: 200.0,
+                y: 200.0,
+                theta: 0.0,
+            },
             time_limit_s: 600.0,
             realism: Realism::default(),
             record_every: 0,
@@ -112,7 +120,9 @@ pub struct SimResult {
 
 /// Length of a polyline, mm.
 pub fn polyline_length(path: &[Point]) -> f64 {
-    path.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).sum()
+    path.windows(2)
+        .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
+        .sum()
 }
 
 const WINDOW_PERIODS: usize = 20;
@@ -147,7 +157,13 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             drive.run_period(path)
         } else {
             drive.run_period_observed(path, |right, left| {
-                let keep = |step: i32, slip: f64, rng: &mut ChaCha8Rng| if step != 0 && rng.random_bool(slip) { 0 } else { step };
+                let keep = |step: i32, slip: f64, rng: &mut ChaCha8Rng| {
+                    if step != 0 && rng.random_bool(slip) {
+                        0
+                    } else {
+                        step
+                    }
+                };
                 let right = keep(right, realism.slip_right, &mut rng);
                 let left = keep(left, realism.slip_left, &mut rng);
                 truth.step(right, left);
@@ -169,8 +185,18 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             window_error_sum += (v_window - params.v_r).abs();
             window_samples += 1;
         }
-        let position = Point { x: sample_pose.x, y: sample_pose.y };
-        metrics.add(position, path, report.target, report.command.v, Some(v_meas), params.v_r);
+        let position = Point {
+            x: sample_pose.x,
+            y: sample_pose.y,
+        };
+        metrics.add(
+            position,
+            path,
+            report.target,
+            report.command.v,
+            Some(v_meas),
+            params.v_r,
+        );
         if config.record_every > 0 && periods % u64::from(config.record_every) == 0 {
             trajectory.push(TrajectorySample {
                 t: periods as f64 * period,
@@ -222,14 +248,33 @@ mod tests {
 
     #[test]
     fn simulation_is_deterministic() {
-        let config = SimConfig { realism: Realism { slip_right: 0.05, slip_left: 0.02, seed: 9, ..Realism::default() }, ..SimConfig::default() };
-        assert_eq!(simulate(&paths::trapezoid(), &config), simulate(&paths::trapezoid(), &config));
+        let config = SimConfig {
+            realism: Realism {
+                slip_right: 0.05,
+                slip_left: 0.02,
+                seed: 9,
+                ..Realism::default()
+            },
+            ..SimConfig::default()
+        };
+        assert_eq!(
+            simulate(&paths::trapezoid(), &config),
+            simulate(&paths::trapezoid(), &config)
+        );
     }
 
     #[test]
     fn slip_separates_the_true_pose_and_raises_the_error() {
         let ideal = simulate(&paths::rectangle(), &SimConfig::default());
-        let config = SimConfig { realism: Realism { slip_right: 0.04, slip_left: 0.0, seed: 1, ..Realism::default() }, ..SimConfig::default() };
+        let config = SimConfig {
+            realism: Realism {
+                slip_right: 0.04,
+                slip_left: 0.0,
+                seed: 1,
+                ..Realism::default()
+            },
+            ..SimConfig::default()
+        };
         let slipping = simulate(&paths::rectangle(), &config);
         assert_ne!(slipping.final_pose, slipping.final_true_pose);
         assert!(slipping.metrics.avg_cross_track_error_mm > ideal.metrics.avg_cross_track_error_mm);
@@ -237,7 +282,10 @@ mod tests {
 
     #[test]
     fn time_limit_stops_an_unfinished_run() {
-        let config = SimConfig { time_limit_s: 2.0, ..SimConfig::default() };
+        let config = SimConfig {
+            time_limit_s: 2.0,
+            ..SimConfig::default()
+        };
         let result = simulate(&paths::rectangle(), &config);
         assert!(!result.reached_all_waypoints);
         assert_eq!(result.ticks, 2000);
@@ -246,7 +294,11 @@ mod tests {
 
     #[test]
     fn trajectory_recording_samples_every_n_periods() {
-        let config = SimConfig { time_limit_s: 1.0, record_every: 10, ..SimConfig::default() };
+        let config = SimConfig {
+            time_limit_s: 1.0,
+            record_every: 10,
+            ..SimConfig::default()
+        };
         let result = simulate(&paths::rectangle(), &config);
         assert_eq!(result.trajectory.len(), 20);
         assert!((result.trajectory[1].t - 0.05).abs() < 1e-12);

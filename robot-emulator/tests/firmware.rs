@@ -43,7 +43,9 @@ impl Ground {
         let now = self.now;
         let mut outgoing = Vec::new();
         if self.heartbeat.poll(now) {
-            outgoing.push(GroundMessage::Heartbeat { time_ms: now as u32 });
+            outgoing.push(GroundMessage::Heartbeat {
+                time_ms: now as u32,
+            });
         }
         while let Some(m) = self.uploader.poll_transmit(now) {
             outgoing.push(m);
@@ -74,10 +76,18 @@ impl Ground {
         self.now += 1;
     }
 
-    fn run_until(&mut self, robot: &mut Firmware, limit_ms: u64, mut done: impl FnMut(&Self, &Firmware) -> bool) {
+    fn run_until(
+        &mut self,
+        robot: &mut Firmware,
+        limit_ms: u64,
+        mut done: impl FnMut(&Self, &Firmware) -> bool,
+    ) {
         let deadline = self.now + limit_ms;
         while !done(self, robot) {
-            assert!(self.now < deadline, "condition not met within {limit_ms} ms");
+            assert!(
+                self.now < deadline,
+                "condition not met within {limit_ms} ms"
+            );
             self.step(robot);
         }
     }
@@ -89,15 +99,37 @@ impl Ground {
         self.outcomes[before].1
     }
 
-    fn upload(&mut self, robot: &mut Firmware, id: u32, points: &[waylink_robot::control::Point]) -> UploadStatus {
-        let points = points.iter().map(|p| Point { x: p.x as f32, y: p.y as f32 }).collect();
+    fn upload(
+        &mut self,
+        robot: &mut Firmware,
+        id: u32,
+        points: &[waylink_robot::control::Point],
+    ) -> UploadStatus {
+        let points = points
+            .iter()
+            .map(|p| Point {
+                x: p.x as f32,
+                y: p.y as f32,
+            })
+            .collect();
         self.uploader.start(self.now, id, points, 1024);
-        self.run_until(robot, 10_000, |g, _| !matches!(g.uploader.status(), UploadStatus::Uploading { .. }));
+        self.run_until(robot, 10_000, |g, _| {
+            !matches!(g.uploader.status(), UploadStatus::Uploading { .. })
+        });
         self.uploader.status()
     }
 
     fn events(&self) -> Vec<MissionEvent> {
-        self.received.iter().filter_map(|m| if let RobotMessage::Event(e) = m { Some(*e) } else { None }).collect()
+        self.received
+            .iter()
+            .filter_map(|m| {
+                if let RobotMessage::Event(e) = m {
+                    Some(*e)
+                } else {
+                    None
+                }
+            })
+            .collect()
     }
 }
 
@@ -109,15 +141,38 @@ fn refused(reason: CommandRefusal) -> CommandOutcome {
 
 #[test]
 fn boots_with_a_hello_and_answers_the_handshake() {
-    let mut robot = Firmware::new(FirmwareConfig { boot_id: 77, ..FirmwareConfig::default() });
+    let mut robot = Firmware::new(FirmwareConfig {
+        boot_id: 77,
+        ..FirmwareConfig::default()
+    });
     let mut ground = Ground::new();
     ground.step(&mut robot);
-    ground.send(&mut robot, &GroundMessage::Hello { protocol_version: PROTOCOL_VERSION });
+    ground.send(
+        &mut robot,
+        &GroundMessage::Hello {
+            protocol_version: PROTOCOL_VERSION,
+        },
+    );
     ground.step(&mut robot);
-    let hellos: Vec<_> = ground.received.iter().filter(|m| matches!(m, RobotMessage::Hello { .. })).collect();
+    let hellos: Vec<_> = ground
+        .received
+        .iter()
+        .filter(|m| matches!(m, RobotMessage::Hello { .. }))
+        .collect();
     assert_eq!(hellos.len(), 2);
-    let RobotMessage::Hello { protocol_version, boot_id, waypoint_capacity, mission } = hellos[1] else { unreachable!() };
-    assert_eq!((*protocol_version, *boot_id, *waypoint_capacity), (PROTOCOL_VERSION, 77, 1024));
+    let RobotMessage::Hello {
+        protocol_version,
+        boot_id,
+        waypoint_capacity,
+        mission,
+    } = hellos[1]
+    else {
+        unreachable!()
+    };
+    assert_eq!(
+        (*protocol_version, *boot_id, *waypoint_capacity),
+        (PROTOCOL_VERSION, 77, 1024)
+    );
     assert_eq!(mission.state, MissionState::Empty);
 }
 
@@ -129,12 +184,17 @@ fn heartbeats_are_echoed_with_the_mission_summary() {
     ground.send(&mut robot, &GroundMessage::Heartbeat { time_ms: 4242 });
     ground.step(&mut robot);
     let beat = ground.received.iter().rev().find_map(|m| match m {
-        RobotMessage::Heartbeat { echo_ms, mission, .. } => Some((*echo_ms, *mission)),
+        RobotMessage::Heartbeat {
+            echo_ms, mission, ..
+        } => Some((*echo_ms, *mission)),
         _ => None,
     });
     let (echo, mission) = beat.unwrap();
     assert_eq!(echo, 4242);
-    assert_eq!((mission.mission_id, mission.count, mission.state), (5, 5, MissionState::Ready));
+    assert_eq!(
+        (mission.mission_id, mission.count, mission.state),
+        (5, 5, MissionState::Ready)
+    );
     assert_eq!(mission.crc, 0x37ab_c494);
 }
 
@@ -142,25 +202,53 @@ fn heartbeats_are_echoed_with_the_mission_summary() {
 fn a_rectangle_mission_runs_to_completion_with_every_event() {
     let mut robot = Firmware::new(FirmwareConfig::default());
     let mut ground = Ground::new();
-    assert!(matches!(ground.upload(&mut robot, 9, &paths::rectangle()), UploadStatus::Completed { mission_id: 9, .. }));
+    assert!(matches!(
+        ground.upload(&mut robot, 9, &paths::rectangle()),
+        UploadStatus::Completed { mission_id: 9, .. }
+    ));
     assert_eq!(robot.state(), MissionState::Ready);
     assert_eq!(ground.command(&mut robot, Command::Start), DONE);
-    ground.run_until(&mut robot, 60_000, |_, r| r.state() == MissionState::Completed);
+    ground.run_until(&mut robot, 60_000, |_, r| {
+        r.state() == MissionState::Completed
+    });
     let events = ground.events();
     let expected = [
-        MissionEvent::Accepted { mission_id: 9, count: 5, crc: mission_crc(robot.mission()) },
+        MissionEvent::Accepted {
+            mission_id: 9,
+            count: 5,
+            crc: mission_crc(robot.mission()),
+        },
         MissionEvent::Started { mission_id: 9 },
-        MissionEvent::WaypointReached { mission_id: 9, index: 1 },
-        MissionEvent::WaypointReached { mission_id: 9, index: 2 },
-        MissionEvent::WaypointReached { mission_id: 9, index: 3 },
-        MissionEvent::WaypointReached { mission_id: 9, index: 4 },
+        MissionEvent::WaypointReached {
+            mission_id: 9,
+            index: 1,
+        },
+        MissionEvent::WaypointReached {
+            mission_id: 9,
+            index: 2,
+        },
+        MissionEvent::WaypointReached {
+            mission_id: 9,
+            index: 3,
+        },
+        MissionEvent::WaypointReached {
+            mission_id: 9,
+            index: 4,
+        },
         MissionEvent::Completed { mission_id: 9 },
     ];
     assert_eq!(events, expected);
     // The run takes as long as the simulator says (34.3 s), in robot time.
-    assert!((34_000..35_000).contains(&robot.robot_ms()), "{}", robot.robot_ms());
+    assert!(
+        (34_000..35_000).contains(&robot.robot_ms()),
+        "{}",
+        robot.robot_ms()
+    );
     let pose = robot.pose();
-    assert!((pose.x - 200.0).hypot(pose.y - 200.0) < 30.0, "stops about d_T short of the end: {pose:?}");
+    assert!(
+        (pose.x - 200.0).hypot(pose.y - 200.0) < 30.0,
+        "stops about d_T short of the end: {pose:?}"
+    );
 }
 
 #[test]
@@ -174,45 +262,92 @@ fn telemetry_flows_at_the_configured_rate_and_carries_the_run() {
     ground.run_until(&mut robot, 2000, |g, _| g.now >= start + 1000);
     let samples: Vec<Telemetry> = ground.received[before..]
         .iter()
-        .filter_map(|m| if let RobotMessage::Telemetry(t) = m { Some(*t) } else { None })
+        .filter_map(|m| {
+            if let RobotMessage::Telemetry(t) = m {
+                Some(*t)
+            } else {
+                None
+            }
+        })
         .collect();
-    assert!((49..=51).contains(&samples.len()), "{} samples in 1 s", samples.len());
+    assert!(
+        (49..=51).contains(&samples.len()),
+        "{} samples in 1 s",
+        samples.len()
+    );
     let last = samples.last().unwrap();
-    assert_eq!((last.mission_id, last.state, last.target_index), (3, MissionState::Running, 1));
+    assert_eq!(
+        (last.mission_id, last.state, last.target_index),
+        (3, MissionState::Running, 1)
+    );
     assert!(last.pose.x > 220.0 && last.v_cmd > 39.0);
     assert!(last.steps_right > 250);
-    assert_eq!(ground.command(&mut robot, Command::SetTelemetryRate { hz: 200 }), DONE);
+    assert_eq!(
+        ground.command(&mut robot, Command::SetTelemetryRate { hz: 200 }),
+        DONE
+    );
     let before = ground.received.len();
     let start = ground.now;
     ground.run_until(&mut robot, 2000, |g, _| g.now >= start + 1000);
-    let count = ground.received[before..].iter().filter(|m| matches!(m, RobotMessage::Telemetry(_))).count();
-    assert!((199..=201).contains(&count), "{count} samples in 1 s at 200 Hz");
-    assert_eq!(ground.command(&mut robot, Command::SetTelemetryRate { hz: 500 }), refused(CommandRefusal::OutOfRange(0)));
+    let count = ground.received[before..]
+        .iter()
+        .filter(|m| matches!(m, RobotMessage::Telemetry(_)))
+        .count();
+    assert!(
+        (199..=201).contains(&count),
+        "{count} samples in 1 s at 200 Hz"
+    );
+    assert_eq!(
+        ground.command(&mut robot, Command::SetTelemetryRate { hz: 500 }),
+        refused(CommandRefusal::OutOfRange(0))
+    );
 }
 
 #[test]
 fn commands_follow_the_mission_state() {
     let mut robot = Firmware::new(FirmwareConfig::default());
     let mut ground = Ground::new();
-    assert_eq!(ground.command(&mut robot, Command::Start), refused(CommandRefusal::NoMission));
-    assert_eq!(ground.command(&mut robot, Command::Pause), refused(CommandRefusal::WrongState(MissionState::Empty)));
+    assert_eq!(
+        ground.command(&mut robot, Command::Start),
+        refused(CommandRefusal::NoMission)
+    );
+    assert_eq!(
+        ground.command(&mut robot, Command::Pause),
+        refused(CommandRefusal::WrongState(MissionState::Empty))
+    );
     assert_eq!(ground.command(&mut robot, Command::Stop), DONE);
     ground.upload(&mut robot, 1, &paths::rectangle());
     assert_eq!(ground.command(&mut robot, Command::Start), DONE);
-    assert_eq!(ground.command(&mut robot, Command::Start), refused(CommandRefusal::WrongState(MissionState::Running)));
-    let pose = waylink_protocol::Pose { x: 0.0, y: 0.0, theta: 0.0 };
-    assert_eq!(ground.command(&mut robot, Command::SetPose(pose)), refused(CommandRefusal::WrongState(MissionState::Running)));
+    assert_eq!(
+        ground.command(&mut robot, Command::Start),
+        refused(CommandRefusal::WrongState(MissionState::Running))
+    );
+    let pose = waylink_protocol::Pose {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.0,
+    };
+    assert_eq!(
+        ground.command(&mut robot, Command::SetPose(pose)),
+        refused(CommandRefusal::WrongState(MissionState::Running))
+    );
     assert_eq!(ground.command(&mut robot, Command::Pause), DONE);
     let paused_at = robot.pose();
     ground.run_until(&mut robot, 2000, |g, _| g.now % 1000 == 0);
     assert_eq!(robot.pose(), paused_at, "a paused robot stands still");
-    assert_eq!(ground.command(&mut robot, Command::ClearMission), refused(CommandRefusal::WrongState(MissionState::Paused)));
+    assert_eq!(
+        ground.command(&mut robot, Command::ClearMission),
+        refused(CommandRefusal::WrongState(MissionState::Paused))
+    );
     assert_eq!(ground.command(&mut robot, Command::Resume), DONE);
     assert_eq!(ground.command(&mut robot, Command::Stop), DONE);
     assert_eq!(robot.state(), MissionState::Aborted);
     let mut params = robot.params().controller();
     params.v_max = 500.0;
-    assert_eq!(ground.command(&mut robot, Command::SetParams(params)), refused(CommandRefusal::OutOfRange(5)));
+    assert_eq!(
+        ground.command(&mut robot, Command::SetParams(params)),
+        refused(CommandRefusal::OutOfRange(5))
+    );
     params.v_max = 60.0;
     assert_eq!(ground.command(&mut robot, Command::SetParams(params)), DONE);
     assert_eq!(robot.params().v_max, 60.0);
@@ -228,17 +363,39 @@ fn a_repeated_command_id_takes_effect_once() {
     let mut robot = Firmware::new(FirmwareConfig::default());
     let mut ground = Ground::new();
     ground.upload(&mut robot, 1, &paths::rectangle());
-    let start = GroundMessage::Command { id: 500, command: Command::Start };
+    let start = GroundMessage::Command {
+        id: 500,
+        command: Command::Start,
+    };
     ground.send(&mut robot, &start);
     ground.step(&mut robot);
-    ground.send(&mut robot, &GroundMessage::Command { id: 501, command: Command::Stop });
+    ground.send(
+        &mut robot,
+        &GroundMessage::Command {
+            id: 501,
+            command: Command::Stop,
+        },
+    );
     ground.send(&mut robot, &start);
     ground.step(&mut robot);
-    assert_eq!(robot.state(), MissionState::Aborted, "the resent Start was not executed again");
-    let acks: Vec<_> = ground.received.iter().filter(|m| matches!(m, RobotMessage::Ack { id: 500, .. })).collect();
+    assert_eq!(
+        robot.state(),
+        MissionState::Aborted,
+        "the resent Start was not executed again"
+    );
+    let acks: Vec<_> = ground
+        .received
+        .iter()
+        .filter(|m| matches!(m, RobotMessage::Ack { id: 500, .. }))
+        .collect();
     assert_eq!(acks.len(), 2);
     // A new ground session (Hello) may reuse ids.
-    ground.send(&mut robot, &GroundMessage::Hello { protocol_version: PROTOCOL_VERSION });
+    ground.send(
+        &mut robot,
+        &GroundMessage::Hello {
+            protocol_version: PROTOCOL_VERSION,
+        },
+    );
     ground.send(&mut robot, &start);
     ground.step(&mut robot);
     assert_eq!(robot.state(), MissionState::Running);
@@ -251,7 +408,13 @@ fn uploads_are_refused_while_driving_and_the_mission_is_kept() {
     ground.upload(&mut robot, 1, &paths::rectangle());
     ground.command(&mut robot, Command::Start);
     let status = ground.upload(&mut robot, 2, &paths::trapezoid());
-    assert_eq!(status, UploadStatus::Failed { mission_id: 2, error: UploadError::Refused(MissionRefusal::Busy) });
+    assert_eq!(
+        status,
+        UploadStatus::Failed {
+            mission_id: 2,
+            error: UploadError::Refused(MissionRefusal::Busy)
+        }
+    );
     assert_eq!(robot.mission().len(), 5);
     assert_eq!(robot.state(), MissionState::Running);
 }
@@ -266,33 +429,53 @@ fn failsafe_stops_a_robot_whose_ground_went_silent_and_reports_on_return() {
     let went_silent = ground.now;
     ground.run_until(&mut robot, 5000, |_, r| r.state() == MissionState::Failsafe);
     let fired_after = ground.now - went_silent;
-    assert!((3000..3100).contains(&fired_after), "fired after {fired_after} ms");
+    assert!(
+        (3000..3100).contains(&fired_after),
+        "fired after {fired_after} ms"
+    );
     let stopped_at = robot.pose();
     ground.run_until(&mut robot, 2000, |g, _| g.now > went_silent + 4500);
     assert_eq!(robot.pose(), stopped_at);
     ground.silent = false;
     ground.send(&mut robot, &GroundMessage::Heartbeat { time_ms: 1 });
     ground.step(&mut robot);
-    let failsafes: Vec<_> = ground.events().into_iter().filter(|e| matches!(e, MissionEvent::Failsafe { .. })).collect();
+    let failsafes: Vec<_> = ground
+        .events()
+        .into_iter()
+        .filter(|e| matches!(e, MissionEvent::Failsafe { .. }))
+        .collect();
     assert_eq!(failsafes.len(), 1, "reported once the link is back");
-    assert!(matches!(failsafes[0], MissionEvent::Failsafe { mission_id: 1, stopped: true, silent_ms } if silent_ms > 3000));
+    assert!(
+        matches!(failsafes[0], MissionEvent::Failsafe { mission_id: 1, stopped: true, silent_ms } if silent_ms > 3000)
+    );
     // Start again from the failsafe state.
     assert_eq!(ground.command(&mut robot, Command::Start), DONE);
 }
 
 #[test]
 fn failsafe_can_carry_on() {
-    let config = FirmwareConfig { failsafe_action: FailsafeAction::Continue, failsafe_timeout_ms: 500, ..FirmwareConfig::default() };
+    let config = FirmwareConfig {
+        failsafe_action: FailsafeAction::Continue,
+        failsafe_timeout_ms: 500,
+        ..FirmwareConfig::default()
+    };
     let mut robot = Firmware::new(config);
     let mut ground = Ground::new();
     ground.upload(&mut robot, 1, &paths::rectangle());
     ground.command(&mut robot, Command::Start);
     ground.silent = true;
-    ground.run_until(&mut robot, 60_000, |_, r| r.state() == MissionState::Completed);
+    ground.run_until(&mut robot, 60_000, |_, r| {
+        r.state() == MissionState::Completed
+    });
     ground.silent = false;
     ground.send(&mut robot, &GroundMessage::Heartbeat { time_ms: 1 });
     ground.step(&mut robot);
-    assert!(ground.events().iter().any(|e| matches!(e, MissionEvent::Failsafe { stopped: false, .. })));
+    assert!(
+        ground
+            .events()
+            .iter()
+            .any(|e| matches!(e, MissionEvent::Failsafe { stopped: false, .. }))
+    );
 }
 
 #[test]
@@ -306,9 +489,18 @@ fn robot_time_runs_faster_than_the_link_clock_when_asked() {
 
 #[test]
 fn a_robot_of_another_protocol_version_is_recognised() {
-    let mut robot = Firmware::new(FirmwareConfig { protocol_version: 9, ..FirmwareConfig::default() });
+    let mut robot = Firmware::new(FirmwareConfig {
+        protocol_version: 9,
+        ..FirmwareConfig::default()
+    });
     let mut decoder = FrameDecoder::<RobotMessage>::new();
     let frame = robot.poll_transmit().unwrap();
     let mut input = &frame[..];
-    assert_eq!(decoder.decode_next(&mut input), Some(Err(FrameError::Version { received: 9, expected: PROTOCOL_VERSION })));
+    assert_eq!(
+        decoder.decode_next(&mut input),
+        Some(Err(FrameError::Version {
+            received: 9,
+            expected: PROTOCOL_VERSION
+        }))
+    );
 }

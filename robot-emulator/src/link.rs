@@ -1,0 +1,233 @@
+//! The async shell around the [`Firmware`]: a robot host task that keeps robot time running,
+//! shapes both directions of the link with [`SimLink`] (baud pacing and seeded faults), and
+//! serves whichever connection is attached: a pseudo-terminal, a serial device, a TCP
+//! client, or an in-memory stream (the daemon's in-process emulator).
+//!
+//! Link timing (baud rate, latency, jitter, outages) and the firmware's protocol timers run
+//! on the wall clock; with `speed` K the control loop simulates K ms of robot time per
+//! millisecond.
+
+use std::time::Duration;
+
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::sync::{mpsc, watch};
+use tokio::time::{Instant, MissedTickBehavior};
+use waylink_protocol::sim::{LinkModel, SimLink, SimLinkStats};
+use waylink_protocol::{MAX_FRAME_LEN, Millis};
+
+use crate::firmware::Firmware;
+
+/// A byte stream to the ground station.
+pub trait Stream: AsyncRead + AsyncWrite + Unpin + Send + 'static {}
+impl<T: AsyncRead + AsyncWrite + Unpin + Send + 'static> Stream for T {}
+
+/// How the link behaves.
+#[derive(Debug, Clone)]
+pub struct LinkConfig {
+    /// Robot time per link time.
+    pub speed: f64,
+    /// Ground → robot direction.
+    pub uplink: LinkModel,
+    /// Robot → ground direction.
+    pub downlink: LinkModel,
+    /// Seed of the fault draws.
+    pub seed: u64,
+}
+
+impl Default for LinkConfig {
+    /// Real time, a clean 115200-baud line both ways.
+    fn default() -> Self {
+        Self {
+            speed: 1.0,
+            uplink: LinkModel::default(),
+            downlink: LinkModel::default(),
+            seed: 0,
+        }
+    }
+}
+
+/// What the link did, for logs and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkReport {
+    /// Ground → robot.
+    pub uplink: SimLinkStats,
+    /// Robot → ground.
+    pub downlink: SimLinkStats,
+    /// Frames dropped because the connection's writer was not keeping up.
+    pub write_overflows: u64,
+    /// Connections served.
+    pub connections: u64,
+}
+
+/// Frames in flight towards the robot beyond which new ones are dropped (a UART overrun).
+const UPLINK_BACKLOG: usize = 256;
+/// Frames queued for the connection's writer beyond which new ones are dropped.
+const WRITE_BACKLOG: usize = 64;
+
+struct Connection {
+    reader: Box<dyn AsyncRead + Unpin + Send>,
+    writer: mpsc::Sender<Vec<u8>>,
+}
+
+fn attach(stream: impl Stream) -> Connection {
+    let (reader, mut writer) = tokio::io::split(stream);
+    let (tx, mut rx) = mpsc::channel::<Vec<u8>>(WRITE_BACKLOG);
+    tokio::spawn(async move {
+        while let Some(frame) = rx.recv().await {
+            if writer.write_all(&frame).await.is_err() || writer.flush().await.is_err() {
+                break;
+            }
+        }
+    });
+    Connection {
+        reader: Box::new(reader),
+        writer: tx,
+    }
+}
+
+/// Splits a byte stream into frames at each 0x00 delimiter, bounding what it holds.
+#[derive(Default)]
+struct FrameSplitter {
+    partial: Vec<u8>,
+}
+
+impl FrameSplitter {
+    fn push(&mut self, bytes: &[u8], mut on_frame: impl FnMut(&[u8])) {
+        for &byte in bytes {
+            self.partial.push(byte);
+            if byte == 0 || self.partial.len() >= 2 * MAX_FRAME_LEN {
+                on_frame(&self.partial);
+                self.partial.clear();
+            }
+        }
+    }
+}
+
+/// Attaches connections to a running robot: every stream sent replaces the previous one.
+#[derive(Clone)]
+pub struct RobotHandle {
+    connections: mpsc::Sender<Box<dyn Stream>>,
+    report: watch::Receiver<LinkReport>,
+}
+
+impl RobotHandle {
+    /// Serves `stream` from now on, dropping any previous connection.
+    pub async fn connect(&self, stream: impl Stream) -> bool {
+        self.connections.send(Box::new(stream)).await.is_ok()
+    }
+
+    /// What the link has done so far.
+    pub fn report(&self) -> LinkReport {
+        *self.report.borrow()
+    }
+}
+
+/// Spawns the robot host task: `firmware` runs until `shutdown` turns true (or every handle
+/// is dropped and the connection ends). Returns a handle to attach connections with.
+pub fn spawn_robot(
+    firmware: Firmware,
+    link: LinkConfig,
+    shutdown: watch::Receiver<bool>,
+) -> (RobotHandle, tokio::task::JoinHandle<Firmware>) {
+    let (connections_tx, connections_rx) = mpsc::channel(4);
+    let (report_tx, report_rx) = watch::channel(LinkReport::default());
+    let task = tokio::spawn(run_robot(
+        firmware,
+        link,
+        connections_rx,
+        report_tx,
+        shutdown,
+    ));
+    (
+        RobotHandle {
+            connections: connections_tx,
+            report: report_rx,
+        },
+        task,
+    )
+}
+
+async fn read_some(connection: &mut Option<Connection>, buf: &mut [u8]) -> std::io::Result<usize> {
+    match connection {
+        Some(c) => c.reader.read(buf).await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn run_robot(
+    mut firmware: Firmware,
+    link: LinkConfig,
+    mut connections: mpsc::Receiver<Box<dyn Stream>>,
+    report_tx: watch::Sender<LinkReport>,
+    mut shutdown: watch::Receiver<bool>,
+) -> Firmware {
+    let start = Instant::now();
+    let now_ms = || start.elapsed().as_millis() as Millis;
+    let mut uplink = SimLink::new(link.uplink.clone(), link.seed.wrapping_mul(2));
+    let mut downlink = SimLink::new(
+        link.downlink.clone(),
+        link.seed.wrapping_mul(2).wrapping_add(1),
+    );
+    let mut splitter = FrameSplitter::default();
+    let mut connection: Option<Connection> = None;
+    let mut report = LinkReport::default();
+    let mut ticker = tokio::time::interval(Duration::from_millis(1));
+    ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut buf = vec![0u8; 4096];
+    let mut last_ms: Millis = 0;
+    let mut robot_carry = 0.0f64;
+    let mut handles_gone = false;
+    loop {
+        tokio::select! {
+            _ = ticker.tick() => {
+                let now = now_ms();
+                while let Some(frame) = uplink.receive(now) {
+                    firmware.receive(now, &frame);
+                }
+                robot_carry += (now - last_ms) as f64 * link.speed;
+                last_ms = now;
+                let robot_ms = robot_carry.floor();
+                robot_carry -= robot_ms;
+                firmware.advance(now, robot_ms as u64);
+                while downlink.wire_free_at() <= now {
+                    let Some(frame) = firmware.poll_transmit() else { break };
+                    downlink.send(now, &frame);
+                }
+                while let Some(frame) = downlink.receive(now) {
+                    if let Some(c) = &connection {
+                        if c.writer.try_send(frame).is_err() {
+                            report.write_overflows += 1;
+                        }
+                    }
+                }
+                report.uplink = uplink.stats();
+                report.downlink = downlink.stats();
+                report_tx.send_replace(report);
+            }
+            read = read_some(&mut connection, &mut buf) => match read {
+                Ok(0) | Err(_) => {
+                    tracing::info!("ground station disconnected");
+                    connection = None;
+                }
+                Ok(n) => {
+                    let now = now_ms();
+                    splitter.push(&buf[..n], |frame| {
+                        if uplink.in_flight() < UPLINK_BACKLOG {
+                            uplink.send(now, frame);
+                        }
+                    });
+                }
+            },
+            stream = connections.recv(), if !handles_gone => match stream {
+                Some(stream) => {
+                    tracing::info!("ground station connected");
+                    report.connections += 1;
+                    connection = Some(attach(stream));
+                }
+                None => handles_gone = true,
+            },
+            _ = shutdown.changed() => break,
+        }
+    }
+    firmware
+}

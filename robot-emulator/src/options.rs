@@ -1,0 +1,274 @@
+//! Settings of an emulated robot, as command-line flags (`robot-emulator serve --speed 20`)
+//! or as the daemon's `emulator:speed=20,loss=0.1` address: one definition serves both.
+
+use clap::{Args, Parser};
+use waylink_protocol::PROTOCOL_VERSION;
+use waylink_protocol::sim::LinkModel;
+
+use crate::control::Pose;
+use crate::firmware::{FailsafeAction, FirmwareConfig, MAX_CAPACITY};
+use crate::link::LinkConfig;
+use crate::params::RobotParams;
+
+/// How the emulated robot and its link behave.
+#[derive(Debug, Clone, Args)]
+pub struct EmulatorOptions {
+    /// Robot time per wall time (the link and protocol timers stay on the wall clock).
+    #[arg(long, default_value_t = 1.0, value_parser = positive)]
+    pub speed: f64,
+    /// Link speed in baud (10 bits per byte) for the pacing of both directions.
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+    /// Probability that a frame is lost, each direction.
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
+    pub loss: f64,
+    /// Probability that each byte is corrupted, each direction.
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
+    pub corrupt: f64,
+    /// Probability that a frame is delivered twice, each direction.
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
+    pub duplicate: f64,
+    /// Extra latency each way, ms.
+    #[arg(long, default_value_t = 0)]
+    pub latency: u32,
+    /// Random extra latency each way, 0 to this many ms.
+    #[arg(long, default_value_t = 0)]
+    pub jitter: u32,
+    /// Link silent both ways from FROM to TO ms after start (repeatable), e.g. 10000-15000.
+    #[arg(long, value_parser = outage)]
+    pub outage: Vec<(u64, u64)>,
+    /// Seed of the fault draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Telemetry frames per second, 1 to 200.
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u16).range(1..=200))]
+    pub telemetry_hz: u16,
+    /// Waypoints a mission may hold.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u16).range(2..=MAX_CAPACITY as i64))]
+    pub capacity: u16,
+    /// Ground silence after which the failsafe acts while driving, ms.
+    #[arg(long, default_value_t = 3000)]
+    pub failsafe_timeout: u32,
+    /// What the failsafe does: stop, or continue.
+    #[arg(long, default_value = "stop", value_parser = failsafe)]
+    pub failsafe: FailsafeAction,
+    /// Dead-reckoned pose at boot: x,y,theta (mm, mm, rad).
+    #[arg(long, default_value = "200,200,0", value_parser = pose)]
+    pub start: Pose,
+    /// Override a robot parameter, NAME=VALUE (repeatable), e.g. k1=0.03 or v_max=60.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+    /// Boot id (random by default).
+    #[arg(long, hide = true)]
+    pub boot_id: Option<u32>,
+    /// Protocol version to speak (to emulate incompatible firmware).
+    #[arg(long, hide = true, default_value_t = PROTOCOL_VERSION)]
+    pub protocol_version: u8,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct KeyValueOptions {
+    #[command(flatten)]
+    options: EmulatorOptions,
+}
+
+impl Default for EmulatorOptions {
+    fn default() -> Self {
+        Self::from_key_values("").expect("defaults parse")
+    }
+}
+
+impl EmulatorOptions {
+    /// Parses `key=value` pairs separated by commas or colons, with the flag names as keys
+    /// (`speed=20,loss=0.1,outage=5000-10000,param=k1=0.03`).
+    pub fn from_key_values(text: &str) -> Result<Self, String> {
+        let mut args = Vec::new();
+        for pair in text
+            .split([',', ';'])
+            .map(str::trim)
+            .filter(|p| !p.is_empty())
+        {
+            let (key, value) = pair
+                .split_once('=')
+                .ok_or_else(|| format!("`{pair}` is not key=value"))?;
+            args.push(format!("--{}", key.trim().replace('_', "-")));
+            args.push(value.trim().to_string());
+        }
+        KeyValueOptions::try_parse_from(args)
+            .map(|o| o.options)
+            .map_err(|e| {
+                let text = e.render().to_string();
+                text.lines()
+                    .next()
+                    .unwrap_or("invalid emulator options")
+                    .trim_start_matches("error: ")
+                    .to_string()
+            })
+    }
+
+    /// The firmware and link settings these options describe.
+    pub fn configs(&self) -> Result<(FirmwareConfig, LinkConfig), String> {
+        let params = apply_params(RobotParams::default(), &self.params)?;
+        let firmware = FirmwareConfig {
+            params,
+            start_pose: self.start,
+            capacity: self.capacity,
+            telemetry_hz: self.telemetry_hz,
+            failsafe_timeout_ms: self.failsafe_timeout,
+            failsafe_action: self.failsafe,
+            protocol_version: self.protocol_version,
+            boot_id: self.boot_id.unwrap_or_else(rand::random),
+        };
+        let model = LinkModel {
+            baud: self.baud,
+            loss: self.loss,
+            corrupt_byte: self.corrupt,
+            duplicate: self.duplicate,
+            latency_ms: self.latency,
+            jitter_ms: self.jitter,
+            outages: self.outage.clone(),
+        };
+        let link = LinkConfig {
+            speed: self.speed,
+            uplink: model.clone(),
+            downlink: model,
+            seed: self.seed,
+        };
+        Ok((firmware, link))
+    }
+}
+
+/// Applies `NAME=VALUE` overrides to `params` and validates the result.
+pub fn apply_params(params: RobotParams, overrides: &[String]) -> Result<RobotParams, String> {
+    let mut value = serde_json::to_value(params).map_err(|e| e.to_string())?;
+    for item in overrides {
+        let (name, raw) = item
+            .split_once('=')
+            .ok_or_else(|| format!("parameter `{item}` is not NAME=VALUE"))?;
+        let slot = value.get_mut(name.trim()).ok_or_else(|| {
+            format!(
+                "unknown parameter `{name}` (known: {})",
+                RobotParams::names().join(", ")
+            )
+        })?;
+        let raw = raw.trim();
+        *slot = serde_json::from_str(raw)
+            .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+    }
+    let params: RobotParams =
+        serde_json::from_value(value).map_err(|e| format!("bad parameter value: {e}"))?;
+    params.validate().map_err(|e| e.to_string())?;
+    Ok(params)
+}
+
+fn probability(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        _ => Err(format!("`{text}` is not a probability between 0 and 1")),
+    }
+}
+
+fn positive(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v > 0.0 && v.is_finite() => Ok(v),
+        _ => Err(format!("`{text}` is not a positive number")),
+    }
+}
+
+fn outage(text: &str) -> Result<(u64, u64), String> {
+    let parsed = text
+        .split_once('-')
+        .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)));
+    match parsed {
+        Some((from, to)) if from < to => Ok((from, to)),
+        _ => Err(format!("`{text}` is not FROM-TO in ms with FROM < TO")),
+    }
+}
+
+fn failsafe(text: &str) -> Result<FailsafeAction, String> {
+    match text {
+        "stop" => Ok(FailsafeAction::Stop),
+        "continue" => Ok(FailsafeAction::Continue),
+        _ => Err(format!("`{text}` is not `stop` or `continue`")),
+    }
+}
+
+/// Parses `x,y,theta` (mm, mm, rad).
+pub fn pose(text: &str) -> Result<Pose, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("`{text}` is not x,y,theta"))?;
+    match values[..] {
+        [x, y, theta] if values.iter().all(|v| v.is_finite()) => Ok(Pose { x, y, theta }),
+        _ => Err(format!(
+            "`{text}` is not x,y,theta with three finite numbers"
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_values_use_the_flag_names() {
+        let o = EmulatorOptions::from_key_values(
+            "speed=20, loss=0.1,outage=5000-8000,param=k1=0.03,telemetry_hz=200",
+        )
+        .unwrap();
+        assert_eq!((o.speed, o.loss, o.telemetry_hz), (20.0, 0.1, 200));
+        assert_eq!(o.outage, vec![(5000, 8000)]);
+        let (firmware, link) = o.configs().unwrap();
+        assert_eq!(firmware.params.k1, 0.03);
+        assert_eq!(link.uplink.outages, vec![(5000, 8000)]);
+        assert_eq!(EmulatorOptions::default().speed, 1.0);
+    }
+
+    #[test]
+    fn bad_options_say_what_is_wrong() {
+        assert!(
+            EmulatorOptions::from_key_values("loss=2")
+                .unwrap_err()
+                .contains("probability")
+        );
+        assert!(
+            EmulatorOptions::from_key_values("nonsense=1")
+                .unwrap_err()
+                .contains("nonsense")
+        );
+        assert!(
+            EmulatorOptions::from_key_values("speed")
+                .unwrap_err()
+                .contains("key=value")
+        );
+        let bad = EmulatorOptions::from_key_values("param=k9=1").unwrap();
+        assert!(
+            bad.configs()
+                .unwrap_err()
+                .contains("unknown parameter `k9`")
+        );
+    }
+
+    #[test]
+    fn parameter_overrides_are_validated() {
+        let p = apply_params(
+            RobotParams::default(),
+            &["v_max=60".into(), "increment=per_tick".into()],
+        )
+        .unwrap();
+        assert_eq!(p.v_max, 60.0);
+        assert!(
+            apply_params(RobotParams::default(), &["v_max=-1".into()])
+                .unwrap_err()
+                .contains("v_max")
+        );
+        assert!(
+            apply_params(RobotParams::default(), &["k1=abc".into()])
+                .unwrap_err()
+                .contains("bad parameter value")
+        );
+    }
+}

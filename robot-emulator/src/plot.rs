@@ -1,0 +1,147 @@
+//! SVG plots of a simulated run, after the paper's Figs 7 and 8: the reference path with
+//! its numbered waypoints and the driven trajectory; the linear velocity against time.
+
+use plotters::prelude::*;
+
+use crate::control::Point;
+use crate::params::RobotParams;
+use crate::sim::TrajectorySample;
+
+/// Why a plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw the plot: {0}")]
+pub struct PlotError(String);
+
+fn err(e: impl std::fmt::Display) -> PlotError {
+    PlotError(e.to_string())
+}
+
+/// Draws `path` and `trajectory` into an SVG document.
+pub fn run_svg(
+    title: &str,
+    path: &[Point],
+    trajectory: &[TrajectorySample],
+    params: &RobotParams,
+) -> Result<String, PlotError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 1100)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (top, bottom) = root.split_vertically(720);
+        let xs = path
+            .iter()
+            .map(|p| p.x)
+            .chain(trajectory.iter().map(|s| s.true_pose.x));
+        let ys = path
+            .iter()
+            .map(|p| p.y)
+            .chain(trajectory.iter().map(|s| s.true_pose.y));
+        let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        // Equal scale on both axes: pad the shorter range to the plot's aspect ratio.
+        let margin = 40.0;
+        let span = ((x1 - x0) / 820.0).max((y1 - y0) / 600.0) + 2.0 * margin / 700.0;
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let (hw, hh) = (span * 820.0 / 2.0 + margin, span * 600.0 / 2.0 + margin);
+        let mut chart = ChartBuilder::on(&top)
+            .caption(format!("{title}: path and trajectory"), ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(cx - hw..cx + hw, cy - hh..cy + hh)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (mm)")
+            .y_desc("y (mm)")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                path.iter().map(|p| (p.x, p.y)),
+                ShapeStyle::from(&BLUE.mix(0.6)).stroke_width(2),
+            ))
+            .map_err(err)?
+            .label("reference path")
+            .legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], BLUE.mix(0.6).stroke_width(2))
+            });
+        chart
+            .draw_series(path.iter().enumerate().map(|(i, p)| {
+                EmptyElement::at((p.x, p.y))
+                    + Circle::new((0, 0), 4, BLUE.filled())
+                    + Text::new(format!("{i}"), (6, -16), ("sans-serif", 14))
+            }))
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                trajectory.iter().map(|s| (s.true_pose.x, s.true_pose.y)),
+                RED.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label("driven trajectory")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()
+            .map_err(err)?;
+
+        let t_end = trajectory.last().map_or(1.0, |s| s.t.max(1.0));
+        let v_top = params.v_max.max(params.v_r) * 1.25 + 5.0;
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("linear velocity", ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, 0.0..v_top)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc("v (mm/s)")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let series: [(&str, RGBColor, fn(&TrajectorySample) -> f64); 2] = [
+            ("commanded v", RED, |s| s.v_cmd),
+            ("measured v (100 ms window)", GREEN, |s| s.v_meas_100ms),
+        ];
+        for (label, color, value) in series {
+            chart
+                .draw_series(LineSeries::new(
+                    trajectory.iter().map(|s| (s.t, value(s))),
+                    color.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        for (label, value, color) in [("v_r", params.v_r, BLACK), ("v_max", params.v_max, MAGENTA)]
+        {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(0.0, value), (t_end, value)],
+                    6,
+                    4,
+                    color.into(),
+                ))
+                .map_err(err)?
+                .label(format!("{label} = {value} mm/s"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}
