@@ -382,3 +382,87 @@ fn uploads_through_a_hostile_link_are_exact_or_fail_with_a_reason() {
     }
     assert!(completed > 270, "{completed} completed, {failed} failed");
 }
+
+mod sim_link {
+    use waylink_protocol::sim::{LinkModel, SimLink};
+
+    fn run(model: LinkModel, frames: usize) -> SimLink {
+        let mut link = SimLink::new(model, 42);
+        for i in 0..frames {
+            link.send(i as u64 * 10, &[0x55; 50]);
+        }
+        link
+    }
+
+    /// Within 5 standard deviations of the binomial expectation.
+    fn within(count: u64, trials: u64, p: f64) -> bool {
+        let mean = trials as f64 * p;
+        let sd = (trials as f64 * p * (1.0 - p)).sqrt();
+        (count as f64 - mean).abs() <= 5.0 * sd
+    }
+
+    #[test]
+    fn faults_are_injected_at_the_configured_rates() {
+        let link = run(
+            LinkModel {
+                loss: 0.2,
+                duplicate: 0.1,
+                corrupt_byte: 0.01,
+                ..LinkModel::default()
+            },
+            20_000,
+        );
+        let stats = link.stats();
+        assert!(within(stats.lost, 20_000, 0.2), "{stats:?}");
+        let kept = 20_000 - stats.lost;
+        assert!(within(stats.duplicated, kept, 0.1), "{stats:?}");
+        let bytes = (kept + stats.duplicated) * 50;
+        assert!(within(stats.corrupted_bytes, bytes, 0.01), "{stats:?}");
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_faults() {
+        let model = LinkModel {
+            loss: 0.3,
+            jitter_ms: 20,
+            ..LinkModel::default()
+        };
+        let (mut a, mut b) = (run(model.clone(), 1000), run(model, 1000));
+        assert_eq!(a.stats(), b.stats());
+        let drain =
+            |l: &mut SimLink| std::iter::from_fn(|| l.receive(u64::MAX)).collect::<Vec<_>>();
+        assert_eq!(drain(&mut a), drain(&mut b));
+    }
+
+    #[test]
+    fn outages_silence_the_link_exactly_in_their_window() {
+        let link = run(
+            LinkModel {
+                outages: vec![(1000, 2000)],
+                ..LinkModel::default()
+            },
+            500,
+        );
+        assert_eq!(link.stats().blacked_out, 100);
+        assert_eq!(link.stats().lost, 0);
+    }
+
+    #[test]
+    fn pacing_and_latency_set_the_arrival_time() {
+        // 50 bytes at 115200 baud take 4.34 ms; two back to back end at 8.68 ms; +20 ms latency.
+        let mut link = SimLink::new(
+            LinkModel {
+                latency_ms: 20,
+                ..LinkModel::default()
+            },
+            1,
+        );
+        link.send(0, &[1; 50]);
+        link.send(0, &[2; 50]);
+        assert_eq!(link.next_arrival(), Some(25));
+        assert_eq!(link.receive(24), None);
+        assert_eq!(link.receive(25).unwrap()[0], 1);
+        assert_eq!(link.receive(28), None);
+        assert_eq!(link.receive(29).unwrap()[0], 2);
+    }
+}

@@ -184,15 +184,14 @@ impl Firmware {
                 .iter()
                 .filter(|m| matches!(m, RobotMessage::Telemetry(_)))
                 .count();
-            if waiting >= TELEMETRY_BACKLOG {
-                if let Some(oldest) = self
+            if waiting >= TELEMETRY_BACKLOG
+                && let Some(oldest) = self
                     .outbox
                     .iter()
                     .position(|m| matches!(m, RobotMessage::Telemetry(_)))
-                {
-                    self.outbox.remove(oldest);
-                    self.telemetry_dropped += 1;
-                }
+            {
+                self.outbox.remove(oldest);
+                self.telemetry_dropped += 1;
             }
         }
         self.outbox.push_back(message);

@@ -194,10 +194,10 @@ async fn run_robot(
                     downlink.send(now, &frame);
                 }
                 while let Some(frame) = downlink.receive(now) {
-                    if let Some(c) = &connection {
-                        if c.writer.try_send(frame).is_err() {
-                            report.write_overflows += 1;
-                        }
+                    if let Some(c) = &connection
+                        && c.writer.try_send(frame).is_err()
+                    {
+                        report.write_overflows += 1;
                     }
                 }
                 report.uplink = uplink.stats();

@@ -125,29 +125,25 @@ fn serve(args: ServeArgs) -> Result<()> {
         let (stop_tx, stop_rx) = watch::channel(false);
         let boot_id = firmware_config.boot_id;
         let (robot, task) = spawn_robot(Firmware::new(firmware_config), link, stop_rx);
-        let _pty = if args.pty {
-            let (master, pty) =
-                transport::Pty::open().context("cannot create a pseudo-terminal")?;
+        if args.pty {
+            let pty = transport::PtyMaster::open().context("cannot create a pseudo-terminal")?;
             let mut stdout = std::io::stdout().lock();
             writeln!(stdout, "pty: {}", pty.path())?;
             stdout.flush()?;
-            robot.connect(master).await;
-            Some(pty)
+            robot.connect(pty).await;
         } else if let Some(path) = &args.serial {
             let port = transport::open_serial(path, args.options.baud)
                 .with_context(|| format!("cannot open {path}"))?;
             robot.connect(port).await;
-            None
         } else if let Some(addr) = args.tcp {
             let listener = tokio::net::TcpListener::bind(addr)
                 .await
                 .with_context(|| format!("cannot listen on {addr}"))?;
             tracing::info!(addr = %listener.local_addr()?, "listening");
             tokio::spawn(transport::serve_tcp(listener, robot.clone()));
-            None
         } else {
             bail!("choose --pty, --serial PATH or --tcp ADDR");
-        };
+        }
         tracing::info!(
             boot_id = format!("{boot_id:08x}"),
             speed = args.options.speed,

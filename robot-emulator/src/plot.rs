@@ -105,7 +105,8 @@ pub fn run_svg(
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(err)?;
-        let series: [(&str, RGBColor, fn(&TrajectorySample) -> f64); 2] = [
+        type Series = (&'static str, RGBColor, fn(&TrajectorySample) -> f64);
+        let series: [Series; 2] = [
             ("commanded v", RED, |s| s.v_cmd),
             ("measured v (100 ms window)", GREEN, |s| s.v_meas_100ms),
         ];

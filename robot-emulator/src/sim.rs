@@ -197,7 +197,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             Some(v_meas),
             params.v_r,
         );
-        if config.record_every > 0 && periods % u64::from(config.record_every) == 0 {
+        if config.record_every > 0 && periods.is_multiple_of(u64::from(config.record_every)) {
             trajectory.push(TrajectorySample {
                 t: periods as f64 * period,
                 pose: report.pose,

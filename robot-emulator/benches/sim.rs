@@ -1,0 +1,21 @@
+//! Simulator speed in stepper ticks per second (one core).
+#![allow(missing_docs)] // criterion_group! generates undocumented items
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use waylink_robot::paths;
+use waylink_robot::sim::{SimConfig, simulate};
+
+fn sim(c: &mut Criterion) {
+    let mut group = c.benchmark_group("simulate");
+    for (name, path) in [("rectangle", paths::rectangle()), ("trapezoid", paths::trapezoid())] {
+        let config = SimConfig::default();
+        let ticks = simulate(&path, &config).ticks;
+        group.throughput(Throughput::Elements(ticks));
+        group.bench_function(name, |b| b.iter(|| black_box(simulate(black_box(&path), &config).ticks)));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, sim);
+criterion_main!(benches);
