@@ -8,11 +8,16 @@ use waylink_robot::sim::{SimConfig, simulate};
 
 fn sim(c: &mut Criterion) {
     let mut group = c.benchmark_group("simulate");
-    for (name, path) in [("rectangle", paths::rectangle()), ("trapezoid", paths::trapezoid())] {
+    for (name, path) in [
+        ("rectangle", paths::rectangle()),
+        ("trapezoid", paths::trapezoid()),
+    ] {
         let config = SimConfig::default();
         let ticks = simulate(&path, &config).ticks;
         group.throughput(Throughput::Elements(ticks));
-        group.bench_function(name, |b| b.iter(|| black_box(simulate(black_box(&path), &config).ticks)));
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(simulate(black_box(&path), &config).ticks))
+        });
     }
     group.finish();
 }

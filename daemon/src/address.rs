@@ -1,0 +1,157 @@
+//! Robot addresses, as ground-station users know them from mavlink-router and MAVSDK:
+//! `serial:/dev/ttyUSB0:115200`, `tcp:192.168.1.20:7000`, `emulator:speed=20,loss=0.1`.
+
+use std::fmt;
+
+use waylink_robot::options::EmulatorOptions;
+
+/// Default baud rate of a serial address without one.
+pub const DEFAULT_BAUD: u32 = 115_200;
+
+/// Where a robot is reached.
+#[derive(Debug, Clone)]
+pub enum Address {
+    /// A serial device (USB adapter, radio modem, pseudo-terminal).
+    Serial {
+        /// Device path.
+        path: String,
+        /// Line speed.
+        baud: u32,
+    },
+    /// A TCP server: a robot or a radio bridge on the network.
+    Tcp {
+        /// `host:port`.
+        target: String,
+    },
+    /// An emulated robot running inside the daemon.
+    Emulator(Box<EmulatorOptions>),
+}
+
+/// Why an address could not be parsed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("bad robot address `{address}`: {reason}")]
+pub struct AddressError {
+    /// The address as given.
+    pub address: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl Address {
+    /// Parses `serial:PATH[:BAUD]`, `tcp:HOST:PORT` or `emulator:[options]`.
+    pub fn parse(text: &str) -> Result<Self, AddressError> {
+        let fail = |reason: String| AddressError {
+            address: text.to_string(),
+            reason,
+        };
+        let (scheme, rest) = text
+            .split_once(':')
+            .ok_or_else(|| fail("expected serial:, tcp: or emulator:".into()))?;
+        match scheme {
+            "serial" => {
+                let (path, baud) = match rest.rsplit_once(':') {
+                    Some((path, baud))
+                        if !baud.is_empty() && baud.bytes().all(|b| b.is_ascii_digit()) =>
+                    {
+                        (
+                            path,
+                            baud.parse()
+                                .map_err(|_| fail(format!("baud `{baud}` is too large")))?,
+                        )
+                    }
+                    _ => (rest, DEFAULT_BAUD),
+                };
+                if path.is_empty() {
+                    return Err(fail("missing device path".into()));
+                }
+                if baud == 0 {
+                    return Err(fail("baud must be positive".into()));
+                }
+                Ok(Self::Serial {
+                    path: path.to_string(),
+                    baud,
+                })
+            }
+            "tcp" => match rest.rsplit_once(':') {
+                Some((host, port))
+                    if !host.is_empty() && port.parse::<u16>().is_ok_and(|p| p > 0) =>
+                {
+                    Ok(Self::Tcp {
+                        target: rest.to_string(),
+                    })
+                }
+                _ => Err(fail("expected tcp:HOST:PORT".into())),
+            },
+            "emulator" => EmulatorOptions::from_key_values(rest)
+                .map(|o| Self::Emulator(Box::new(o)))
+                .map_err(fail),
+            other => Err(fail(format!(
+                "unknown scheme `{other}` (expected serial, tcp or emulator)"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for Address {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Serial { path, baud } => write!(f, "serial:{path}:{baud}"),
+            Self::Tcp { target } => write!(f, "tcp:{target}"),
+            Self::Emulator(o) => write!(f, "emulator:speed={}", o.speed),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_every_scheme() {
+        assert!(
+            matches!(Address::parse("serial:/dev/ttyUSB0").unwrap(), Address::Serial { path, baud: 115_200 } if path == "/dev/ttyUSB0")
+        );
+        assert!(matches!(
+            Address::parse("serial:/dev/ttyUSB0:57600").unwrap(),
+            Address::Serial { baud: 57_600, .. }
+        ));
+        assert!(
+            matches!(Address::parse("tcp:127.0.0.1:7000").unwrap(), Address::Tcp { target } if target == "127.0.0.1:7000")
+        );
+        assert!(
+            matches!(Address::parse("emulator:").unwrap(), Address::Emulator(o) if o.speed == 1.0)
+        );
+        assert!(
+            matches!(Address::parse("emulator:speed=20,loss=0.1").unwrap(), Address::Emulator(o) if o.speed == 20.0 && o.loss == 0.1)
+        );
+    }
+
+    #[test]
+    fn rejects_bad_addresses_with_a_reason() {
+        assert!(
+            Address::parse("usb:/dev/x")
+                .unwrap_err()
+                .reason
+                .contains("unknown scheme")
+        );
+        assert!(
+            Address::parse("tcp:localhost")
+                .unwrap_err()
+                .reason
+                .contains("HOST:PORT")
+        );
+        assert!(
+            Address::parse("serial:")
+                .unwrap_err()
+                .reason
+                .contains("path")
+        );
+        assert!(
+            Address::parse("emulator:loss=3")
+                .unwrap_err()
+                .reason
+                .contains("probability")
+        );
+        assert!(Address::parse("nothing").is_err());
+    }
+}

@@ -1,0 +1,76 @@
+//! API errors: a status code and a JSON body `{"error": "...", "detail": ...}`.
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde_json::Value;
+
+use crate::session::core::Refusal;
+
+/// An error answer.
+#[derive(Debug)]
+pub struct ApiError {
+    /// HTTP status.
+    pub status: StatusCode,
+    /// What went wrong, in one sentence.
+    pub error: String,
+    /// Structured details (which waypoint, which field), if any.
+    pub detail: Value,
+}
+
+impl ApiError {
+    /// An error with no details.
+    pub fn new(status: StatusCode, error: impl Into<String>) -> Self {
+        Self {
+            status,
+            error: error.into(),
+            detail: Value::Null,
+        }
+    }
+
+    /// Adds details.
+    pub fn with_detail(mut self, detail: Value) -> Self {
+        self.detail = detail;
+        self
+    }
+
+    /// 404 for an unknown robot.
+    pub fn unknown_robot(name: &str) -> Self {
+        Self::new(StatusCode::NOT_FOUND, format!("no robot named `{name}`"))
+    }
+
+    /// 503 when a session has ended (daemon shutting down).
+    pub fn session_gone() -> Self {
+        Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "the robot's session has stopped",
+        )
+    }
+}
+
+impl From<Refusal> for ApiError {
+    fn from(refusal: Refusal) -> Self {
+        let status = match &refusal {
+            Refusal::NotConnected(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Refusal::Conflict(_) => StatusCode::CONFLICT,
+            Refusal::OverCapacity { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+        };
+        let detail = match &refusal {
+            Refusal::OverCapacity { count, capacity } => {
+                serde_json::json!({ "count": count, "capacity": capacity })
+            }
+            _ => Value::Null,
+        };
+        Self::new(status, refusal.to_string()).with_detail(detail)
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (
+            self.status,
+            Json(serde_json::json!({ "error": self.error, "detail": self.detail })),
+        )
+            .into_response()
+    }
+}

@@ -1,0 +1,154 @@
+//! The HTTP and WebSocket API (axum), documented route by route in `docs/API.md`.
+
+pub mod error;
+pub mod metrics;
+pub mod robots;
+pub mod ws;
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::AtomicUsize;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::Response;
+use axum::routing::{get, post};
+
+use error::ApiError;
+
+use crate::session::task::SessionHandle;
+use crate::store::Store;
+
+/// Largest request body accepted, bytes.
+pub const BODY_LIMIT: usize = 1024 * 1024;
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    /// The robot sessions, by name.
+    pub sessions: Arc<BTreeMap<String, SessionHandle>>,
+    /// The data directory.
+    pub store: Arc<Store>,
+    /// Bearer token every API request must carry, when set.
+    pub token: Option<Arc<str>>,
+    /// Open WebSocket connections.
+    pub ws_clients: Arc<AtomicUsize>,
+    /// Upload and run outcome counters for `/metrics`.
+    pub counters: Arc<metrics::Counters>,
+}
+
+impl AppState {
+    /// State for these sessions; starts the tasks that count their outcomes.
+    pub fn new(sessions: Vec<SessionHandle>, store: Arc<Store>, token: Option<String>) -> Self {
+        let counters = Arc::new(metrics::Counters::default());
+        for session in &sessions {
+            tokio::spawn(metrics::count_outcomes(session.clone(), counters.clone()));
+        }
+        Self {
+            sessions: Arc::new(sessions.into_iter().map(|s| (s.name.clone(), s)).collect()),
+            store,
+            token: token.map(Arc::from),
+            ws_clients: Arc::new(AtomicUsize::new(0)),
+            counters,
+        }
+    }
+}
+
+/// The router with every route, the body limit, authentication and the WebSocket origin check.
+pub fn router(state: AppState) -> Router {
+    let api = Router::new()
+        .route("/api/robots", get(robots::list))
+        .route("/api/robots/{name}", get(robots::get))
+        .route(
+            "/api/robots/{name}/mission",
+            get(robots::get_mission).put(robots::put_mission),
+        )
+        .route("/api/robots/{name}/start", post(robots::start))
+        .route("/api/robots/{name}/stop", post(robots::stop))
+        .route("/api/robots/{name}/pause", post(robots::pause))
+        .route("/api/robots/{name}/resume", post(robots::resume))
+        .route("/api/robots/{name}/pose", post(robots::set_pose))
+        .route(
+            "/api/robots/{name}/params",
+            get(robots::get_params).put(robots::put_params),
+        )
+        .route("/api/robots/{name}/runs", get(robots::runs))
+        .route("/api/robots/{name}/telemetry", get(ws::telemetry))
+        .route("/api/runs", get(robots::all_runs))
+        .route("/api/runs/{id}", get(robots::run))
+        .route("/metrics", get(metrics::prometheus))
+        .route_layer(middleware::from_fn_with_state(state.clone(), guard));
+    Router::new()
+        .route("/healthz", get(healthz))
+        .merge(api)
+        .fallback(not_found)
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(state)
+}
+
+async fn healthz(State(state): State<AppState>) -> axum::Json<serde_json::Value> {
+    axum::Json(serde_json::json!({ "status": "ok", "robots": state.sessions.len() }))
+}
+
+async fn not_found() -> ApiError {
+    ApiError::new(StatusCode::NOT_FOUND, "no such route (see docs/API.md)")
+}
+
+fn token_of(request: &Request) -> Option<String> {
+    let bearer = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::to_string);
+    // Browsers cannot set headers on WebSocket upgrades: accept `?token=` there.
+    bearer.or_else(|| {
+        request
+            .uri()
+            .query()?
+            .split('&')
+            .find_map(|pair| pair.strip_prefix("token=").map(str::to_string))
+    })
+}
+
+/// Same-origin check for WebSocket upgrades: an `Origin` (sent by browsers) must name the host
+/// the request was sent to.
+fn origin_allowed(headers: &HeaderMap) -> bool {
+    let Some(origin) = headers.get(header::ORIGIN).and_then(|v| v.to_str().ok()) else {
+        return true;
+    };
+    let host = headers
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    let origin_host = origin.split_once("://").map_or(origin, |(_, rest)| rest);
+    !host.is_empty() && origin_host.eq_ignore_ascii_case(host)
+}
+
+async fn guard(
+    State(state): State<AppState>,
+    request: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    if let Some(expected) = &state.token
+        && token_of(&request).as_deref() != Some(expected)
+    {
+        return Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "missing or wrong bearer token",
+        ));
+    }
+    let upgrade = request
+        .headers()
+        .get(header::UPGRADE)
+        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"websocket"));
+    if upgrade && !origin_allowed(request.headers()) {
+        return Err(ApiError::new(
+            StatusCode::FORBIDDEN,
+            "WebSocket Origin does not match the host",
+        ));
+    }
+    Ok(next.run(request).await)
+}

@@ -1,0 +1,388 @@
+//! Robot routes: status, mission upload, commands, parameters, runs.
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use tokio::sync::oneshot;
+use waylink_protocol::{
+    AckResult, Command, CommandOutcome, CommandRefusal, ControllerParams, Pose,
+};
+use waylink_robot::control::Point;
+use waylink_robot::params::RobotParams;
+use waylink_robot::paths::{PathError, parse_csv, validate_path};
+
+use super::AppState;
+use super::error::ApiError;
+use crate::session::task::{Request, SessionHandle};
+
+fn session<'a>(state: &'a AppState, name: &str) -> Result<&'a SessionHandle, ApiError> {
+    state
+        .sessions
+        .get(name)
+        .ok_or_else(|| ApiError::unknown_robot(name))
+}
+
+/// `GET /api/robots`
+pub async fn list(State(state): State<AppState>) -> Json<Value> {
+    Json(json!(
+        state
+            .sessions
+            .values()
+            .map(|s| s.status())
+            .collect::<Vec<_>>()
+    ))
+}
+
+/// `GET /api/robots/{name}`
+pub async fn get(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    Ok(Json(json!(session(&state, &name)?.status())))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MissionBody {
+    waypoints: Vec<Point>,
+}
+
+fn body(body: Result<Bytes, BytesRejection>) -> Result<Bytes, ApiError> {
+    body.map_err(|rejection| {
+        let status = rejection.status();
+        let message = if status == StatusCode::PAYLOAD_TOO_LARGE {
+            format!("request body larger than {} bytes", super::BODY_LIMIT)
+        } else {
+            rejection.body_text()
+        };
+        ApiError::new(status, message)
+    })
+}
+
+fn media_type(headers: &HeaderMap) -> String {
+    headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .map(|v| {
+            v.split(';')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_ascii_lowercase()
+        })
+        .unwrap_or_default()
+}
+
+fn json_body<T: serde::de::DeserializeOwned>(
+    headers: &HeaderMap,
+    bytes: &[u8],
+) -> Result<T, ApiError> {
+    let media = media_type(headers);
+    if media != "application/json" {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            format!("expected Content-Type application/json, got `{media}`"),
+        ));
+    }
+    serde_json::from_slice(bytes)
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("malformed JSON: {e}")))
+}
+
+fn path_error(error: PathError) -> ApiError {
+    let detail = json!({ "index": error.index(), "reason": error.to_string() });
+    ApiError::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        format!("invalid waypoints: {error}"),
+    )
+    .with_detail(detail)
+}
+
+/// `PUT /api/robots/{name}/mission` with JSON `{"waypoints":[..]}` or `text/csv` (`x,y`).
+pub async fn put_mission(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    raw: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let session = session(&state, &name)?;
+    let bytes = body(raw)?;
+    let points = match media_type(&headers).as_str() {
+        "application/json" => json_body::<MissionBody>(&headers, &bytes)?.waypoints,
+        "text/csv" => {
+            let text = std::str::from_utf8(&bytes)
+                .map_err(|_| ApiError::new(StatusCode::BAD_REQUEST, "CSV body is not UTF-8"))?;
+            parse_csv(text).map_err(|e| {
+                ApiError::new(StatusCode::BAD_REQUEST, format!("malformed CSV: {e}"))
+            })?
+        }
+        other => {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                format!("expected Content-Type application/json or text/csv, got `{other}`"),
+            ));
+        }
+    };
+    validate_path(&points).map_err(path_error)?;
+    let count = points.len();
+    let (reply, answer) = oneshot::channel();
+    if !session.request(Request::Upload { points, reply }).await {
+        return Err(ApiError::session_gone());
+    }
+    let mission_id = answer.await.map_err(|_| ApiError::session_gone())??;
+    let body = json!({ "mission_id": format!("{mission_id:08x}"), "waypoints": count, "status": format!("/api/robots/{name}") });
+    Ok((StatusCode::ACCEPTED, Json(body)).into_response())
+}
+
+/// `GET /api/robots/{name}/mission`
+pub async fn get_mission(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &name)?;
+    let (reply, answer) = oneshot::channel();
+    if !session.request(Request::Mission { reply }).await {
+        return Err(ApiError::session_gone());
+    }
+    let mission = answer.await.map_err(|_| ApiError::session_gone())?;
+    let status = session.status();
+    Ok(Json(json!({
+        "state": status.mission.state,
+        "reason": status.mission.reason,
+        "upload": status.mission.upload,
+        "mission_id": mission.as_ref().map(|m| format!("{:08x}", m.mission_id)),
+        "crc": mission.as_ref().map(|m| format!("{:08x}", m.crc)),
+        "waypoints": mission.map(|m| m.waypoints),
+    })))
+}
+
+async fn command(state: &AppState, name: &str, command: Command) -> Result<Json<Value>, ApiError> {
+    let session = session(state, name)?;
+    let (reply, answer) = oneshot::channel();
+    if !session.request(Request::Command { command, reply }).await {
+        return Err(ApiError::session_gone());
+    }
+    match answer.await.map_err(|_| ApiError::session_gone())?? {
+        CommandOutcome::Answered(AckResult::Done) => Ok(Json(json!({ "result": "done" }))),
+        CommandOutcome::Answered(AckResult::Refused(refusal)) => Err(refused(refusal, &command)),
+        CommandOutcome::TimedOut { attempts } => Err(ApiError::new(
+            StatusCode::GATEWAY_TIMEOUT,
+            format!("the robot did not acknowledge the command after {attempts} attempts"),
+        )),
+    }
+}
+
+fn refused(refusal: CommandRefusal, command: &Command) -> ApiError {
+    match refusal {
+        CommandRefusal::NoMission => ApiError::new(
+            StatusCode::CONFLICT,
+            "the robot has no mission: upload one first",
+        ),
+        CommandRefusal::WrongState(state) => ApiError::new(
+            StatusCode::CONFLICT,
+            format!(
+                "not allowed while the mission is {}",
+                format!("{state:?}").to_lowercase()
+            ),
+        ),
+        CommandRefusal::OutOfRange(index) => {
+            let field = match command {
+                Command::SetParams(_) => {
+                    PARAM_FIELDS.get(usize::from(index)).copied().unwrap_or("?")
+                }
+                _ => "value",
+            };
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!("the robot refused {field}: out of range"),
+            )
+        }
+        _ => ApiError::new(
+            StatusCode::CONFLICT,
+            format!("the robot refused: {refusal:?}"),
+        ),
+    }
+}
+
+const PARAM_FIELDS: [&str; 9] = [
+    "k1",
+    "k2",
+    "k3",
+    "v_r",
+    "v_min",
+    "v_max",
+    "omega_min",
+    "omega_max",
+    "d_t",
+];
+
+/// `POST /api/robots/{name}/start`
+pub async fn start(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    command(&state, &name, Command::Start).await
+}
+
+/// `POST /api/robots/{name}/stop`
+pub async fn stop(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    command(&state, &name, Command::Stop).await
+}
+
+/// `POST /api/robots/{name}/pause`
+pub async fn pause(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    command(&state, &name, Command::Pause).await
+}
+
+/// `POST /api/robots/{name}/resume`
+pub async fn resume(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    command(&state, &name, Command::Resume).await
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseBody {
+    x: f64,
+    y: f64,
+    #[serde(default)]
+    theta: f64,
+}
+
+/// `POST /api/robots/{name}/pose` with `{"x":..,"y":..,"theta":..}`
+pub async fn set_pose(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    raw: Result<Bytes, BytesRejection>,
+) -> Result<Json<Value>, ApiError> {
+    session(&state, &name)?;
+    let pose: PoseBody = json_body(&headers, &body(raw)?)?;
+    let limit = waylink_robot::paths::MAX_COORDINATE_MM;
+    if ![pose.x, pose.y, pose.theta].iter().all(|v| v.is_finite())
+        || pose.x.abs() > limit
+        || pose.y.abs() > limit
+    {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("pose must be finite, |x|, |y| ≤ {limit} mm"),
+        ));
+    }
+    let theta = waylink_robot::control::wrap_angle(pose.theta);
+    command(
+        &state,
+        &name,
+        Command::SetPose(Pose {
+            x: pose.x as f32,
+            y: pose.y as f32,
+            theta: theta as f32,
+        }),
+    )
+    .await
+}
+
+/// `GET /api/robots/{name}/params`: the controller parameters, with their valid ranges.
+pub async fn get_params(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    Ok(Json(params_json(&session(&state, &name)?.status().params)))
+}
+
+/// An `f32` as the `f64` with the same shortest decimal form (0.0247, not 0.024700000882…).
+fn tidy(value: f32) -> f64 {
+    value.to_string().parse().unwrap_or(f64::from(value))
+}
+
+fn params_json(p: &ControllerParams) -> Value {
+    json!({
+        "k1": tidy(p.k1), "k2": tidy(p.k2), "k3": tidy(p.k3), "v_r": tidy(p.v_r), "v_min": tidy(p.v_min),
+        "v_max": tidy(p.v_max), "omega_min": tidy(p.omega_min), "omega_max": tidy(p.omega_max), "d_t": tidy(p.d_t),
+        "ranges": {
+            "k1": [0, 5], "k2": [0, 5], "k3": [0, 5], "v_r": [0, 200], "v_min": [0, "v_max"], "v_max": ["v_min", 200],
+            "omega_min": [0, "omega_max"], "omega_max": ["omega_min", 10], "d_t": ["> 0", 500]
+        }
+    })
+}
+
+/// `PUT /api/robots/{name}/params`: any subset of the controller parameters.
+pub async fn put_params(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    raw: Result<Bytes, BytesRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let current = session(&state, &name)?.status().params;
+    let changes: serde_json::Map<String, Value> = json_body(&headers, &body(raw)?)?;
+    let mut merged = RobotParams::default()
+        .with_controller(&current)
+        .unwrap_or_default();
+    let mut value = serde_json::to_value(merged).expect("params serialise");
+    for (key, v) in changes {
+        if !PARAM_FIELDS.contains(&key.as_str()) {
+            return Err(ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!(
+                    "unknown parameter `{key}` (known: {})",
+                    PARAM_FIELDS.join(", ")
+                ),
+            ));
+        }
+        if !v.is_number() {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                format!("parameter `{key}` must be a number"),
+            ));
+        }
+        value[key] = v;
+    }
+    merged = serde_json::from_value(value)
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e.to_string()))?;
+    merged.validate_controller().map_err(|e| {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string())
+            .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range }))
+    })?;
+    command(&state, &name, Command::SetParams(merged.controller())).await
+}
+
+/// `GET /api/robots/{name}/runs`
+pub async fn runs(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    session(&state, &name)?;
+    let runs = state.store.runs(Some(&name));
+    Ok(Json(json!(
+        runs.iter().map(|r| r.summary()).collect::<Vec<_>>()
+    )))
+}
+
+/// `GET /api/runs`
+pub async fn all_runs(State(state): State<AppState>) -> Json<Value> {
+    let runs = state.store.runs(None);
+    Json(json!(runs.iter().map(|r| r.summary()).collect::<Vec<_>>()))
+}
+
+/// `GET /api/runs/{id}`
+pub async fn run(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    state
+        .store
+        .run(&id)
+        .map(|r| Json(json!(r)))
+        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`")))
+}

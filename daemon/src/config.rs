@@ -1,0 +1,224 @@
+//! The daemon's settings: command-line flags over an optional TOML file (see
+//! `waylink.example.toml`), with the defaults a laptop wants.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::address::Address;
+
+/// Default HTTP listen address.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+/// Environment variable holding the API bearer token.
+pub const TOKEN_ENV: &str = "WAYLINK_TOKEN";
+
+/// The configuration file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileConfig {
+    /// HTTP listen address.
+    pub listen: Option<SocketAddr>,
+    /// Data directory.
+    pub data_dir: Option<PathBuf>,
+    /// API bearer token.
+    pub token: Option<String>,
+    /// Link-lost timeout, ms.
+    pub link_timeout_ms: Option<u32>,
+    /// Robots by name: address strings.
+    #[serde(default)]
+    pub robots: BTreeMap<String, String>,
+}
+
+impl FileConfig {
+    /// Reads and parses `path`.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// The settings in effect.
+#[derive(Debug)]
+pub struct Settings {
+    /// HTTP listen address.
+    pub listen: SocketAddr,
+    /// Data directory.
+    pub data_dir: PathBuf,
+    /// API bearer token, if any.
+    pub token: Option<String>,
+    /// Link-lost timeout, ms.
+    pub link_timeout_ms: u32,
+    /// Robots: name and address.
+    pub robots: Vec<(String, Address)>,
+}
+
+/// The default data directory: `$XDG_DATA_HOME/waylink`, else `~/.local/share/waylink`,
+/// else `./waylink-data`.
+pub fn default_data_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("XDG_DATA_HOME").filter(|d| !d.is_empty()) {
+        return PathBuf::from(dir).join("waylink");
+    }
+    match std::env::var_os("HOME").filter(|d| !d.is_empty()) {
+        Some(home) => PathBuf::from(home).join(".local/share/waylink"),
+        None => PathBuf::from("waylink-data"),
+    }
+}
+
+/// Flags that override the file.
+#[derive(Debug, Default)]
+pub struct Overrides {
+    /// `--listen`.
+    pub listen: Option<SocketAddr>,
+    /// `--data-dir`.
+    pub data_dir: Option<PathBuf>,
+    /// `--token`.
+    pub token: Option<String>,
+    /// `--link-timeout`.
+    pub link_timeout_ms: Option<u32>,
+    /// `--robot NAME=ADDRESS`, in order.
+    pub robots: Vec<String>,
+}
+
+fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 64
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
+impl Settings {
+    /// Merges flags over the file over the defaults, and checks the result.
+    pub fn resolve(
+        file: FileConfig,
+        flags: Overrides,
+        env_token: Option<String>,
+    ) -> Result<Self, String> {
+        let mut robots: BTreeMap<String, String> = file.robots;
+        for item in &flags.robots {
+            let (name, address) = item
+                .split_once('=')
+                .ok_or_else(|| format!("--robot `{item}` is not NAME=ADDRESS"))?;
+            robots.insert(name.to_string(), address.to_string());
+        }
+        if robots.is_empty() {
+            robots.insert("emu".into(), "emulator:".into());
+        }
+        let robots = robots
+            .into_iter()
+            .map(|(name, address)| {
+                if !valid_name(&name) {
+                    return Err(format!(
+                        "robot name `{name}` must be 1 to 64 letters, digits, - or _"
+                    ));
+                }
+                Address::parse(&address)
+                    .map(|a| (name, a))
+                    .map_err(|e| e.to_string())
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let listen = match flags.listen.or(file.listen) {
+            Some(listen) => listen,
+            None => DEFAULT_LISTEN.parse().expect("default listen address"),
+        };
+        let token = flags
+            .token
+            .or(file.token)
+            .or(env_token)
+            .filter(|t| !t.is_empty());
+        if !listen.ip().is_loopback() && token.is_none() {
+            return Err(format!(
+                "listening on {listen}, which is not a loopback address, needs a bearer token: set --token, `token` in the config file, or {TOKEN_ENV}"
+            ));
+        }
+        let link_timeout_ms = flags
+            .link_timeout_ms
+            .or(file.link_timeout_ms)
+            .unwrap_or(waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS);
+        if !(100..=600_000).contains(&link_timeout_ms) {
+            return Err(format!(
+                "link timeout {link_timeout_ms} ms is outside 100 ms to 10 min"
+            ));
+        }
+        Ok(Self {
+            listen,
+            data_dir: flags
+                .data_dir
+                .or(file.data_dir)
+                .unwrap_or_else(default_data_dir),
+            token,
+            link_timeout_ms,
+            robots,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_give_one_emulated_robot_on_loopback() {
+        let s = Settings::resolve(FileConfig::default(), Overrides::default(), None).unwrap();
+        assert_eq!(s.listen.to_string(), DEFAULT_LISTEN);
+        assert_eq!(s.robots.len(), 1);
+        assert_eq!(s.robots[0].0, "emu");
+        assert!(matches!(s.robots[0].1, Address::Emulator(_)));
+    }
+
+    #[test]
+    fn robots_from_flags_replace_the_default_and_merge_with_the_file() {
+        let file: FileConfig = toml::from_str("[robots]\nr1 = \"serial:/dev/ttyUSB0\"\n").unwrap();
+        let flags = Overrides {
+            robots: vec!["r2=tcp:127.0.0.1:7000".into()],
+            ..Overrides::default()
+        };
+        let s = Settings::resolve(file, flags, None).unwrap();
+        let names: Vec<_> = s.robots.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["r1", "r2"]);
+    }
+
+    #[test]
+    fn a_public_listen_address_needs_a_token() {
+        let flags = Overrides {
+            listen: Some("0.0.0.0:8080".parse().unwrap()),
+            ..Overrides::default()
+        };
+        assert!(
+            Settings::resolve(FileConfig::default(), flags, None)
+                .unwrap_err()
+                .contains("bearer token")
+        );
+        let flags = Overrides {
+            listen: Some("0.0.0.0:8080".parse().unwrap()),
+            ..Overrides::default()
+        };
+        assert!(Settings::resolve(FileConfig::default(), flags, Some("secret".into())).is_ok());
+    }
+
+    #[test]
+    fn bad_settings_say_what_is_wrong() {
+        let flags = Overrides {
+            robots: vec!["bad name=emulator:".into()],
+            ..Overrides::default()
+        };
+        assert!(
+            Settings::resolve(FileConfig::default(), flags, None)
+                .unwrap_err()
+                .contains("robot name")
+        );
+        let flags = Overrides {
+            robots: vec!["r1".into()],
+            ..Overrides::default()
+        };
+        assert!(
+            Settings::resolve(FileConfig::default(), flags, None)
+                .unwrap_err()
+                .contains("NAME=ADDRESS")
+        );
+        assert!(toml::from_str::<FileConfig>("lisen = 1").is_err());
+    }
+}

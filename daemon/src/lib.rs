@@ -1,0 +1,22 @@
+//! The Waylink ground-station daemon.
+//!
+//! ```text
+//! HTTP / WebSocket (api) ──requests──▶ session task (one per robot) ──bytes──▶ transport
+//!        ▲                               │ SessionCore: handshake, heartbeats, liveness,
+//!        └── status, poses, events ──────┘ uploads, commands, telemetry, run scoring
+//!                                          store: missions and run reports on disk
+//! ```
+//!
+//! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`).
+//! - [`api`]: the HTTP and WebSocket API.
+//! - [`config`]: flags over the TOML file over defaults.
+//! - [`session`]: the per-robot session, sans-IO core and async shell.
+//! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
+//! - [`store`]: the data directory.
+
+pub mod address;
+pub mod api;
+pub mod config;
+pub mod runs;
+pub mod session;
+pub mod store;

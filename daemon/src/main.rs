@@ -1,0 +1,134 @@
+//! `waylinkd`, the Waylink ground-station daemon: links to the robots, one session per robot,
+//! and the HTTP/WebSocket API. With no arguments it runs one emulated robot named `emu` and
+//! serves on 127.0.0.1:8080.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use tokio::sync::watch;
+use waylinkd::api::{AppState, router};
+use waylinkd::config::{FileConfig, Overrides, Settings, TOKEN_ENV};
+use waylinkd::session::core::SessionConfig;
+use waylinkd::session::task::spawn_session;
+use waylinkd::store::Store;
+
+#[derive(Parser)]
+#[command(
+    name = "waylinkd",
+    version,
+    about = "Waylink ground station: uploads waypoint missions to robots and streams their pose"
+)]
+struct Cli {
+    /// HTTP listen address [default: 127.0.0.1:8080].
+    #[arg(long, value_name = "ADDR")]
+    listen: Option<std::net::SocketAddr>,
+    /// A robot, NAME=ADDRESS with ADDRESS serial:PATH[:BAUD], tcp:HOST:PORT or emulator:[options]
+    /// (repeatable). Without any, one emulated robot `emu` is started.
+    #[arg(long = "robot", value_name = "NAME=ADDRESS")]
+    robots: Vec<String>,
+    /// Settings file (TOML); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Where run reports and missions are kept [default: $XDG_DATA_HOME/waylink].
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
+    /// Bearer token required on every API request (also from WAYLINK_TOKEN).
+    #[arg(long)]
+    token: Option<String>,
+    /// Silence after which a robot's link counts as lost, ms [default: 3000].
+    #[arg(long, value_name = "MS")]
+    link_timeout: Option<u32>,
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(runtime) => runtime,
+        Err(error) => {
+            eprintln!("error: cannot start the runtime: {error}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(cli)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    let file = match &cli.config {
+        Some(path) => FileConfig::load(path).map_err(anyhow::Error::msg)?,
+        None => FileConfig::default(),
+    };
+    let flags = Overrides {
+        listen: cli.listen,
+        data_dir: cli.data_dir,
+        token: cli.token,
+        link_timeout_ms: cli.link_timeout,
+        robots: cli.robots,
+    };
+    let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())
+        .map_err(anyhow::Error::msg)?;
+    let store = Arc::new(Store::open(&settings.data_dir).with_context(|| {
+        format!(
+            "cannot open the data directory {}",
+            settings.data_dir.display()
+        )
+    })?);
+    tracing::info!(data_dir = %settings.data_dir.display(), runs = store.run_count(), "store open");
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let config = SessionConfig {
+        link_timeout_ms: settings.link_timeout_ms,
+        ..SessionConfig::default()
+    };
+    let mut sessions = Vec::new();
+    let mut tasks = Vec::new();
+    for (name, address) in &settings.robots {
+        let (session, task) = spawn_session(name, address, config, store.clone(), stop_rx.clone())
+            .map_err(anyhow::Error::msg)?;
+        tracing::info!(robot = %name, %address, "robot");
+        sessions.push(session);
+        tasks.push(task);
+    }
+    let listener = tokio::net::TcpListener::bind(settings.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", settings.listen))?;
+    let local = listener.local_addr()?;
+    tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
+    let app = router(AppState::new(sessions, store, settings.token));
+    let mut stop_for_server = stop_rx.clone();
+    let server = axum::serve(listener, app).with_graceful_shutdown(async move {
+        let _ = stop_for_server.changed().await;
+    });
+    tokio::spawn(async move {
+        shutdown_signal().await;
+        tracing::info!("shutting down");
+        stop_tx.send_replace(true);
+    });
+    server.await.context("HTTP server failed")?;
+    for task in tasks {
+        let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
+    }
+}

@@ -1,0 +1,353 @@
+//! The async shell of a robot session: opens the transport, reconnects with capped
+//! exponential backoff, moves bytes between the transport and [`SessionCore`], answers the
+//! API's requests, and publishes status, poses and events.
+
+use std::collections::HashMap;
+use std::io;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use tokio::time::Instant;
+use waylink_protocol::{Command, CommandOutcome, Millis};
+use waylink_robot::control::Point;
+use waylink_robot::firmware::Firmware;
+use waylink_robot::link::{RobotHandle, Stream, spawn_robot};
+
+use super::core::{Refusal, SessionConfig, SessionCore};
+use super::status::{PoseView, RobotStatus, SessionEvent};
+use crate::address::Address;
+use crate::store::{Store, StoredMission};
+
+/// First reconnect delay.
+pub const BACKOFF_START: Duration = Duration::from_millis(250);
+/// Longest reconnect delay.
+pub const BACKOFF_CAP: Duration = Duration::from_secs(5);
+/// Longest wait for a transport to open or a write to complete.
+const IO_TIMEOUT: Duration = Duration::from_secs(5);
+/// Events kept for slow WebSocket clients before they are told they missed some.
+const EVENT_BACKLOG: usize = 1024;
+
+/// A request from the API to a session.
+pub enum Request {
+    /// Upload a validated path.
+    Upload {
+        /// Waypoints, mm.
+        points: Vec<Point>,
+        /// The mission id, or why not.
+        reply: oneshot::Sender<Result<u32, Refusal>>,
+    },
+    /// Send a command and wait for its acknowledgement.
+    Command {
+        /// The command.
+        command: Command,
+        /// How it ended, or why it was not sent.
+        reply: oneshot::Sender<Result<CommandOutcome, Refusal>>,
+    },
+    /// The mission the robot holds.
+    Mission {
+        /// The mission, if known.
+        reply: oneshot::Sender<Option<StoredMission>>,
+    },
+}
+
+/// The newest telemetry sample, for viewers.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PoseSample {
+    /// Sample number since the daemon started; gaps tell a viewer how many it missed.
+    pub seq: u64,
+    /// The pose and velocities.
+    #[serde(flatten)]
+    pub pose: PoseView,
+    /// When the daemon received it, ms since the Unix epoch.
+    pub received_at_ms: u64,
+}
+
+/// A running session, as the API sees it.
+#[derive(Clone)]
+pub struct SessionHandle {
+    /// Robot name.
+    pub name: String,
+    requests: mpsc::Sender<Request>,
+    status: watch::Receiver<RobotStatus>,
+    poses: watch::Receiver<Option<PoseSample>>,
+    events: broadcast::Sender<Arc<SessionEvent>>,
+}
+
+impl SessionHandle {
+    /// The current status.
+    pub fn status(&self) -> RobotStatus {
+        self.status.borrow().clone()
+    }
+
+    /// A receiver of status changes.
+    pub fn status_watch(&self) -> watch::Receiver<RobotStatus> {
+        self.status.clone()
+    }
+
+    /// A receiver of the newest pose (newest wins).
+    pub fn poses(&self) -> watch::Receiver<Option<PoseSample>> {
+        self.poses.clone()
+    }
+
+    /// A receiver of events (bounded; a lagging receiver is told how many it missed).
+    pub fn events(&self) -> broadcast::Receiver<Arc<SessionEvent>> {
+        self.events.subscribe()
+    }
+
+    /// Sends a request; false if the session has ended.
+    pub async fn request(&self, request: Request) -> bool {
+        self.requests.send(request).await.is_ok()
+    }
+}
+
+/// How a session reaches its robot.
+enum Connector {
+    Serial { path: String, baud: u32 },
+    Tcp { target: String },
+    Emulator { robot: RobotHandle },
+}
+
+impl Connector {
+    fn new(address: &Address, shutdown: &watch::Receiver<bool>) -> Result<Self, String> {
+        Ok(match address {
+            Address::Serial { path, baud } => Self::Serial {
+                path: path.clone(),
+                baud: *baud,
+            },
+            Address::Tcp { target } => Self::Tcp {
+                target: target.clone(),
+            },
+            Address::Emulator(options) => {
+                let (firmware, link) = options.configs()?;
+                let (robot, _task) = spawn_robot(Firmware::new(firmware), link, shutdown.clone());
+                Self::Emulator { robot }
+            }
+        })
+    }
+
+    async fn open(&self) -> io::Result<Box<dyn Stream>> {
+        match self {
+            Self::Serial { path, baud } => {
+                let port = tokio_serial::new(path, *baud)
+                    .open_native_async()
+                    .map_err(io::Error::other)?;
+                Ok(Box::new(port))
+            }
+            Self::Tcp { target } => {
+                let stream = tokio::net::TcpStream::connect(target).await?;
+                stream.set_nodelay(true)?;
+                Ok(Box::new(stream))
+            }
+            Self::Emulator { robot } => {
+                let (ours, theirs) = tokio::io::duplex(64 * 1024);
+                if !robot.connect(theirs).await {
+                    return Err(io::Error::other("the emulated robot has stopped"));
+                }
+                Ok(Box::new(ours))
+            }
+        }
+    }
+}
+
+use tokio_serial::SerialPortBuilderExt;
+
+fn unix_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// Spawns the session of robot `name` at `address`. It runs until `shutdown` turns true.
+pub fn spawn_session(
+    name: &str,
+    address: &Address,
+    config: SessionConfig,
+    store: Arc<Store>,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), String> {
+    let connector = Connector::new(address, &shutdown)?;
+    let core = SessionCore::new(name, &address.to_string(), config, store, unix_ms());
+    let (requests_tx, requests_rx) = mpsc::channel(64);
+    let (status_tx, status_rx) = watch::channel(core.status());
+    let (poses_tx, poses_rx) = watch::channel(None);
+    let (events_tx, _) = broadcast::channel(EVENT_BACKLOG);
+    let handle = SessionHandle {
+        name: name.to_string(),
+        requests: requests_tx,
+        status: status_rx,
+        poses: poses_rx,
+        events: events_tx.clone(),
+    };
+    let shell = Shell {
+        core,
+        address: address.to_string(),
+        start: Instant::now(),
+        requests: requests_rx,
+        status: status_tx,
+        poses: poses_tx,
+        events: events_tx,
+        pending: HashMap::new(),
+        published_seq: 0,
+        shutdown,
+    };
+    let task = tokio::spawn(shell.run(connector));
+    Ok((handle, task))
+}
+
+struct Shell {
+    core: SessionCore,
+    address: String,
+    start: Instant,
+    requests: mpsc::Receiver<Request>,
+    status: watch::Sender<RobotStatus>,
+    poses: watch::Sender<Option<PoseSample>>,
+    events: broadcast::Sender<Arc<SessionEvent>>,
+    pending: HashMap<u16, oneshot::Sender<Result<CommandOutcome, Refusal>>>,
+    published_seq: u64,
+    shutdown: watch::Receiver<bool>,
+}
+
+enum Ended {
+    Link(String),
+    Shutdown,
+}
+
+impl Shell {
+    fn now(&self) -> Millis {
+        self.start.elapsed().as_millis() as Millis
+    }
+
+    fn publish(&mut self) {
+        for event in self.core.take_events() {
+            let _ = self.events.send(Arc::new(event));
+        }
+        for (id, _, outcome) in self.core.take_outcomes() {
+            if let Some(reply) = self.pending.remove(&id) {
+                let _ = reply.send(Ok(outcome));
+            }
+        }
+        self.core.take_finished_runs();
+        let status = self.core.status();
+        if self.core.pose_seq() != self.published_seq {
+            self.published_seq = self.core.pose_seq();
+            if let Some(pose) = status.pose {
+                self.poses.send_replace(Some(PoseSample {
+                    seq: self.published_seq,
+                    pose,
+                    received_at_ms: unix_ms(),
+                }));
+            }
+        }
+        self.status.send_replace(status);
+    }
+
+    fn handle(&mut self, request: Request) {
+        let now = self.now();
+        match request {
+            Request::Upload { points, reply } => {
+                let _ = reply.send(self.core.upload(now, &points));
+            }
+            Request::Command { command, reply } => match self.core.command(now, command) {
+                Ok(id) => {
+                    self.pending.insert(id, reply);
+                }
+                Err(refusal) => {
+                    let _ = reply.send(Err(refusal));
+                }
+            },
+            Request::Mission { reply } => {
+                let _ = reply.send(self.core.mission());
+            }
+        }
+    }
+
+    async fn run(mut self, connector: Connector) {
+        let mut backoff = BACKOFF_START;
+        loop {
+            self.publish();
+            let opened = tokio::select! {
+                opened = tokio::time::timeout(IO_TIMEOUT, connector.open()) => opened,
+                _ = self.shutdown.changed() => return,
+            };
+            let reason = match opened {
+                Ok(Ok(stream)) => {
+                    backoff = BACKOFF_START;
+                    tracing::info!(address = %self.address, "link open");
+                    let now = self.now();
+                    self.core.on_connected(now);
+                    match self.serve(stream).await {
+                        Ended::Shutdown => return,
+                        Ended::Link(reason) => reason,
+                    }
+                }
+                Ok(Err(error)) => format!("cannot open {}: {error}", self.address),
+                Err(_) => format!("cannot open {}: timed out", self.address),
+            };
+            self.core.on_disconnected(format!(
+                "{reason}; retrying in {:.2} s",
+                backoff.as_secs_f64()
+            ));
+            self.publish();
+            let retry_at = Instant::now() + backoff;
+            backoff = (backoff * 2).min(BACKOFF_CAP);
+            loop {
+                tokio::select! {
+                    _ = tokio::time::sleep_until(retry_at) => break,
+                    Some(request) = self.requests.recv() => {
+                        self.handle(request);
+                        self.publish();
+                    }
+                    _ = self.shutdown.changed() => return,
+                }
+            }
+        }
+    }
+
+    async fn serve(&mut self, stream: Box<dyn Stream>) -> Ended {
+        let (mut reader, mut writer) = tokio::io::split(stream);
+        let mut buf = vec![0u8; 4096];
+        loop {
+            let out = self.core.take_output();
+            if !out.is_empty() {
+                match tokio::time::timeout(IO_TIMEOUT, async {
+                    writer.write_all(&out).await?;
+                    writer.flush().await
+                })
+                .await
+                {
+                    Ok(Ok(())) => {}
+                    Ok(Err(error)) => return Ended::Link(format!("write failed: {error}")),
+                    Err(_) => return Ended::Link("write timed out".into()),
+                }
+            }
+            self.publish();
+            let deadline = self
+                .core
+                .next_deadline()
+                .map(|at| self.start + Duration::from_millis(at));
+            tokio::select! {
+                read = reader.read(&mut buf) => match read {
+                    Ok(0) => return Ended::Link("link closed by the robot side".into()),
+                    Ok(n) => {
+                        let now = self.now();
+                        self.core.on_bytes(now, &buf[..n]);
+                    }
+                    Err(error) => return Ended::Link(format!("read failed: {error}")),
+                },
+                Some(request) = self.requests.recv() => self.handle(request),
+                _ = async {
+                    match deadline {
+                        Some(at) => tokio::time::sleep_until(at).await,
+                        None => std::future::pending().await,
+                    }
+                } => {
+                    let now = self.now();
+                    self.core.poll(now);
+                }
+                _ = self.shutdown.changed() => return Ended::Shutdown,
+            }
+        }
+    }
+}
