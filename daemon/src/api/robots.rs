@@ -18,6 +18,7 @@ use waylink_robot::paths::{PathError, parse_csv, validate_path};
 
 use super::AppState;
 use super::error::ApiError;
+use crate::session::status::RobotStatus;
 use crate::session::task::{Request, SessionHandle};
 
 fn session<'a>(state: &'a AppState, name: &str) -> Result<&'a SessionHandle, ApiError> {
@@ -28,22 +29,16 @@ fn session<'a>(state: &'a AppState, name: &str) -> Result<&'a SessionHandle, Api
 }
 
 /// `GET /api/robots`
-pub async fn list(State(state): State<AppState>) -> Json<Value> {
-    Json(json!(
-        state
-            .sessions
-            .values()
-            .map(|s| s.status())
-            .collect::<Vec<_>>()
-    ))
+pub async fn list(State(state): State<AppState>) -> Json<Vec<RobotStatus>> {
+    Json(state.sessions.values().map(|s| s.status()).collect())
 }
 
 /// `GET /api/robots/{name}`
 pub async fn get(
     State(state): State<AppState>,
     Path(name): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    Ok(Json(json!(session(&state, &name)?.status())))
+) -> Result<Json<RobotStatus>, ApiError> {
+    Ok(Json(session(&state, &name)?.status()))
 }
 
 #[derive(Deserialize)]

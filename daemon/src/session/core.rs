@@ -95,6 +95,12 @@ pub struct SessionCore {
     finished: Vec<RunReport>,
 }
 
+/// An `f32` telemetry value as `f64`, rounded to `1/scale` (below the `f32` resolution of
+/// the values the robot sends), so JSON shows 282.29 rather than 282.2900085449219.
+fn round(value: f32, scale: f64) -> f64 {
+    (f64::from(value) * scale).round() / scale
+}
+
 fn hex(id: u32) -> String {
     format!("{id:08x}")
 }
@@ -692,15 +698,15 @@ impl SessionCore {
             });
             PoseView {
                 t_ms: t.time_ms,
-                x: f64::from(t.pose.x),
-                y: f64::from(t.pose.y),
-                theta: f64::from(t.pose.theta),
-                v_cmd: f64::from(t.v_cmd),
-                omega_cmd: f64::from(t.omega_cmd),
-                v_meas: f64::from(t.v_meas),
-                omega_meas: f64::from(t.omega_meas),
+                x: round(t.pose.x, 1e3),
+                y: round(t.pose.y, 1e3),
+                theta: round(t.pose.theta, 1e5),
+                v_cmd: round(t.v_cmd, 1e3),
+                omega_cmd: round(t.omega_cmd, 1e4),
+                v_meas: round(t.v_meas, 1e3),
+                omega_meas: round(t.omega_meas, 1e4),
                 target: t.target_index,
-                cross_track_error_mm: cte,
+                cross_track_error_mm: cte.map(|e| (e * 1e3).round() / 1e3),
             }
         });
         let uploading = matches!(self.uploader.status(), UploadStatus::Uploading { .. });

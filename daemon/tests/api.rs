@@ -1,0 +1,376 @@
+//! Route tests: the real router with `oneshot`, real sessions, the real emulator firmware
+//! over an in-memory link.
+
+mod common;
+
+use axum::body::Body;
+use axum::http::{Method, StatusCode};
+use common::*;
+use serde_json::{Value, json};
+use waylink_robot::sim::{SimConfig, simulate};
+use waylinkd::session::status::MissionStateView;
+
+async fn upload_rectangle(d: &TestDaemon) -> String {
+    let (status, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{body}");
+    let id = body["mission_id"].as_str().unwrap().to_string();
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready && s.mission.mission_id.as_deref() == Some(&id)
+    })
+    .await;
+    id
+}
+
+#[tokio::test]
+async fn lists_robots_and_reports_link_robot_and_pose() {
+    let d = TestDaemon::emulated();
+    let status = d.connected("emu").await;
+    assert_eq!(status.robot.unwrap().waypoint_capacity, 1024);
+    let (code, list) = d.get("/api/robots").await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(list[0]["name"], "emu");
+    assert_eq!(list[0]["link"], "connected");
+    let (code, one) = d.get("/api/robots/emu").await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(one["robot"]["protocol_version"], 1);
+    assert_eq!(one["mission"]["state"], "none");
+    assert_eq!(one["params"]["k2"], 2.9671);
+    d.wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
+        .await;
+    let (_, one) = d.get("/api/robots/emu").await;
+    assert_eq!(one["pose"]["x"], 200.0);
+    let (code, health) = d.get("/healthz").await;
+    assert_eq!(
+        (code, health["status"].as_str()),
+        (StatusCode::OK, Some("ok"))
+    );
+}
+
+#[tokio::test]
+async fn uploads_json_and_csv_and_returns_the_held_mission() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    let id = upload_rectangle(&d).await;
+    let (code, mission) = d.get("/api/robots/emu/mission").await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(mission["mission_id"], id.as_str());
+    assert_eq!(mission["crc"], "37abc494");
+    assert_eq!(mission["waypoints"].as_array().unwrap().len(), 5);
+    assert_eq!(mission["upload"]["state"], "completed");
+    let csv = "x,y\n0,0\n100,0\n100,100\n";
+    let (code, body) = d
+        .call(
+            Method::PUT,
+            "/api/robots/emu/mission",
+            Some("text/csv"),
+            csv,
+        )
+        .await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    let new_id = body["mission_id"].as_str().unwrap().to_string();
+    d.wait_for("emu", 10, "holding the CSV mission", |s| {
+        s.mission.mission_id.as_deref() == Some(&new_id) && s.mission.count == 3
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn a_run_is_scored_like_the_simulator() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    upload_rectangle(&d).await;
+    let (code, body) = d.post("/api/robots/emu/start").await;
+    assert_eq!((code, &body), (StatusCode::OK, &json!({"result": "done"})));
+    let running = d
+        .wait_for("emu", 10, "running", |s| s.run_id.is_some())
+        .await;
+    let run_id = running.run_id.unwrap();
+    d.wait_for("emu", 30, "completed", |s| {
+        s.mission.state == MissionStateView::Completed
+    })
+    .await;
+    let (code, report) = d.get(&format!("/api/runs/{run_id}")).await;
+    assert_eq!(code, StatusCode::OK, "{report}");
+    assert_eq!(report["outcome"], "completed");
+    assert_eq!(report["waypoints"], 5);
+    assert_eq!(report["waypoints_reached"], 4);
+    assert_eq!(report["reached_all_waypoints"], true);
+    let sim = simulate(&waylink_robot::paths::rectangle(), &SimConfig::default());
+    let cte = report["metrics"]["avg_cross_track_error_mm"]
+        .as_f64()
+        .unwrap();
+    let verr = report["metrics"]["avg_velocity_error_mm_s"]
+        .as_f64()
+        .unwrap();
+    let duration = report["duration_s"].as_f64().unwrap();
+    // Telemetry samples every 100 ms of robot time (200 Hz at 20× speed) instead of every 5 ms.
+    assert!(
+        (cte - sim.metrics.avg_cross_track_error_mm).abs() < 1.0,
+        "run {cte} mm, sim {} mm",
+        sim.metrics.avg_cross_track_error_mm
+    );
+    assert!(
+        (verr - sim.metrics.avg_velocity_error_mm_s).abs() < 1.0,
+        "run {verr}, sim {}",
+        sim.metrics.avg_velocity_error_mm_s
+    );
+    assert!(
+        (duration - sim.duration_s).abs() < 0.5,
+        "run {duration} s, sim {} s",
+        sim.duration_s
+    );
+    let (_, runs) = d.get("/api/robots/emu/runs").await;
+    assert_eq!(runs.as_array().unwrap().len(), 1);
+    assert!(runs[0].get("track").is_none(), "lists leave the track out");
+    assert!(report["track"].as_array().unwrap().len() > 50);
+}
+
+#[tokio::test]
+async fn commands_follow_the_robot_state() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    let (code, body) = d.post("/api/robots/emu/start").await;
+    assert_eq!(
+        code,
+        StatusCode::CONFLICT,
+        "start without a mission: {body}"
+    );
+    assert!(body["error"].as_str().unwrap().contains("no mission"));
+    let (code, _) = d.post("/api/robots/emu/resume").await;
+    assert_eq!(code, StatusCode::CONFLICT);
+    upload_rectangle(&d).await;
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+    d.wait_for("emu", 5, "running", |s| {
+        s.mission.state == MissionStateView::Running
+    })
+    .await;
+    let (code, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::CONFLICT, "upload while running: {body}");
+    assert_eq!(d.post("/api/robots/emu/pause").await.0, StatusCode::OK);
+    d.wait_for("emu", 5, "paused", |s| {
+        s.mission.state == MissionStateView::Paused
+    })
+    .await;
+    assert_eq!(d.post("/api/robots/emu/resume").await.0, StatusCode::OK);
+    assert_eq!(d.post("/api/robots/emu/stop").await.0, StatusCode::OK);
+    let stopped = d
+        .wait_for("emu", 5, "aborted", |s| {
+            s.mission.state == MissionStateView::Aborted
+        })
+        .await;
+    assert!(stopped.run_id.is_none());
+    let (_, runs) = d.get("/api/runs").await;
+    assert_eq!(runs[0]["outcome"], "aborted");
+    let pose = json!({"x": 100.0, "y": 150.0, "theta": 0.5});
+    let (code, body) = d
+        .call(
+            Method::POST,
+            "/api/robots/emu/pose",
+            Some("application/json"),
+            pose.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{body}");
+    d.wait_for("emu", 5, "at the new pose", |s| {
+        s.pose.is_some_and(|p| p.x == 100.0 && p.y == 150.0)
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn params_are_validated_merged_and_applied() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    let (code, body) = d
+        .put_json("/api/robots/emu/params", &json!({"v_max": 60, "k1": 0.03}))
+        .await;
+    assert_eq!(code, StatusCode::OK, "{body}");
+    let (_, params) = d.get("/api/robots/emu/params").await;
+    assert_eq!(
+        (
+            params["v_max"].as_f64(),
+            params["k1"].as_f64(),
+            params["k2"].as_f64()
+        ),
+        (Some(60.0), Some(0.03), Some(2.9671))
+    );
+    assert_eq!(params["ranges"]["k1"], json!([0, 5]));
+    let (code, body) = d
+        .put_json("/api/robots/emu/params", &json!({"v_max": 500}))
+        .await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(body["detail"]["field"], "v_max");
+    let (code, body) = d
+        .put_json("/api/robots/emu/params", &json!({"gain": 1}))
+        .await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        body["error"]
+            .as_str()
+            .unwrap()
+            .contains("unknown parameter `gain`")
+    );
+    let (_, params) = d.get("/api/robots/emu/params").await;
+    assert_eq!(
+        params["v_max"].as_f64(),
+        Some(60.0),
+        "a refused change changes nothing"
+    );
+}
+
+#[tokio::test]
+async fn every_bad_request_gets_its_status_and_changes_nothing() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    let id = upload_rectangle(&d).await;
+    let runs_before = d.get("/api/runs").await.1;
+    let cases: Vec<(&str, Option<&str>, String, StatusCode, &str)> = vec![
+        (
+            "malformed JSON",
+            Some("application/json"),
+            "{\"waypoints\": [".into(),
+            StatusCode::BAD_REQUEST,
+            "malformed JSON",
+        ),
+        (
+            "wrong field",
+            Some("application/json"),
+            "{\"points\": []}".into(),
+            StatusCode::BAD_REQUEST,
+            "unknown field",
+        ),
+        (
+            "wrong content type",
+            Some("text/plain"),
+            "x,y\n0,0\n1,1\n".into(),
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "Content-Type",
+        ),
+        (
+            "no content type",
+            None,
+            "{}".into(),
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "Content-Type",
+        ),
+        (
+            "NaN in CSV",
+            Some("text/csv"),
+            "x,y\n0,0\nNaN,1\n".into(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "waypoint 1",
+        ),
+        (
+            "NaN literal in JSON",
+            Some("application/json"),
+            "{\"waypoints\":[{\"x\":NaN,\"y\":0}]}".into(),
+            StatusCode::BAD_REQUEST,
+            "malformed JSON",
+        ),
+        (
+            "one waypoint",
+            Some("application/json"),
+            json!({"waypoints":[{"x":1,"y":1}]}).to_string(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "at least 2",
+        ),
+        (
+            "duplicate consecutive",
+            Some("application/json"),
+            json!({"waypoints":[{"x":1,"y":1},{"x":5,"y":5},{"x":5,"y":5}]}).to_string(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "waypoint 2 repeats waypoint 1",
+        ),
+        (
+            "out of range",
+            Some("application/json"),
+            json!({"waypoints":[{"x":1,"y":1},{"x":1e9,"y":5}]}).to_string(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "beyond",
+        ),
+    ];
+    for (what, content_type, body, expected, message) in cases {
+        let (code, answer) = d
+            .call(Method::PUT, "/api/robots/emu/mission", content_type, body)
+            .await;
+        assert_eq!(code, expected, "{what}: {answer}");
+        assert!(
+            answer["error"].as_str().unwrap().contains(message),
+            "{what}: {answer}"
+        );
+    }
+    let over: Vec<Value> = (0..2000).map(|i| json!({"x": i, "y": 0})).collect();
+    let (code, answer) = d
+        .put_json("/api/robots/emu/mission", &json!({"waypoints": over}))
+        .await;
+    assert_eq!(
+        code,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "over capacity: {answer}"
+    );
+    assert_eq!(answer["detail"], json!({"count": 2000, "capacity": 1024}));
+    let huge: Vec<Value> = (0..100_000).map(|i| json!({"x": i, "y": i})).collect();
+    let (code, answer) = d
+        .put_json("/api/robots/emu/mission", &json!({"waypoints": huge}))
+        .await;
+    assert_eq!(
+        code,
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "100 000 waypoints: {answer}"
+    );
+    let (code, answer) = d.put_json("/api/robots/nobody/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::NOT_FOUND);
+    assert!(answer["error"].as_str().unwrap().contains("nobody"));
+    assert_eq!(d.get("/api/runs/nope").await.0, StatusCode::NOT_FOUND);
+    assert_eq!(d.get("/api/nothing").await.0, StatusCode::NOT_FOUND);
+    let (code, _) = d
+        .call(
+            Method::POST,
+            "/api/robots/emu/pose",
+            Some("application/json"),
+            "{\"x\": 1}",
+        )
+        .await;
+    assert_eq!(code, StatusCode::BAD_REQUEST);
+    // Nothing changed: the robot holds the same mission, no run appeared.
+    let (_, mission) = d.get("/api/robots/emu/mission").await;
+    assert_eq!(mission["mission_id"], id.as_str());
+    assert_eq!(mission["waypoints"].as_array().unwrap().len(), 5);
+    assert_eq!(d.get("/api/runs").await.1, runs_before);
+}
+
+#[tokio::test]
+async fn a_token_protects_the_api_but_not_health() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], Some("s3cret"));
+    assert_eq!(d.get("/api/robots").await.0, StatusCode::UNAUTHORIZED);
+    assert_eq!(d.get("/metrics").await.0, StatusCode::UNAUTHORIZED);
+    assert_eq!(d.get("/healthz").await.0, StatusCode::OK);
+    let request = axum::http::Request::get("/api/robots")
+        .header("authorization", "Bearer s3cret")
+        .body(Body::empty())
+        .unwrap();
+    let response = tower::ServiceExt::oneshot(d.router.clone(), request)
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(d.get("/api/robots?token=s3cret").await.0, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn metrics_speak_prometheus() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    upload_rectangle(&d).await;
+    let (code, body) = d.get("/metrics").await;
+    assert_eq!(code, StatusCode::OK);
+    let text = body.as_str().unwrap();
+    assert!(
+        text.contains("waylink_link_state{robot=\"emu\",state=\"connected\"} 1"),
+        "{text}"
+    );
+    assert!(
+        text.contains("waylink_uploads_total{robot=\"emu\",outcome=\"completed\"} 1"),
+        "{text}"
+    );
+    assert!(text.contains("waylink_websocket_clients 0"));
+}

@@ -1,0 +1,156 @@
+//! A daemon with real sessions for tests: the router, the session handles, a temporary data
+//! directory, and helpers to call routes and wait for conditions with a deadline.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Method, Request, StatusCode};
+use http_body_util::BodyExt;
+use serde_json::Value;
+use tokio::sync::watch;
+use tower::ServiceExt;
+use waylinkd::address::Address;
+use waylinkd::api::{AppState, router};
+use waylinkd::session::core::SessionConfig;
+use waylinkd::session::status::RobotStatus;
+use waylinkd::session::task::{SessionHandle, spawn_session};
+use waylinkd::store::Store;
+
+pub struct TestDaemon {
+    pub router: Router,
+    pub state: AppState,
+    pub sessions: Vec<SessionHandle>,
+    pub store: Arc<Store>,
+    pub dir: PathBuf,
+    pub stop: watch::Sender<bool>,
+}
+
+impl Drop for TestDaemon {
+    fn drop(&mut self) {
+        self.stop.send_replace(true);
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+pub fn temp_dir(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!(
+        "waylinkd-{tag}-{}-{}",
+        std::process::id(),
+        rand::random::<u32>()
+    ))
+}
+
+impl TestDaemon {
+    /// One robot per `(name, address)`; `token` protects the API when set.
+    pub fn start(robots: &[(&str, &str)], token: Option<&str>) -> Self {
+        let dir = temp_dir("test");
+        let store = Arc::new(Store::open(&dir).unwrap());
+        let (stop, stop_rx) = watch::channel(false);
+        let sessions: Vec<_> = robots
+            .iter()
+            .map(|(name, address)| {
+                let address = Address::parse(address).unwrap();
+                spawn_session(
+                    name,
+                    &address,
+                    SessionConfig::default(),
+                    store.clone(),
+                    stop_rx.clone(),
+                )
+                .unwrap()
+                .0
+            })
+            .collect();
+        let state = AppState::new(sessions.clone(), store.clone(), token.map(str::to_string));
+        Self {
+            router: router(state.clone()),
+            state,
+            sessions,
+            store,
+            dir,
+            stop,
+        }
+    }
+
+    /// An emulated robot `emu` running 20× faster than real time with 200 Hz telemetry.
+    pub fn emulated() -> Self {
+        Self::start(&[("emu", "emulator:speed=20,telemetry_hz=200")], None)
+    }
+
+    pub fn session(&self, name: &str) -> &SessionHandle {
+        self.sessions.iter().find(|s| s.name == name).unwrap()
+    }
+
+    /// Calls a route; returns the status and the body as JSON (or as a JSON string if not JSON).
+    pub async fn call(
+        &self,
+        method: Method,
+        uri: &str,
+        content_type: Option<&str>,
+        body: impl Into<Body>,
+    ) -> (StatusCode, Value) {
+        let mut request = Request::builder().method(method).uri(uri);
+        if let Some(ct) = content_type {
+            request = request.header("content-type", ct);
+        }
+        let response = self
+            .router
+            .clone()
+            .oneshot(request.body(body.into()).unwrap())
+            .await
+            .unwrap();
+        let status = response.status();
+        let bytes = response.into_body().collect().await.unwrap().to_bytes();
+        let value = serde_json::from_slice(&bytes)
+            .unwrap_or_else(|_| Value::String(String::from_utf8_lossy(&bytes).into()));
+        (status, value)
+    }
+
+    pub async fn get(&self, uri: &str) -> (StatusCode, Value) {
+        self.call(Method::GET, uri, None, Body::empty()).await
+    }
+
+    pub async fn post(&self, uri: &str) -> (StatusCode, Value) {
+        self.call(Method::POST, uri, None, Body::empty()).await
+    }
+
+    pub async fn put_json(&self, uri: &str, body: &Value) -> (StatusCode, Value) {
+        self.call(Method::PUT, uri, Some("application/json"), body.to_string())
+            .await
+    }
+
+    /// Waits until the robot's status satisfies `condition`, failing after `secs` seconds.
+    pub async fn wait_for(
+        &self,
+        name: &str,
+        secs: u64,
+        what: &str,
+        condition: impl FnMut(&RobotStatus) -> bool,
+    ) -> RobotStatus {
+        let mut watch = self.session(name).status_watch();
+        match tokio::time::timeout(Duration::from_secs(secs), watch.wait_for(condition)).await {
+            Ok(Ok(status)) => status.clone(),
+            _ => panic!(
+                "{name}: not {what} within {secs} s; status: {:#?}",
+                self.session(name).status()
+            ),
+        }
+    }
+
+    pub async fn connected(&self, name: &str) -> RobotStatus {
+        self.wait_for(name, 10, "connected", |s| {
+            s.link == waylinkd::session::status::LinkState::Connected
+        })
+        .await
+    }
+}
+
+pub fn rectangle() -> Value {
+    serde_json::json!({ "waypoints": [
+        {"x": 200, "y": 200}, {"x": 600, "y": 200}, {"x": 600, "y": 500}, {"x": 200, "y": 500}, {"x": 200, "y": 200}
+    ]})
+}
