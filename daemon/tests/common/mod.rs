@@ -154,3 +154,18 @@ pub fn rectangle() -> Value {
         {"x": 200, "y": 200}, {"x": 600, "y": 200}, {"x": 600, "y": 500}, {"x": 200, "y": 500}, {"x": 200, "y": 200}
     ]})
 }
+
+/// A temporary directory removed when dropped.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        Self(temp_dir(tag))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}

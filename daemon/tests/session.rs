@@ -1,0 +1,347 @@
+//! Session tests: the sans-IO core against the real firmware, millisecond by millisecond
+//! (heartbeats, liveness, version mismatch, reboots, command timeouts), and the async shell
+//! under tokio's paused clock (backoff) and over real TCP (a link killed and restored).
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::sync::watch;
+use waylink_protocol::*;
+use waylink_robot::control::Point as RobotPoint;
+use waylink_robot::firmware::{Firmware, FirmwareConfig};
+use waylink_robot::link::{LinkConfig, spawn_robot};
+use waylink_robot::paths;
+use waylinkd::address::Address;
+use waylinkd::runs::RunOutcome;
+use waylinkd::session::core::{Refusal, SessionConfig, SessionCore};
+use waylinkd::session::status::{LinkState, MissionStateView, SessionEvent};
+use waylinkd::session::task::spawn_session;
+use waylinkd::store::Store;
+
+struct Bench {
+    core: SessionCore,
+    robot: Firmware,
+    now: u64,
+    cut: bool,
+    sent: Vec<GroundMessage>,
+    _dir: common::TempDir,
+}
+
+impl Bench {
+    fn new(config: FirmwareConfig) -> Self {
+        let dir = common::TempDir::new("session");
+        let store = Arc::new(Store::open(&dir.0).unwrap());
+        let mut core = SessionCore::new("r1", "test", SessionConfig::default(), store, 0);
+        core.on_connected(0);
+        Self {
+            core,
+            robot: Firmware::new(config),
+            now: 0,
+            cut: false,
+            sent: Vec::new(),
+            _dir: dir,
+        }
+    }
+
+    fn step(&mut self) {
+        let now = self.now;
+        let out = self.core.take_output();
+        let mut decoder = FrameDecoder::<GroundMessage>::new();
+        let mut input = &out[..];
+        while let Some(Ok(frame)) = decoder.decode_next(&mut input) {
+            self.sent.push(frame.message);
+        }
+        if !self.cut {
+            self.robot.receive(now, &out);
+        }
+        self.robot.advance(now, 1);
+        while let Some(frame) = self.robot.poll_transmit() {
+            if !self.cut {
+                self.core.on_bytes(now, &frame);
+            }
+        }
+        self.core.poll(now);
+        self.now += 1;
+    }
+
+    fn run_until(&mut self, limit_ms: u64, mut done: impl FnMut(&mut Self) -> bool) {
+        let deadline = self.now + limit_ms;
+        while !done(self) {
+            assert!(
+                self.now < deadline,
+                "condition not met within {limit_ms} ms: {:#?}",
+                self.core.status()
+            );
+            self.step();
+        }
+    }
+
+    fn events(&mut self) -> Vec<SessionEvent> {
+        self.core.take_events()
+    }
+}
+
+fn connected(b: &mut Bench) -> bool {
+    b.core.status().link == LinkState::Connected
+}
+
+#[test]
+fn handshake_then_a_heartbeat_every_second() {
+    let mut b = Bench::new(FirmwareConfig {
+        boot_id: 0xabc,
+        ..FirmwareConfig::default()
+    });
+    b.run_until(100, connected);
+    let status = b.core.status();
+    assert_eq!(status.robot.unwrap().boot_id, 0xabc);
+    assert!(matches!(
+        b.sent[0],
+        GroundMessage::Hello {
+            protocol_version: PROTOCOL_VERSION
+        }
+    ));
+    b.sent.clear();
+    let start = b.now;
+    b.run_until(20_000, |b| b.now >= start + 10_000);
+    let beats: Vec<u32> = b
+        .sent
+        .iter()
+        .filter_map(|m| {
+            if let GroundMessage::Heartbeat { time_ms } = m {
+                Some(*time_ms)
+            } else {
+                None
+            }
+        })
+        .collect();
+    // One per second, on the second (the one due at 10 000 ms is still in the output buffer).
+    let expected: Vec<u32> = (1..=9).map(|s| s * 1000).collect();
+    assert_eq!(beats, expected, "window starting at {start} ms");
+    assert!(b.core.status().stats.rtt_ms.is_some());
+}
+
+#[test]
+fn silence_marks_the_link_lost_after_the_timeout_and_any_frame_restores_it() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.cut = true;
+    let cut_at = b.now;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let after = b.now - cut_at;
+    assert!((3000..3100).contains(&after), "lost after {after} ms");
+    let status = b.core.status();
+    assert!(
+        status
+            .reason
+            .unwrap()
+            .contains("no frame from the robot for 3.0 s")
+    );
+    assert_eq!(status.stats.link_losses, 1);
+    b.cut = false;
+    b.run_until(100, connected);
+}
+
+#[test]
+fn a_robot_of_another_protocol_version_is_reported_and_sent_nothing() {
+    let mut b = Bench::new(FirmwareConfig {
+        protocol_version: 2,
+        ..FirmwareConfig::default()
+    });
+    b.run_until(1000, |b| b.core.status().link == LinkState::Error);
+    let reason = b.core.status().reason.unwrap();
+    assert!(
+        reason.contains("robot speaks version 2, waylinkd speaks version 1"),
+        "{reason}"
+    );
+    b.sent.clear();
+    b.run_until(10_000, |b| b.now > 8000);
+    assert!(b.sent.is_empty(), "sent {:?}", b.sent);
+    let points: Vec<RobotPoint> = paths::rectangle();
+    assert!(matches!(
+        b.core.upload(b.now, &points),
+        Err(Refusal::NotConnected(_))
+    ));
+}
+
+#[test]
+fn a_reboot_during_a_run_interrupts_it() {
+    let mut b = Bench::new(FirmwareConfig {
+        boot_id: 1,
+        ..FirmwareConfig::default()
+    });
+    b.run_until(100, connected);
+    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(2000, |b| b.core.status().run_id.is_some());
+    let started = b.now;
+    b.run_until(5000, |b| b.now >= started + 3000);
+    b.robot = Firmware::new(FirmwareConfig {
+        boot_id: 2,
+        ..FirmwareConfig::default()
+    });
+    b.run_until(2000, |b| {
+        b.core.status().robot.is_some_and(|r| r.boot_id == 2)
+    });
+    let status = b.core.status();
+    assert_eq!(status.mission.state, MissionStateView::Interrupted);
+    assert!(
+        status
+            .mission
+            .reason
+            .unwrap()
+            .contains("rebooted (boot id 00000001 → 00000002)")
+    );
+    let events = b.events();
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, SessionEvent::Robot { rebooted: true, .. }))
+    );
+    let report = events
+        .iter()
+        .find_map(|e| {
+            if let SessionEvent::Run { report } = e {
+                Some(report.clone())
+            } else {
+                None
+            }
+        })
+        .unwrap();
+    assert_eq!(report.outcome, RunOutcome::Interrupted);
+    assert!(report.metrics.samples > 50);
+}
+
+#[test]
+fn an_unanswered_command_times_out_after_its_retries() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.cut = true;
+    let id = b.core.command(b.now, Command::Stop).unwrap();
+    let mut outcome = None;
+    b.run_until(20_000, |b| {
+        outcome = b
+            .core
+            .take_outcomes()
+            .into_iter()
+            .find(|(i, _, _)| *i == id)
+            .map(|(_, _, o)| o);
+        outcome.is_some()
+    });
+    assert_eq!(outcome, Some(CommandOutcome::TimedOut { attempts: 8 }));
+    let stops = b
+        .sent
+        .iter()
+        .filter(|m| {
+            matches!(
+                m,
+                GroundMessage::Command {
+                    command: Command::Stop,
+                    ..
+                }
+            )
+        })
+        .count();
+    assert_eq!(stops, 8);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_failing_link_is_retried_with_capped_backoff() {
+    let dir = common::TempDir::new("backoff");
+    let store = Arc::new(Store::open(&dir.0).unwrap());
+    let (_stop, stop_rx) = watch::channel(false);
+    let address = Address::parse("serial:/dev/waylink-does-not-exist").unwrap();
+    let (session, _task) =
+        spawn_session("r1", &address, SessionConfig::default(), store, stop_rx).unwrap();
+    let mut status = session.status_watch();
+    let mut delays = Vec::new();
+    let start = tokio::time::Instant::now();
+    while delays.len() < 8 {
+        status.changed().await.unwrap();
+        let s = status.borrow_and_update().clone();
+        if let Some(reason) = s.reason.filter(|_| s.link == LinkState::Error) {
+            assert!(
+                reason.contains("cannot open serial:/dev/waylink-does-not-exist"),
+                "{reason}"
+            );
+            let delay = reason
+                .rsplit("retrying in ")
+                .next()
+                .unwrap()
+                .trim_end_matches(" s")
+                .to_string();
+            if delays.last() != Some(&delay) || delays.len() >= 6 {
+                delays.push(delay);
+            }
+        }
+    }
+    assert_eq!(
+        delays,
+        [
+            "0.25", "0.50", "1.00", "2.00", "4.00", "5.00", "5.00", "5.00"
+        ]
+    );
+    let elapsed = start.elapsed();
+    assert!(
+        elapsed >= Duration::from_millis(250 + 500 + 1000 + 2000 + 4000 + 5000),
+        "{elapsed:?}"
+    );
+}
+
+#[tokio::test]
+async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
+    let dir = common::TempDir::new("recover");
+    let store = Arc::new(Store::open(&dir.0).unwrap());
+    let serve = |port: u16, boot_id: u32| async move {
+        let listener = tokio::net::TcpListener::bind(("127.0.0.1", port))
+            .await
+            .unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let (stop, stop_rx) = watch::channel(false);
+        let (robot, _) = spawn_robot(
+            Firmware::new(FirmwareConfig {
+                boot_id,
+                ..FirmwareConfig::default()
+            }),
+            LinkConfig::default(),
+            stop_rx,
+        );
+        let accept = tokio::spawn(waylink_robot::transport::serve_tcp(listener, robot));
+        (port, stop, accept)
+    };
+    let (port, stop, accept) = serve(0, 10).await;
+    let (_session_stop, stop_rx) = watch::channel(false);
+    let address = Address::parse(&format!("tcp:127.0.0.1:{port}")).unwrap();
+    let (session, _task) =
+        spawn_session("r1", &address, SessionConfig::default(), store, stop_rx).unwrap();
+    let mut status = session.status_watch();
+    let wait = |what: &'static str, pred: fn(&waylinkd::session::status::RobotStatus) -> bool| {
+        let mut status = status.clone();
+        async move {
+            tokio::time::timeout(Duration::from_secs(15), status.wait_for(pred))
+                .await
+                .unwrap_or_else(|_| panic!("not {what}"))
+                .unwrap()
+                .clone()
+        }
+    };
+    let first = wait("connected", |s| s.link == LinkState::Connected).await;
+    assert_eq!(first.robot.unwrap().boot_id, 10);
+    // Kill the robot: its host stops and the listener goes away.
+    stop.send_replace(true);
+    accept.abort();
+    let down = wait("down", |s| s.link == LinkState::Error).await;
+    assert!(down.reason.unwrap().contains("retrying"));
+    // The robot comes back on the same port, freshly booted.
+    let (_, _stop2, _accept2) = serve(port, 11).await;
+    let back = wait("reconnected", |s| {
+        s.link == LinkState::Connected && s.robot.is_some_and(|r| r.boot_id == 11)
+    })
+    .await;
+    assert!(back.stats.connects >= 2);
+    status.borrow_and_update();
+}
