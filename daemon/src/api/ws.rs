@@ -74,7 +74,7 @@ async fn stream(mut socket: WebSocket, session: SessionHandle, interval: Option<
     {
         return;
     }
-    let mut last_seq = poses.borrow().map_or(0, |p| p.seq);
+    let mut last_seq = poses.borrow().as_ref().map_or(0, |p| p.seq);
     let mut next_pose_at = Instant::now();
     let mut held = false;
     loop {
@@ -124,18 +124,26 @@ async fn stream(mut socket: WebSocket, session: SessionHandle, interval: Option<
             },
         };
         if send_pose {
-            let Some(pose) = *poses.borrow_and_update() else {
+            let Some((seq, json)) = poses
+                .borrow_and_update()
+                .as_ref()
+                .map(|p| (p.seq, p.json.clone()))
+            else {
                 continue;
             };
-            let missed = pose.seq.saturating_sub(last_seq + 1);
-            last_seq = pose.seq;
+            let missed = seq.saturating_sub(last_seq + 1);
+            last_seq = seq;
             if let Some(every) = interval {
                 next_pose_at = Instant::now() + every;
             }
-            let mut message = serde_json::to_value(pose).unwrap_or_default();
-            message["type"] = "pose".into();
-            message["missed"] = missed.into();
-            if socket.send(text(message)).await.is_err() {
+            // The sample's JSON, serialised once for all viewers, with this client's fields in front.
+            let body = json.strip_prefix('{').unwrap_or("}");
+            let message = format!("{{\"type\":\"pose\",\"missed\":{missed},{body}");
+            if socket
+                .send(Message::Text(Utf8Bytes::from(message)))
+                .await
+                .is_err()
+            {
                 return;
             }
         }

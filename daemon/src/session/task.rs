@@ -53,15 +53,18 @@ pub enum Request {
 }
 
 /// The newest telemetry sample, for viewers.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct PoseSample {
     /// Sample number since the daemon started; gaps tell a viewer how many it missed.
     pub seq: u64,
     /// The pose and velocities.
     #[serde(flatten)]
     pub pose: PoseView,
-    /// When the daemon received it, ms since the Unix epoch.
-    pub received_at_ms: u64,
+    /// When the daemon received it, µs since the Unix epoch.
+    pub received_at_us: u64,
+    /// This sample as a JSON object, serialised once for every viewer.
+    #[serde(skip)]
+    pub json: Arc<str>,
 }
 
 /// A running session, as the API sees it.
@@ -233,11 +236,17 @@ impl Shell {
         if self.core.pose_seq() != self.published_seq {
             self.published_seq = self.core.pose_seq();
             if let Some(pose) = status.pose {
-                self.poses.send_replace(Some(PoseSample {
+                let received_at_us = SystemTime::now()
+                    .duration_since(UNIX_EPOCH)
+                    .map_or(0, |d| d.as_micros() as u64);
+                let mut sample = PoseSample {
                     seq: self.published_seq,
                     pose,
-                    received_at_ms: unix_ms(),
-                }));
+                    received_at_us,
+                    json: Arc::from(""),
+                };
+                sample.json = serde_json::to_string(&sample).unwrap_or_default().into();
+                self.poses.send_replace(Some(sample));
             }
         }
         self.status.send_replace(status);
