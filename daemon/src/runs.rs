@@ -278,7 +278,9 @@ mod tests {
         assert_eq!(run.cross_track(50.0, 3.0, 1), Some(3.0));
         let report = run.finish(RunOutcome::Aborted, Some("stopped".into()), 9000);
         assert_eq!(report.metrics.samples, 3);
-        assert!((report.metrics.avg_cross_track_error_mm - 3.0).abs() < 1e-9);
+        // 2 mm and 4 mm from the first leg, 2 mm from the second (x = 100).
+        assert!((report.metrics.avg_cross_track_error_mm - 8.0 / 3.0).abs() < 1e-9);
+        assert_eq!(report.metrics.max_cross_track_error_mm, 4.0);
         assert!((report.metrics.avg_velocity_error_mm_s - 2.0).abs() < 1e-6);
         assert_eq!(report.duration_s, 1.5);
         assert_eq!(report.waypoints_reached, 1);

@@ -374,3 +374,25 @@ async fn metrics_speak_prometheus() {
     );
     assert!(text.contains("waylink_websocket_clients 0"));
 }
+
+#[tokio::test]
+async fn an_unreachable_robot_answers_503_with_the_reason() {
+    let d = TestDaemon::start(&[("r1", "serial:/dev/waylink-absent")], None);
+    d.wait_for("r1", 5, "in error", |s| {
+        s.link == waylinkd::session::status::LinkState::Error
+    })
+    .await;
+    let (code, body) = d.put_json("/api/robots/r1/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::SERVICE_UNAVAILABLE, "{body}");
+    assert!(
+        body["error"]
+            .as_str()
+            .unwrap()
+            .contains("cannot open serial:/dev/waylink-absent"),
+        "{body}"
+    );
+    let (code, _) = d.post("/api/robots/r1/start").await;
+    assert_eq!(code, StatusCode::SERVICE_UNAVAILABLE);
+    let (_, status) = d.get("/api/robots/r1").await;
+    assert_eq!(status["link"], "error");
+}

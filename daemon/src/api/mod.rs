@@ -3,6 +3,7 @@
 pub mod error;
 pub mod metrics;
 pub mod robots;
+pub mod web;
 pub mod ws;
 
 use std::collections::BTreeMap;
@@ -81,6 +82,8 @@ pub fn router(state: AppState) -> Router {
         .route("/metrics", get(metrics::prometheus))
         .route_layer(middleware::from_fn_with_state(state.clone(), guard));
     Router::new()
+        .route("/", get(web::index))
+        .route("/{*path}", get(web::asset))
         .route("/healthz", get(healthz))
         .merge(api)
         .fallback(not_found)

@@ -1,0 +1,479 @@
+// The Waylink ground-station page: wires the arena, the path editor, mission control, the
+// parameters form, the link panel, the live charts and the runs table to the daemon's API.
+
+import { api, Telemetry } from './api.js';
+import { ArenaView } from './arena.js';
+import { TimeChart } from './chart.js';
+import { PathEditor } from './editor.js';
+import { parseCsv, parseJson, rectangle, simplify, toCsv, toJson, validatePath } from './path.js';
+
+const $ = (id) => document.getElementById(id);
+const PARAMS = [
+  ['k1', 'k₁', '1/s', 0, 5, 0.0247], ['k2', 'k₂', 'rad/mm²', 0, 5, 2.9671], ['k3', 'k₃', 'rad/mm', 0, 5, 0.552],
+  ['v_r', 'v_r', 'mm/s', 0, 200, 40], ['v_min', 'v_min', 'mm/s', 0, 200, 0], ['v_max', 'v_max', 'mm/s', 0, 200, 41],
+  ['omega_min', 'ω_min', 'rad/s', 0, 10, 0], ['omega_max', 'ω_max', 'rad/s', 0, 10, 0.747], ['d_t', 'd_T', 'mm', 0.001, 500, 27],
+];
+const MAX_TRAIL = 20000;
+
+const state = {
+  robots: [],
+  robot: null,
+  status: null,
+  mission: [],
+  pose: null,
+  trail: [],
+  stale: false,
+  overlay: null,
+  obstacles: [],
+  tool: 'edit',
+  stroke: null,
+  drag: null,
+  panning: null,
+  telemetry: null,
+  userView: false,
+  dirty: true,
+};
+
+const view = new ArenaView($('arena'));
+const editor = new PathEditor(() => { pathChanged(); });
+const cteChart = new TimeChart($('chart-cte'), { title: 'cross-track error', unit: 'mm', series: [{ name: 'cross-track', color: '#dc2626' }] });
+const vChart = new TimeChart($('chart-v'), {
+  title: 'linear velocity', unit: 'mm/s',
+  series: [{ name: 'commanded v', color: '#2563eb' }, { name: 'measured v', color: '#16a34a' }],
+});
+
+// Exposed for the browser tests and for anyone curious in the console.
+window.waylink = { state, editor, view };
+
+function showError(id, error) {
+  $(id).textContent = error ? (error.message || String(error)) : '';
+}
+
+function capacity() {
+  return state.status?.robot?.waypoint_capacity;
+}
+
+function sameAsMission() {
+  const a = editor.points, b = state.mission;
+  return a.length === b.length && a.every((p, i) => Math.abs(p.x - b[i].x) < 1e-3 && Math.abs(p.y - b[i].y) < 1e-3);
+}
+
+function pathChanged() {
+  const problem = validatePath(editor.points, capacity());
+  $('path-count').textContent = `${editor.points.length} waypoint${editor.points.length === 1 ? '' : 's'}`;
+  $('path-error').textContent = editor.points.length ? (problem || '') : '';
+  updateButtons();
+  state.dirty = true;
+}
+
+function updateButtons() {
+  const s = state.status;
+  const connected = s?.link === 'connected';
+  const mission = s?.mission?.state;
+  const problem = validatePath(editor.points, capacity());
+  $('upload').disabled = !connected || !!problem || mission === 'uploading' || mission === 'running' || mission === 'paused';
+  $('start').disabled = !connected || !['ready', 'completed', 'aborted', 'interrupted', 'failed'].includes(mission) || !s?.mission?.mission_id;
+  $('pause').disabled = !connected || mission !== 'running';
+  $('resume').disabled = !connected || mission !== 'paused';
+  $('stop').disabled = !connected;
+  $('undo').disabled = !editor.undoStack.length;
+  $('redo').disabled = !editor.redoStack.length;
+  $('delete-point').disabled = editor.selected === null;
+}
+
+function setStatus(status) {
+  const previousMission = state.status?.mission?.mission_id;
+  state.status = status;
+  const link = status.link;
+  $('link-badge').textContent = link;
+  $('link-badge').dataset.state = link;
+  $('link-reason').textContent = status.reason || '';
+  const lost = link === 'lost' || link === 'error';
+  state.stale = lost;
+  $('lost-banner').hidden = !lost;
+  $('lost-banner').textContent = lost ? `Link ${link}: ${status.reason || 'no reason given'} — showing the last known pose` : '';
+  $('mission-state').textContent = status.mission.state;
+  $('mission-reason').textContent = status.mission.reason || '';
+  const upload = status.mission.upload;
+  $('upload-progress').value = upload ? (upload.total ? upload.acked / upload.total : 0) : 0;
+  $('upload-text').textContent = upload
+    ? upload.state === 'completed' ? `uploaded in ${upload.elapsed_ms} ms` : upload.state === 'failed' ? `failed: ${upload.error}` : `${upload.acked}/${upload.total}`
+    : '';
+  renderLinkPanel(status);
+  if (status.mission.mission_id !== previousMission) loadMission();
+  vChart.lines = [{ name: 'v_r', value: status.params.v_r, color: '#111827' }, { name: 'v_max', value: status.params.v_max, color: '#db2777' }];
+  updateButtons();
+  pathChanged();
+  state.dirty = true;
+}
+
+function renderLinkPanel(s) {
+  const st = s.stats;
+  const rows = [
+    ['state', s.link + (s.reason ? ` — ${s.reason}` : '')],
+    ['round trip', st.rtt_ms == null ? '—' : `${st.rtt_ms.toFixed(0)} ms`],
+    ['loss', `${st.loss_percent.toFixed(2)} % (${st.lost_frames} frames)`],
+    ['CRC errors', st.crc_errors],
+    ['retransmissions', st.retransmissions],
+    ['frames in / out', `${st.frames_in} / ${st.frames_out}`],
+    ['protocol', s.robot ? `v${s.robot.protocol_version}` : '—'],
+    ['boot id', s.robot ? s.robot.boot_id : '—'],
+    ['capacity', s.robot ? `${s.robot.waypoint_capacity} waypoints` : '—'],
+    ['address', s.address],
+  ];
+  $('link-panel').replaceChildren(...rows.flatMap(([k, v]) => {
+    const dt = document.createElement('dt'); dt.textContent = k;
+    const dd = document.createElement('dd'); dd.textContent = v; dd.dataset.field = k;
+    return [dt, dd];
+  }));
+}
+
+async function loadMission() {
+  if (!state.robot) return;
+  try {
+    const m = await api('GET', `/api/robots/${state.robot}/mission`);
+    state.mission = m.waypoints || [];
+    if (!editor.points.length && state.mission.length) editor.set(state.mission);
+    if (!state.userView) fit();
+    state.dirty = true;
+  } catch (error) {
+    showError('api-error', error);
+  }
+}
+
+async function loadRuns() {
+  if (!state.robot) return;
+  try {
+    const runs = await api('GET', `/api/robots/${state.robot}/runs`);
+    const body = $('runs-table').tBodies[0];
+    body.replaceChildren(...runs.slice().reverse().map((r) => {
+      const tr = document.createElement('tr');
+      tr.dataset.run = r.id;
+      const cells = [
+        new Date(r.ended_at_ms).toLocaleTimeString(), r.waypoints, r.metrics.avg_cross_track_error_mm.toFixed(2),
+        r.metrics.avg_velocity_error_mm_s.toFixed(2), r.duration_s.toFixed(1), r.outcome,
+      ];
+      for (const c of cells) { const td = document.createElement('td'); td.textContent = c; tr.append(td); }
+      tr.title = r.reason || r.outcome;
+      tr.onclick = () => showRun(r.id, tr);
+      return tr;
+    }));
+  } catch (error) {
+    showError('api-error', error);
+  }
+}
+
+async function showRun(id, row) {
+  for (const tr of $('runs-table').tBodies[0].rows) tr.classList.toggle('selected', tr === row && !tr.classList.contains('selected'));
+  if (!row.classList.contains('selected')) { state.overlay = null; state.dirty = true; return; }
+  try {
+    const report = await api('GET', `/api/runs/${id}`);
+    state.overlay = { mission: report.mission, track: report.track.map(([x, y]) => ({ x, y })) };
+    state.dirty = true;
+  } catch (error) {
+    showError('api-error', error);
+  }
+}
+
+function onMessage(m) {
+  switch (m.type) {
+    case 'hello':
+      setStatus(m.robot);
+      break;
+    case 'stats':
+      setStatus({ ...state.status, ...m });
+      break;
+    case 'pose': {
+      state.pose = { x: m.x, y: m.y, theta: m.theta };
+      const last = state.trail[state.trail.length - 1];
+      if (!last || Math.hypot(last.x - m.x, last.y - m.y) > 0.5) {
+        state.trail.push({ x: m.x, y: m.y });
+        if (state.trail.length > MAX_TRAIL) state.trail.splice(0, state.trail.length - MAX_TRAIL);
+      }
+      if (state.status) state.status.pose = m;
+      const t = m.t_ms / 1000;
+      if (state.status?.run_id) {
+        cteChart.add(t, [m.cross_track_error_mm ?? NaN]);
+        vChart.add(t, [m.v_cmd, m.v_meas]);
+      }
+      $('pose-readout').textContent = `x ${m.x.toFixed(1)} mm, y ${m.y.toFixed(1)} mm, θ ${(m.theta * 180 / Math.PI).toFixed(1)}°`;
+      document.body.dataset.pose = `${m.x},${m.y},${m.theta}`;
+      state.dirty = true;
+      break;
+    }
+    case 'link':
+      if (state.status) setStatus({ ...state.status, link: m.state, reason: m.reason });
+      break;
+    case 'mission':
+      if (m.event === 'started') { state.trail = []; cteChart.clear(); vChart.clear(); }
+      if (m.event === 'accepted') loadMission();
+      break;
+    case 'upload':
+      if (state.status) setStatus({ ...state.status, mission: { ...state.status.mission, upload: m, state: m.state === 'uploading' ? 'uploading' : state.status.mission.state } });
+      break;
+    case 'run':
+      loadRuns();
+      break;
+    default:
+      break;
+  }
+}
+
+function selectRobot(name) {
+  state.telemetry?.close();
+  state.robot = name;
+  state.trail = [];
+  state.pose = null;
+  state.mission = [];
+  state.overlay = null;
+  cteChart.clear(); vChart.clear();
+  editor.points = []; editor.undoStack = []; editor.redoStack = [];
+  state.telemetry = new Telemetry(name, {
+    message: onMessage,
+    state: (text) => { $('ws-state').textContent = `telemetry: ${text}`; if (text !== 'live') { state.stale = true; state.dirty = true; } },
+  });
+  loadMission();
+  loadRuns();
+  loadParams();
+}
+
+async function loadRobots() {
+  try {
+    state.robots = await api('GET', '/api/robots');
+    const picker = $('robot-picker');
+    picker.replaceChildren(...state.robots.map((r) => new Option(r.name, r.name)));
+    if (!state.robot && state.robots.length) {
+      picker.value = state.robots[0].name;
+      selectRobot(state.robots[0].name);
+    }
+  } catch (error) {
+    showError('api-error', error);
+    setTimeout(loadRobots, 2000);
+  }
+}
+
+// ----- mission control -----
+
+async function run(action) {
+  showError('api-error', null);
+  try {
+    await action();
+  } catch (error) {
+    showError('api-error', error);
+  }
+}
+
+async function upload() {
+  const problem = validatePath(editor.points, capacity());
+  if (problem) { $('path-error').textContent = problem; return; }
+  await run(async () => {
+    await api('PUT', `/api/robots/${state.robot}/mission`, { waypoints: editor.points });
+    state.mission = editor.snapshot();
+  });
+}
+
+const command = (name) => run(() => api('POST', `/api/robots/${state.robot}/${name}`));
+
+$('upload').onclick = upload;
+$('start').onclick = () => command('start');
+$('pause').onclick = () => command('pause');
+$('resume').onclick = () => command('resume');
+$('stop').onclick = () => command('stop');
+$('set-pose').onclick = () => run(() => api('POST', `/api/robots/${state.robot}/pose`, {
+  x: Number($('pose-x').value), y: Number($('pose-y').value), theta: Number($('pose-theta').value),
+}));
+
+// ----- parameters -----
+
+function buildParamsForm() {
+  const form = $('params-form');
+  for (const [key, label, unit, min, max, value] of PARAMS) {
+    const l = document.createElement('label'); l.textContent = label; l.htmlFor = `param-${key}`;
+    const input = document.createElement('input');
+    Object.assign(input, { id: `param-${key}`, type: 'number', min, max, step: 'any', value, required: true });
+    input.title = `${min} to ${max} ${unit}`;
+    const u = document.createElement('span'); u.className = 'muted'; u.textContent = `${unit} [${min}, ${max}]`;
+    form.append(l, input, u);
+  }
+}
+
+async function loadParams() {
+  try {
+    const p = await api('GET', `/api/robots/${state.robot}/params`);
+    for (const [key] of PARAMS) $(`param-${key}`).value = p[key];
+  } catch (error) {
+    showError('api-error', error);
+  }
+}
+
+$('apply-params').onclick = () => run(async () => {
+  const body = {};
+  for (const [key, , , min, max] of PARAMS) {
+    const value = Number($(`param-${key}`).value);
+    if (!Number.isFinite(value) || value < min || value > max) throw new Error(`${key} must be between ${min} and ${max}`);
+    body[key] = value;
+  }
+  if (body.v_min > body.v_max) throw new Error('v_min must not exceed v_max');
+  if (body.omega_min > body.omega_max) throw new Error('omega_min must not exceed omega_max');
+  await api('PUT', `/api/robots/${state.robot}/params`, body);
+  $('params-result').textContent = 'applied';
+});
+$('default-params').onclick = () => { for (const [key, , , , , value] of PARAMS) $(`param-${key}`).value = value; };
+
+// ----- path editing on the arena -----
+
+function canvasPoint(event) {
+  const rect = view.canvas.getBoundingClientRect();
+  return { sx: event.clientX - rect.left, sy: event.clientY - rect.top };
+}
+
+function rounded(p) {
+  return { x: Math.round(p.x * 10) / 10, y: Math.round(p.y * 10) / 10 };
+}
+
+view.canvas.addEventListener('contextmenu', (e) => e.preventDefault());
+view.canvas.addEventListener('pointerdown', (event) => {
+  const { sx, sy } = canvasPoint(event);
+  view.canvas.setPointerCapture(event.pointerId);
+  if (event.button === 2 || event.button === 1) { state.panning = { sx, sy }; state.userView = true; return; }
+  if (state.tool === 'draw') { state.stroke = [view.toWorld(sx, sy)]; return; }
+  const index = view.hit(editor.points, sx, sy);
+  if (index !== null) {
+    editor.beginMove(index);
+    state.drag = { index, moved: false };
+  } else {
+    editor.append(rounded(view.toWorld(sx, sy)));
+  }
+  updateButtons();
+  state.dirty = true;
+});
+view.canvas.addEventListener('pointermove', (event) => {
+  const { sx, sy } = canvasPoint(event);
+  const world = view.toWorld(sx, sy);
+  $('cursor-readout').textContent = `cursor ${world.x.toFixed(0)}, ${world.y.toFixed(0)} mm`;
+  if (state.panning) {
+    view.pan(sx - state.panning.sx, sy - state.panning.sy);
+    state.panning = { sx, sy };
+  } else if (state.stroke) {
+    state.stroke.push(world);
+  } else if (state.drag) {
+    state.drag.moved = true;
+    editor.moveTo(state.drag.index, rounded(world));
+  } else return;
+  state.dirty = true;
+});
+view.canvas.addEventListener('pointerup', () => {
+  if (state.stroke) {
+    const simplified = simplify(state.stroke, Number($('rdp-tolerance').value) || 5).map(rounded);
+    state.stroke = null;
+    if (simplified.length >= 2) editor.set([...editor.points, ...simplified]);
+  }
+  if (state.drag && !state.drag.moved) editor.onChange();
+  state.drag = null;
+  state.panning = null;
+  state.dirty = true;
+});
+view.canvas.addEventListener('wheel', (event) => {
+  event.preventDefault();
+  const { sx, sy } = canvasPoint(event);
+  view.zoomAt(sx, sy, event.deltaY < 0 ? 1.15 : 1 / 1.15);
+  state.userView = true;
+  state.dirty = true;
+}, { passive: false });
+
+function setTool(tool) {
+  state.tool = tool;
+  $('tool-edit').classList.toggle('active', tool === 'edit');
+  $('tool-draw').classList.toggle('active', tool === 'draw');
+}
+
+function fit() {
+  view.fit([...editor.points, ...state.mission, ...state.trail.slice(-1), ...(state.pose ? [state.pose] : [])]);
+  state.dirty = true;
+}
+
+function download(name, text, type) {
+  const url = URL.createObjectURL(new Blob([text], { type }));
+  const a = Object.assign(document.createElement('a'), { href: url, download: name });
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
+}
+
+$('tool-edit').onclick = () => setTool('edit');
+$('tool-draw').onclick = () => setTool('draw');
+$('undo').onclick = () => editor.undo();
+$('redo').onclick = () => editor.redo();
+$('delete-point').onclick = () => editor.removeSelected();
+$('clear-path').onclick = () => editor.clear();
+$('fit').onclick = fit;
+$('example-rectangle').onclick = () => { editor.set(rectangle()); fit(); };
+$('export-csv').onclick = () => download('path.csv', toCsv(editor.points), 'text/csv');
+$('export-json').onclick = () => download('path.json', toJson(editor.points), 'application/json');
+$('import-file').onchange = async (event) => {
+  const file = event.target.files[0];
+  event.target.value = '';
+  if (!file) return;
+  try {
+    const text = await file.text();
+    const points = text.trimStart().startsWith('{') ? parseJson(text) : parseCsv(text);
+    editor.set(points);
+    fit();
+    showError('api-error', null);
+  } catch (error) {
+    $('path-error').textContent = `${file.name}: ${error.message}`;
+  }
+};
+$('robot-picker').onchange = (e) => selectRobot(e.target.value);
+$('help-button').onclick = () => $('help').showModal();
+
+document.addEventListener('keydown', (event) => {
+  if (event.target.closest('input, select, textarea, dialog')) return;
+  const key = event.key.toLowerCase();
+  if ((event.ctrlKey || event.metaKey) && key === 'z') { event.preventDefault(); if (event.shiftKey) editor.redo(); else editor.undo(); return; }
+  if ((event.ctrlKey || event.metaKey) && key === 'y') { event.preventDefault(); editor.redo(); return; }
+  if (event.ctrlKey || event.metaKey || event.altKey) return;
+  const actions = {
+    e: () => setTool('edit'), d: () => setTool('draw'), f: fit, delete: () => editor.removeSelected(), backspace: () => editor.removeSelected(),
+    u: () => !$('upload').disabled && upload(), s: () => !$('start').disabled && command('start'),
+    p: () => !$('pause').disabled && command('pause'), r: () => !$('resume').disabled && command('resume'), x: () => command('stop'),
+    '?': () => $('help').showModal(),
+  };
+  if (actions[key]) { event.preventDefault(); actions[key](); }
+});
+
+// ----- drawing loop -----
+
+function frame() {
+  if (state.dirty) {
+    state.dirty = false;
+    if (!view.fitted) fit();
+    view.draw({
+      mission: state.mission,
+      draft: editor.points,
+      draftIsMission: sameAsMission(),
+      selected: editor.selected,
+      stroke: state.stroke,
+      target: state.status?.mission?.target ?? null,
+      dT: state.status?.params?.d_t ?? 27,
+      trail: state.trail,
+      pose: state.pose,
+      stale: state.stale,
+      overlay: state.overlay,
+      obstacles: state.obstacles,
+    });
+    cteChart.draw();
+    vChart.draw();
+  }
+  requestAnimationFrame(frame);
+}
+
+function resize() {
+  view.resize();
+  state.dirty = true;
+}
+
+window.addEventListener('resize', resize);
+buildParamsForm();
+resize();
+loadRobots();
+requestAnimationFrame(frame);
