@@ -6,8 +6,9 @@ set -euo pipefail
 packages=()
 need() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed' || packages+=("$1"); }
 
-# Add Debian packages here as the tests come to need them, e.g. `need chromium`.
-: "${packages[@]+}"
+# The browser tests drive Debian's Chromium through chromedriver.
+need chromium
+need chromium-driver
 
 if ((${#packages[@]})); then
   sudo_cmd=()

@@ -45,17 +45,18 @@ export class ArenaView {
     this.originY += dy;
   }
 
-  /** Fits the view to `points` (world mm) with a margin. */
+  /** Fits the view to `points` (world mm) with a margin, showing at least 400 mm each way. */
   fit(points) {
-    const pts = points.length ? points : [{ x: 0, y: 0 }, { x: 1000, y: 800 }];
     let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
-    for (const p of pts) { x0 = Math.min(x0, p.x); x1 = Math.max(x1, p.x); y0 = Math.min(y0, p.y); y1 = Math.max(y1, p.y); }
-    const span = Math.max(x1 - x0, y1 - y0, 200);
+    for (const p of points) { x0 = Math.min(x0, p.x); x1 = Math.max(x1, p.x); y0 = Math.min(y0, p.y); y1 = Math.max(y1, p.y); }
+    if (!points.length) { x0 = 0; x1 = 1000; y0 = 0; y1 = 800; }
+    const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
+    const spanX = Math.max(x1 - x0, 400), spanY = Math.max(y1 - y0, 400);
     const margin = 60;
-    this.scale = Math.min((this.width - 2 * margin) / Math.max(x1 - x0, span * 0.2, 1), (this.height - 2 * margin) / Math.max(y1 - y0, span * 0.2, 1));
+    this.scale = Math.min((this.width - 2 * margin) / spanX, (this.height - 2 * margin) / spanY);
     this.scale = Math.min(50, Math.max(0.01, this.scale));
-    this.originX = this.width / 2 - ((x0 + x1) / 2) * this.scale;
-    this.originY = this.height / 2 + ((y0 + y1) / 2) * this.scale;
+    this.originX = this.width / 2 - cx * this.scale;
+    this.originY = this.height / 2 + cy * this.scale;
     this.fitted = true;
   }
 

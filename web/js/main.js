@@ -43,7 +43,11 @@ const vChart = new TimeChart($('chart-v'), {
 });
 
 // Exposed for the browser tests and for anyone curious in the console.
-window.waylink = { state, editor, view };
+const errors = [];
+window.waylink = { state, editor, view, errors };
+// Any unexpected error is shown to the operator (and counted for the browser tests).
+window.addEventListener('error', (event) => { errors.push(event.message); showError('api-error', `unexpected error: ${event.message}`); });
+window.addEventListener('unhandledrejection', (event) => { errors.push(String(event.reason)); showError('api-error', `unexpected error: ${event.reason}`); });
 
 function showError(id, error) {
   $(id).textContent = error ? (error.message || String(error)) : '';
@@ -388,7 +392,10 @@ function setTool(tool) {
 }
 
 function fit() {
-  view.fit([...editor.points, ...state.mission, ...state.trail.slice(-1), ...(state.pose ? [state.pose] : [])]);
+  const path = [...editor.points, ...state.mission];
+  // Without a path, show the default arena (1 m × 0.8 m) with the robot in it.
+  const frame = path.length ? path : [{ x: 0, y: 0 }, { x: 1000, y: 800 }];
+  view.fit([...frame, ...(state.pose ? [state.pose] : [])]);
   state.dirty = true;
 }
 

@@ -1,0 +1,274 @@
+//! Helpers for the end-to-end tests: locating and starting the real `waylinkd` and
+//! `robot-emulator` binaries as processes (killed when dropped, even when a test fails), a
+//! small HTTP client, and waiting on conditions with deadlines.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The target directory the test binary runs from (`target/<profile>`).
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// Path of a workspace binary, building it (same profile) if it is not there yet.
+pub fn bin(name: &str) -> PathBuf {
+    let path = profile_dir().join(name);
+    if !path.exists() {
+        let release = profile_dir().ends_with("release");
+        let mut cargo = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+        cargo.args(["build", "--bins", "-p", "waylinkd", "-p", "waylink-robot"]);
+        if release {
+            cargo.arg("--release");
+        }
+        let status = cargo.status().expect("cargo build");
+        assert!(status.success(), "building the binaries failed");
+    }
+    path
+}
+
+/// A free TCP port on 127.0.0.1.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A temporary directory, removed when dropped.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    /// A new empty directory.
+    pub fn new(tag: &str) -> Self {
+        let path = std::env::temp_dir().join(format!(
+            "waylink-e2e-{tag}-{}-{}",
+            std::process::id(),
+            rand::random::<u32>()
+        ));
+        std::fs::create_dir_all(&path).unwrap();
+        Self(path)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A child process killed when dropped.
+pub struct Process(pub Child);
+
+impl Process {
+    /// Kills it now and waits for it.
+    pub fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+
+    /// Sends a signal (e.g. 15 for SIGTERM).
+    pub fn signal(&self, signal: i32) {
+        let _ = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(self.0.id().to_string())
+            .status();
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Polls `condition` every 20 ms until it holds, panicking with `what` after `timeout`.
+pub fn wait_until<T>(timeout: Duration, what: &str, mut condition: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(value) = condition() {
+            return value;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout:?} waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// One HTTP/1.1 request; returns the status and the body as JSON (a JSON string if the body
+/// is not JSON).
+pub fn http(
+    addr: &str,
+    method: &str,
+    path: &str,
+    content_type: Option<&str>,
+    body: &[u8],
+) -> std::io::Result<(u16, Value)> {
+    let mut stream = TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
+    let mut head = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    if let Some(ct) = content_type {
+        head.push_str(&format!("Content-Type: {ct}\r\n"));
+    }
+    head.push_str("\r\n");
+    stream.write_all(head.as_bytes())?;
+    stream.write_all(body)?;
+    let mut response = Vec::new();
+    stream.read_to_end(&mut response)?;
+    let text = String::from_utf8_lossy(&response);
+    let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let value = serde_json::from_str(body).unwrap_or_else(|_| Value::String(body.to_string()));
+    Ok((status, value))
+}
+
+/// A running `waylinkd`.
+pub struct Daemon {
+    /// The process.
+    pub process: Process,
+    /// `127.0.0.1:PORT`.
+    pub addr: String,
+}
+
+impl Daemon {
+    /// Starts `waylinkd` on a free port with `data_dir` and `robots` (`NAME=ADDRESS`), and waits
+    /// until it answers `/healthz`.
+    pub fn start(data_dir: &Path, robots: &[String]) -> Self {
+        let port = free_port();
+        let mut command = Command::new(bin("waylinkd"));
+        command
+            .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
+            .arg(data_dir);
+        for robot in robots {
+            command.args(["--robot", robot]);
+        }
+        let log = std::fs::File::create(data_dir.join(format!("waylinkd-{port}.log"))).unwrap();
+        let child = command
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        let daemon = Self {
+            process: Process(child),
+            addr: format!("127.0.0.1:{port}"),
+        };
+        wait_until(
+            Duration::from_secs(30),
+            "waylinkd to answer /healthz",
+            || {
+                daemon
+                    .get("/healthz")
+                    .ok()
+                    .filter(|(s, _)| *s == 200)
+                    .map(|_| ())
+            },
+        );
+        daemon
+    }
+
+    /// `GET path`.
+    pub fn get(&self, path: &str) -> std::io::Result<(u16, Value)> {
+        http(&self.addr, "GET", path, None, b"")
+    }
+
+    /// `POST path` with no body.
+    pub fn post(&self, path: &str) -> (u16, Value) {
+        http(&self.addr, "POST", path, None, b"").unwrap()
+    }
+
+    /// `PUT path` with a JSON body.
+    pub fn put_json(&self, path: &str, body: &Value) -> (u16, Value) {
+        http(
+            &self.addr,
+            "PUT",
+            path,
+            Some("application/json"),
+            body.to_string().as_bytes(),
+        )
+        .unwrap()
+    }
+
+    /// The status of robot `name`.
+    pub fn robot(&self, name: &str) -> Value {
+        self.get(&format!("/api/robots/{name}"))
+            .map(|(_, v)| v)
+            .unwrap_or(Value::Null)
+    }
+
+    /// Waits until robot `name`'s status satisfies `condition`.
+    pub fn wait_robot(
+        &self,
+        name: &str,
+        timeout: Duration,
+        what: &str,
+        mut condition: impl FnMut(&Value) -> bool,
+    ) -> Value {
+        wait_until(timeout, &format!("{name} {what}"), || {
+            Some(self.robot(name)).filter(|s| condition(s))
+        })
+    }
+}
+
+/// A `robot-emulator serve` process.
+pub struct Emulator {
+    /// The process.
+    pub process: Process,
+    /// The PTY path, for `--pty`.
+    pub pty: Option<String>,
+}
+
+impl Emulator {
+    /// Starts `robot-emulator serve ARGS…`; with `--pty`, reads the `pty: PATH` line.
+    pub fn start(args: &[&str], log: &Path) -> Self {
+        let log = std::fs::File::create(log).unwrap();
+        let mut child = Command::new(bin("robot-emulator"))
+            .arg("serve")
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let process = Process(child);
+        let pty = if args.contains(&"--pty") {
+            let mut line = String::new();
+            BufReader::new(stdout).read_line(&mut line).unwrap();
+            Some(
+                line.trim()
+                    .strip_prefix("pty: ")
+                    .unwrap_or_else(|| panic!("first line was {line:?}"))
+                    .to_string(),
+            )
+        } else {
+            None
+        };
+        Self { process, pty }
+    }
+}
+
+/// The paper's closed rectangle as a mission body.
+pub fn rectangle() -> Value {
+    serde_json::json!({ "waypoints": [
+        {"x": 200, "y": 200}, {"x": 600, "y": 200}, {"x": 600, "y": 500}, {"x": 200, "y": 500}, {"x": 200, "y": 200}
+    ]})
+}
