@@ -19,20 +19,29 @@ fn profile_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// Path of a workspace binary, building it (same profile) if it is not there yet.
+/// Path of a workspace binary, brought up to date (same profile) once per test process: the
+/// e2e crate does not depend on the binaries' crates, so cargo would not rebuild them for it.
 pub fn bin(name: &str) -> PathBuf {
-    let path = profile_dir().join(name);
-    if !path.exists() {
+    static BUILT: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    BUILT.get_or_init(|| {
         let release = profile_dir().ends_with("release");
         let mut cargo = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        cargo.args(["build", "--bins", "-p", "waylinkd", "-p", "waylink-robot"]);
+        cargo.args([
+            "build",
+            "--quiet",
+            "--bins",
+            "-p",
+            "waylinkd",
+            "-p",
+            "waylink-robot",
+        ]);
         if release {
             cargo.arg("--release");
         }
         let status = cargo.status().expect("cargo build");
         assert!(status.success(), "building the binaries failed");
-    }
-    path
+    });
+    profile_dir().join(name)
 }
 
 /// A free TCP port on 127.0.0.1.
@@ -271,4 +280,98 @@ pub fn rectangle() -> Value {
     serde_json::json!({ "waypoints": [
         {"x": 200, "y": 200}, {"x": 600, "y": 200}, {"x": 600, "y": 500}, {"x": 200, "y": 500}, {"x": 200, "y": 200}
     ]})
+}
+
+/// A WebSocket client of a robot's telemetry.
+pub type Socket =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// Opens `/api/robots/{robot}/telemetry{query}` on `addr`.
+pub async fn telemetry(addr: &str, robot: &str, query: &str) -> Socket {
+    let url = format!("ws://{addr}/api/robots/{robot}/telemetry{query}");
+    tokio_tungstenite::connect_async(url)
+        .await
+        .expect("WebSocket connect")
+        .0
+}
+
+/// Reads messages until one satisfies `pred`, within `timeout`; returns it.
+pub async fn next_matching(
+    socket: &mut Socket,
+    timeout: Duration,
+    what: &str,
+    mut pred: impl FnMut(&Value) -> bool,
+) -> Value {
+    use futures_util::StreamExt;
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        let message = tokio::time::timeout_at(deadline, socket.next())
+            .await
+            .unwrap_or_else(|_| panic!("no {what} within {timeout:?}"))
+            .expect("WebSocket closed")
+            .expect("WebSocket error");
+        if let tokio_tungstenite::tungstenite::Message::Text(text) = message {
+            let value: Value = serde_json::from_str(&text).expect("JSON message");
+            if pred(&value) {
+                return value;
+            }
+        }
+    }
+}
+
+/// Resident and peak memory of a process, MiB, from `/proc`.
+pub fn memory_mib(pid: u32) -> (f64, f64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+            / 1024.0
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// `robot-emulator sim --path PATH --json` with extra arguments.
+pub fn sim_json(args: &[&str]) -> Value {
+    let output = Command::new(bin("robot-emulator"))
+        .arg("sim")
+        .args(args)
+        .arg("--json")
+        .output()
+        .expect("robot-emulator sim");
+    assert!(
+        output.status.success(),
+        "sim failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("sim JSON")
+}
+
+/// A serial link the test controls like udev's /dev/serial/by-id: a stable symlink that can
+/// be pointed at a new pseudo-terminal.
+pub struct StableLink {
+    /// The symlink path the daemon opens.
+    pub path: PathBuf,
+}
+
+impl StableLink {
+    /// A symlink `name` in `dir` pointing at `target`.
+    pub fn new(dir: &Path, name: &str, target: &str) -> Self {
+        let link = Self {
+            path: dir.join(name),
+        };
+        link.point_to(target);
+        link
+    }
+
+    /// Atomically re-points the symlink at `target`.
+    pub fn point_to(&self, target: &str) {
+        let tmp = self.path.with_extension("new");
+        let _ = std::fs::remove_file(&tmp);
+        std::os::unix::fs::symlink(target, &tmp).unwrap();
+        std::fs::rename(&tmp, &self.path).unwrap();
+    }
 }

@@ -353,7 +353,7 @@ impl SessionCore {
             MissionState::Failsafe => self.end_run(
                 now,
                 RunOutcome::Failsafe,
-                Some("the robot's failsafe stopped it".into()),
+                Some("the robot's failsafe stopped it: the ground station was silent for longer than its timeout".into()),
             ),
             MissionState::Empty | MissionState::Ready => self.end_run(
                 now,
@@ -742,6 +742,7 @@ impl SessionCore {
                     .filter(|s| s.mission_id != 0)
                     .map(|s| hex(s.mission_id)),
                 count: summary.map_or(0, |s| s.count),
+                crc: summary.filter(|s| s.mission_id != 0).map(|s| hex(s.crc)),
                 target: self.telemetry.filter(|_| running).map(|t| t.target_index),
                 upload: self.upload.clone(),
             },

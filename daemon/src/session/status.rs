@@ -115,6 +115,8 @@ pub struct MissionView {
     pub mission_id: Option<String>,
     /// Waypoints the robot holds.
     pub count: u16,
+    /// CRC-32 of the waypoints the robot holds, as the robot reports it (hex).
+    pub crc: Option<String>,
     /// Current target waypoint while running.
     pub target: Option<u16>,
     /// The latest upload.
