@@ -315,7 +315,8 @@ async fn bad_requests_get_their_status_and_change_nothing() {
     let huge = json!({ "waypoints": huge }).to_string();
     let one = json!({"waypoints":[{"x":1,"y":1}]}).to_string();
     let dup = json!({"waypoints":[{"x":1,"y":1},{"x":2,"y":2},{"x":2,"y":2}]}).to_string();
-    let cases: [(&str, Option<&str>, &[u8], u16, &str); 7] = [
+    type Case<'a> = (&'a str, Option<&'a str>, &'a [u8], u16, &'a str);
+    let cases: [Case; 7] = [
         (
             "malformed JSON",
             Some("application/json"),
