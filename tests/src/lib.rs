@@ -10,13 +10,16 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// The target directory the test binary runs from (`target/<profile>`).
+/// The target directory this program runs from (`target/<profile>`): tests live in its
+/// `deps/`, binaries such as the soak run in it directly.
 fn profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps")
-        .to_path_buf()
+    let exe = std::env::current_exe().expect("own path");
+    let dir = exe.parent().expect("a directory").to_path_buf();
+    if dir.ends_with("deps") {
+        dir.parent().expect("target/<profile>").to_path_buf()
+    } else {
+        dir
+    }
 }
 
 /// Path of a workspace binary, brought up to date (same profile) once per test process: the
