@@ -9,6 +9,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Parser;
 use tokio::sync::watch;
+use waylink_robot::signal::shutdown_signal;
 use waylinkd::api::{AppState, router};
 use waylinkd::config::{FileConfig, Overrides, Settings, TOKEN_ENV};
 use waylinkd::session::core::SessionConfig;
@@ -123,12 +124,4 @@ async fn run(cli: Cli) -> Result<()> {
     }
     tracing::info!("stopped");
     Ok(())
-}
-
-async fn shutdown_signal() {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
-    }
 }

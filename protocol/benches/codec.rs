@@ -3,27 +3,10 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
-use waylink_protocol::*;
+mod sample;
 
-fn telemetry() -> RobotMessage {
-    RobotMessage::Telemetry(Telemetry {
-        time_ms: 1_234_567,
-        pose: Pose {
-            x: 412.5,
-            y: 288.25,
-            theta: 1.25,
-        },
-        v_cmd: 40.0,
-        omega_cmd: -0.747,
-        v_meas: 39.0,
-        omega_meas: -0.72,
-        target_index: 17,
-        mission_id: 0x1234_5678,
-        state: MissionState::Running,
-        steps_right: 123_456,
-        steps_left: 120_001,
-    })
-}
+use sample::telemetry;
+use waylink_protocol::*;
 
 fn chunk() -> GroundMessage {
     let points = (0..CHUNK_POINTS)
@@ -73,7 +56,11 @@ where
 }
 
 fn codec(c: &mut Criterion) {
-    bench_message(c, "telemetry_frame", telemetry());
+    bench_message(
+        c,
+        "telemetry_frame",
+        telemetry(1_234_567, 0x1234_5678, 123_456),
+    );
     bench_message(c, "chunk_frame", chunk());
 }
 

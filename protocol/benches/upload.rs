@@ -7,6 +7,9 @@ mod sim;
 
 use sim::*;
 use waylink_protocol::sim::LinkModel;
+mod sample;
+
+use sample::telemetry;
 use waylink_protocol::*;
 
 /// MAVLink v2 unsigned frame overhead: STX, len, incompat, compat, seq, sysid, compid,
@@ -15,26 +18,6 @@ const MAVLINK2_OVERHEAD: usize = 12;
 /// The same telemetry content as MAVLink fixed-width fields: time u32, x/y/θ f32,
 /// v_cmd/ω_cmd/v_meas/ω_meas f32, target u16, mission u32, state u8, steps 2× i32.
 const MAVLINK2_TELEMETRY_PAYLOAD: usize = 4 + 3 * 4 + 4 * 4 + 2 + 4 + 1 + 2 * 4;
-
-fn telemetry(time_ms: u32, mission_id: u32, steps: i32) -> RobotMessage {
-    RobotMessage::Telemetry(Telemetry {
-        time_ms,
-        pose: Pose {
-            x: 412.5,
-            y: 288.25,
-            theta: 1.25,
-        },
-        v_cmd: 40.0,
-        omega_cmd: -0.747,
-        v_meas: 39.0,
-        omega_meas: -0.72,
-        target_index: 17,
-        mission_id,
-        state: MissionState::Running,
-        steps_right: steps,
-        steps_left: -steps,
-    })
-}
 
 fn main() {
     let mavlink = MAVLINK2_OVERHEAD + MAVLINK2_TELEMETRY_PAYLOAD;

@@ -19,6 +19,7 @@
 //! - [`transport`]: PTY, serial device and TCP transports.
 //! - [`options`]: emulator settings as CLI flags or `key=value` address options.
 //! - [`plot`]: SVG plots of a simulated run.
+//! - [`signal`]: waiting for SIGINT or SIGTERM.
 
 pub mod control;
 pub mod firmware;
@@ -28,5 +29,6 @@ pub mod options;
 pub mod params;
 pub mod paths;
 pub mod plot;
+pub mod signal;
 pub mod sim;
 pub mod transport;

@@ -18,6 +18,7 @@ use waylink_robot::firmware::Firmware;
 use waylink_robot::link::spawn_robot;
 use waylink_robot::options::{EmulatorOptions, apply_params, pose};
 use waylink_robot::params::RobotParams;
+use waylink_robot::signal::shutdown_signal;
 use waylink_robot::sim::{Realism, SimConfig, SimResult, simulate};
 use waylink_robot::{paths, plot, transport};
 
@@ -156,14 +157,6 @@ fn serve(args: ServeArgs) -> Result<()> {
         tracing::info!(?report, "stopped");
         Ok(())
     })
-}
-
-async fn shutdown_signal() {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
-    }
 }
 
 fn sim(args: SimArgs) -> Result<()> {
