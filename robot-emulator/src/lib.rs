@@ -20,11 +20,13 @@
 //! - [`options`]: emulator settings as CLI flags or `key=value` address options.
 //! - [`plot`]: SVG plots of a simulated run.
 //! - [`signal`]: waiting for SIGINT or SIGTERM.
+//! - [`mopso`], [`tune`]: multi-objective particle swarm tuning of the controller gains.
 
 pub mod control;
 pub mod firmware;
 pub mod link;
 pub mod metrics;
+pub mod mopso;
 pub mod options;
 pub mod params;
 pub mod paths;
@@ -32,3 +34,4 @@ pub mod plot;
 pub mod signal;
 pub mod sim;
 pub mod transport;
+pub mod tune;

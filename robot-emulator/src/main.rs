@@ -39,6 +39,33 @@ enum Commands {
     Serve(ServeArgs),
     /// Simulate a path and print the tracking metrics.
     Sim(SimArgs),
+    /// Tune (k1, k2, k3, v_max, omega_max) with MOPSO and print the Pareto front.
+    Tune(TuneArgs),
+}
+
+#[derive(clap::Args)]
+struct TuneArgs {
+    /// `rectangle`, `trapezoid`, or a CSV or JSON file.
+    #[arg(long, default_value = "trapezoid")]
+    path: String,
+    /// Simulated runs in all.
+    #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    evaluations: u64,
+    /// Swarm size.
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    particles: u64,
+    /// Seed (the same seed gives the same front).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print the front as JSON instead of CSV.
+    #[arg(long)]
+    json: bool,
+    /// Draw the front as SVG, with the knee marked.
+    #[arg(long, value_name = "OUT.svg")]
+    plot: Option<PathBuf>,
+    /// Print only the knee's parameters, as the body of `PUT /api/robots/{name}/params`.
+    #[arg(long)]
+    apply: bool,
 }
 
 #[derive(clap::Args)]
@@ -107,6 +134,7 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Commands::Serve(args) => serve(args),
         Commands::Sim(args) => sim(args),
+        Commands::Tune(args) => tune(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -303,4 +331,83 @@ fn write_trajectory(out: &PathBuf, result: &SimResult) -> std::io::Result<()> {
         )?;
     }
     file.flush()
+}
+
+fn tune(args: TuneArgs) -> Result<()> {
+    use waylink_robot::mopso::{Settings, knee, optimise};
+    use waylink_robot::tune::{Tuning, VARIABLES, feasible, params_body};
+    let path = paths::load(&args.path)?;
+    let settings = Settings {
+        particles: args.particles as usize,
+        evaluations: args.evaluations as usize,
+        seed: args.seed,
+        ..Settings::default()
+    };
+    let tuning = Tuning::new(path, SimConfig::default());
+    let bar = indicatif::ProgressBar::new(args.evaluations);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} evaluations, {per_sec}, {elapsed_precise} {msg}",
+        )
+        .expect("progress template"),
+    );
+    let started = Instant::now();
+    let archive = optimise(&tuning, &settings, &|done, size| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("archive {size}"));
+    });
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let front = feasible(archive.front());
+    let Some(best) = knee(&front) else {
+        bail!(
+            "no run of {} reached every waypoint: try more evaluations",
+            args.path
+        );
+    };
+    eprintln!(
+        "{} evaluations in {elapsed:.2} s ({:.0} per second, {} threads); {} solutions on the front",
+        args.evaluations,
+        args.evaluations as f64 / elapsed,
+        rayon::current_num_threads(),
+        front.len()
+    );
+    if let Some(out) = &args.plot {
+        let svg = plot::front_svg(&args.path, &front, Some(best))?;
+        std::fs::write(out, svg).with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    if args.apply {
+        println!("{}", params_body(best));
+    } else if args.json {
+        let rows: Vec<_> = front
+            .iter()
+            .map(|s| {
+                let mut row = params_body(s);
+                row["avg_cross_track_error_mm"] = s.f[0].into();
+                row["avg_velocity_error_mm_s"] = s.f[1].into();
+                row["knee"] = (std::ptr::eq(s, best)).into();
+                row
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "path": args.path, "evaluations": args.evaluations, "seconds": elapsed, "front": rows })
+        );
+    } else {
+        println!(
+            "{},avg_cross_track_error_mm,avg_velocity_error_mm_s,knee",
+            VARIABLES.join(",")
+        );
+        for s in &front {
+            let x: Vec<String> = s.x.iter().map(|v| format!("{v:.4}")).collect();
+            println!(
+                "{},{:.4},{:.4},{}",
+                x.join(","),
+                s.f[0],
+                s.f[1],
+                std::ptr::eq(s, best)
+            );
+        }
+    }
+    Ok(())
 }

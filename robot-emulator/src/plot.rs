@@ -146,3 +146,71 @@ pub fn run_svg(
     }
     Ok(svg)
 }
+
+/// Draws a Pareto front (the paper's Fig 6) as SVG, marking `knee`.
+pub fn front_svg(
+    title: &str,
+    front: &[crate::mopso::Solution],
+    knee: Option<&crate::mopso::Solution>,
+) -> Result<String, PlotError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let max = |k: usize| front.iter().map(|s| s.f[k]).fold(0.0f64, f64::max) * 1.1 + 1e-3;
+        let min = |k: usize| {
+            front
+                .iter()
+                .map(|s| s.f[k])
+                .fold(f64::INFINITY, f64::min)
+                .min(max(k))
+                * 0.9
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}: Pareto front"), ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(min(0)..max(0), min(1)..max(1))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("average cross-track error (mm)")
+            .y_desc("average linear velocity error (mm/s)")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(
+                front
+                    .iter()
+                    .map(|s| Circle::new((s.f[0], s.f[1]), 4, BLUE.filled())),
+            )
+            .map_err(err)?
+            .label("non-dominated solutions")
+            .legend(|(x, y)| Circle::new((x + 10, y), 4, BLUE.filled()));
+        if let Some(k) = knee {
+            let label = format!(
+                "knee: k1={:.4} k2={:.4} k3={:.4} v_max={:.1} ω_max={:.3}",
+                k.x[0], k.x[1], k.x[2], k.x[3], k.x[4]
+            );
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    (k.f[0], k.f[1]),
+                    8,
+                    RED.stroke_width(3),
+                )))
+                .map_err(err)?
+                .label(label)
+                .legend(|(x, y)| Circle::new((x + 10, y), 6, RED.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}
