@@ -11,12 +11,14 @@
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
+//! - [`plan`]: the PRM path planner.
 //! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
 //! - [`store`]: the data directory.
 
 pub mod address;
 pub mod api;
 pub mod config;
+pub mod plan;
 pub mod runs;
 pub mod session;
 pub mod store;

@@ -23,6 +23,8 @@ use waylinkd::store::Store;
     about = "Waylink ground station: uploads waypoint missions to robots and streams their pose"
 )]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Commands>,
     /// HTTP listen address [default: 127.0.0.1:8080].
     #[arg(long, value_name = "ADDR")]
     listen: Option<std::net::SocketAddr>,
@@ -44,6 +46,29 @@ struct Cli {
     link_timeout: Option<u32>,
 }
 
+#[derive(clap::Subcommand)]
+enum Commands {
+    /// Plan a path around obstacles (the JSON of POST /api/plan) and print the answer.
+    Plan {
+        /// The request: a JSON file, or - for standard input.
+        request: PathBuf,
+    },
+}
+
+fn plan_command(request: &std::path::Path) -> Result<()> {
+    let text = if request.as_os_str() == "-" {
+        std::io::read_to_string(std::io::stdin()).context("cannot read standard input")?
+    } else {
+        std::fs::read_to_string(request)
+            .with_context(|| format!("cannot read {}", request.display()))?
+    };
+    let request: waylinkd::plan::PlanRequest =
+        serde_json::from_str(&text).context("malformed plan request")?;
+    let planned = waylinkd::plan::plan(&request)?;
+    println!("{}", serde_json::to_string(&planned)?);
+    Ok(())
+}
+
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -52,6 +77,15 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if let Some(Commands::Plan { request }) = &cli.command {
+        return match plan_command(request) {
+            Ok(()) => std::process::ExitCode::SUCCESS,
+            Err(error) => {
+                eprintln!("error: {error:#}");
+                std::process::ExitCode::FAILURE
+            }
+        };
+    }
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(runtime) => runtime,
         Err(error) => {

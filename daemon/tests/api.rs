@@ -396,3 +396,64 @@ async fn an_unreachable_robot_answers_503_with_the_reason() {
     let (_, status) = d.get("/api/robots/r1").await;
     assert_eq!(status["link"], "error");
 }
+
+#[tokio::test]
+async fn plans_over_http_with_the_same_json_as_the_cli() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None);
+    let request: Value =
+        serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
+    let (code, planned) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{planned}");
+    let waypoints = planned["waypoints"].as_array().unwrap();
+    assert_eq!(waypoints.first().unwrap(), &json!({"x": 200.0, "y": 200.0}));
+    assert_eq!(waypoints.last().unwrap(), &json!({"x": 700.0, "y": 1400.0}));
+    assert!(planned["path_length_mm"].as_f64().unwrap() > 1300.0);
+    assert!(planned["roadmap"]["nodes"].as_u64().unwrap() > 2);
+    // Ready to PUT as a mission.
+    let (code, body) = d
+        .put_json(
+            "/api/robots/emu/mission",
+            &json!({ "waypoints": waypoints }),
+        )
+        .await;
+    assert!(
+        code == StatusCode::ACCEPTED || code == StatusCode::SERVICE_UNAVAILABLE,
+        "{body}"
+    );
+    let mut blocked = request.clone();
+    blocked["start"] = json!({"x": 330, "y": 520});
+    let (code, answer) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            blocked.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(answer["detail"]["kind"], "blocked");
+    assert!(
+        answer["error"]
+            .as_str()
+            .unwrap()
+            .contains("start (330, 520)")
+    );
+    let (code, _) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            "{\"arena\":",
+        )
+        .await;
+    assert_eq!(code, StatusCode::BAD_REQUEST);
+    let (code, answer) = d.call(Method::POST, "/api/plan", Some("application/json"), "{\"arena\":{\"width\":1,\"height\":1},\"start\":{\"x\":0,\"y\":0},\"goal\":{\"x\":1,\"y\":1},\"obstacles\":[{\"blob\":{}}]}").await;
+    assert_eq!(code, StatusCode::BAD_REQUEST, "{answer}");
+}

@@ -1,7 +1,8 @@
 //! The browser UI in headless Chromium (Debian's `chromium` and `chromium-driver`), driven
 //! through WebDriver against a real `waylinkd`: load the page, add waypoints by clicking the
 //! arena, upload, start, watch the robot move and the run appear in the table; import a CSV;
-//! see the error for an invalid path; see the lost-link warning when a robot's link goes away.
+//! see the error for an invalid path; plan around obstacles; see the lost-link warning when a
+//! robot's link goes away.
 //! Screenshots of each step go to `target/browser-screenshots/`. Without Chromium the test
 //! says so and passes, except in CI (`CI=true`), where a missing browser is a failure.
 
@@ -304,7 +305,29 @@ async fn the_ground_station_page_flies_a_robot() {
     );
     shot(&client, "06-invalid-path").await;
 
-    // 7. The lost-link warning: switch to the TCP robot and kill its emulator.
+    // 7. The planner: the paper's obstacles, Plan, and the path editor holds the result.
+    client
+        .find(Locator::Css("#example-plan"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let result = wait_text(&client, "#plan-result", 10, "plan result", |t| {
+        t.contains("waypoints,")
+    })
+    .await;
+    let planned: usize = result.split_whitespace().next().unwrap().parse().unwrap();
+    assert!(planned > 10, "{result}");
+    assert_eq!(
+        text(&client, "#path-count").await,
+        format!("{planned} waypoints")
+    );
+    let obstacles = js(&client, "return window.waylink.state.obstacles.length").await;
+    assert_eq!(obstacles, serde_json::json!(4));
+    shot(&client, "07-planned").await;
+
+    // 8. The lost-link warning: switch to the TCP robot and kill its emulator.
     client.execute("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));", vec![]).await.unwrap();
     wait_text(&client, "#link-badge", 10, "far connected", |t| {
         t == "connected"
@@ -328,7 +351,7 @@ async fn the_ground_station_page_flies_a_robot() {
             .await
             .unwrap()
     );
-    shot(&client, "07-link-lost").await;
+    shot(&client, "08-link-lost").await;
 
     // No errors in the browser console along the way.
     let errors = js(&client, "return window.waylink.errors").await;

@@ -27,6 +27,7 @@ const state = {
   obstacles: [],
   tool: 'edit',
   stroke: null,
+  shape: null,
   drag: null,
   panning: null,
   telemetry: null,
@@ -341,6 +342,7 @@ view.canvas.addEventListener('pointerdown', (event) => {
   view.canvas.setPointerCapture(event.pointerId);
   if (event.button === 2 || event.button === 1) { state.panning = { sx, sy }; state.userView = true; return; }
   if (state.tool === 'draw') { state.stroke = [view.toWorld(sx, sy)]; return; }
+  if (state.tool === 'circle' || state.tool === 'rect') { state.shape = { kind: state.tool, from: view.toWorld(sx, sy), to: view.toWorld(sx, sy) }; return; }
   const index = view.hit(editor.points, sx, sy);
   if (index !== null) {
     editor.beginMove(index);
@@ -360,6 +362,8 @@ view.canvas.addEventListener('pointermove', (event) => {
     state.panning = { sx, sy };
   } else if (state.stroke) {
     state.stroke.push(world);
+  } else if (state.shape) {
+    state.shape.to = world;
   } else if (state.drag) {
     state.drag.moved = true;
     editor.moveTo(state.drag.index, rounded(world));
@@ -367,6 +371,11 @@ view.canvas.addEventListener('pointermove', (event) => {
   state.dirty = true;
 });
 view.canvas.addEventListener('pointerup', () => {
+  if (state.shape) {
+    const obstacle = shapeObstacle(state.shape);
+    state.shape = null;
+    if (obstacle) state.obstacles.push(obstacle);
+  }
   if (state.stroke) {
     const simplified = simplify(state.stroke, Number($('rdp-tolerance').value) || 5).map(rounded);
     state.stroke = null;
@@ -387,12 +396,54 @@ view.canvas.addEventListener('wheel', (event) => {
 
 function setTool(tool) {
   state.tool = tool;
-  $('tool-edit').classList.toggle('active', tool === 'edit');
-  $('tool-draw').classList.toggle('active', tool === 'draw');
+  for (const name of ['edit', 'draw', 'circle', 'rect']) $(`tool-${name}`).classList.toggle('active', tool === name);
+}
+
+/** The obstacle a drag from `from` to `to` draws, or null if too small. */
+function shapeObstacle({ kind, from, to }) {
+  const r = (v) => Math.round(v);
+  if (kind === 'circle') {
+    const radius = Math.hypot(to.x - from.x, to.y - from.y);
+    return radius >= 5 ? { circle: { x: r(from.x), y: r(from.y), r: r(radius) } } : null;
+  }
+  const [x0, x1] = [Math.min(from.x, to.x), Math.max(from.x, to.x)];
+  const [y0, y1] = [Math.min(from.y, to.y), Math.max(from.y, to.y)];
+  return x1 - x0 >= 5 && y1 - y0 >= 5 ? { rect: { x0: r(x0), y0: r(y0), x1: r(x1), y1: r(y1) } } : null;
+}
+
+const PAPER_OBSTACLES = [
+  { circle: { x: 330, y: 520, r: 110 } },
+  { rect: { x0: 420, y0: 760, x1: 1000, y1: 860 } },
+  { rect: { x0: 0, y0: 1040, x1: 560, y1: 1120 } },
+  { polygon: { points: [{ x: 650, y: 1180 }, { x: 820, y: 1230 }, { x: 760, y: 1320 }] } },
+];
+
+async function planPath() {
+  const points = editor.points;
+  if (points.length < 2) { $('path-error').textContent = 'the planner goes from the first to the last waypoint: place at least two'; return; }
+  const request = {
+    arena: { width: Number($('arena-width').value), height: Number($('arena-height').value) },
+    margin: Number($('plan-margin').value),
+    start: points[0],
+    goal: points[points.length - 1],
+    obstacles: state.obstacles,
+  };
+  $('plan-result').textContent = 'planning…';
+  try {
+    const planned = await api('POST', '/api/plan', request);
+    editor.set(planned.waypoints.map(rounded));
+    $('plan-result').textContent = `${planned.waypoints.length} waypoints, ${planned.path_length_mm.toFixed(0)} mm (roadmap ${planned.roadmap.nodes} nodes, ${planned.roadmap.edges} edges)`;
+    fit();
+  } catch (error) {
+    $('plan-result').textContent = '';
+    $('path-error').textContent = `plan refused: ${error.message}`;
+  }
 }
 
 function fit() {
-  const path = [...editor.points, ...state.mission];
+  const corners = state.obstacles.flatMap((o) => o.circle ? [{ x: o.circle.x - o.circle.r, y: o.circle.y - o.circle.r }, { x: o.circle.x + o.circle.r, y: o.circle.y + o.circle.r }]
+    : o.rect ? [{ x: o.rect.x0, y: o.rect.y0 }, { x: o.rect.x1, y: o.rect.y1 }] : o.polygon.points);
+  const path = [...editor.points, ...state.mission, ...corners];
   // Without a path, show the default arena (1 m × 0.8 m) with the robot in it.
   const frame = path.length ? path : [{ x: 0, y: 0 }, { x: 1000, y: 800 }];
   view.fit([...frame, ...(state.pose ? [state.pose] : [])]);
@@ -408,6 +459,16 @@ function download(name, text, type) {
 
 $('tool-edit').onclick = () => setTool('edit');
 $('tool-draw').onclick = () => setTool('draw');
+$('tool-circle').onclick = () => setTool('circle');
+$('tool-rect').onclick = () => setTool('rect');
+$('clear-obstacles').onclick = () => { state.obstacles = []; state.dirty = true; };
+$('plan').onclick = planPath;
+$('example-plan').onclick = () => {
+  state.obstacles = PAPER_OBSTACLES.map((o) => JSON.parse(JSON.stringify(o)));
+  $('arena-width').value = 1000; $('arena-height').value = 1600;
+  editor.set([{ x: 200, y: 200 }, { x: 700, y: 1400 }]);
+  planPath();
+};
 $('undo').onclick = () => editor.undo();
 $('redo').onclick = () => editor.redo();
 $('delete-point').onclick = () => editor.removeSelected();
@@ -440,7 +501,7 @@ document.addEventListener('keydown', (event) => {
   if ((event.ctrlKey || event.metaKey) && key === 'y') { event.preventDefault(); editor.redo(); return; }
   if (event.ctrlKey || event.metaKey || event.altKey) return;
   const actions = {
-    e: () => setTool('edit'), d: () => setTool('draw'), f: fit, delete: () => editor.removeSelected(), backspace: () => editor.removeSelected(),
+    e: () => setTool('edit'), d: () => setTool('draw'), c: () => setTool('circle'), b: () => setTool('rect'), f: fit, delete: () => editor.removeSelected(), backspace: () => editor.removeSelected(),
     u: () => !$('upload').disabled && upload(), s: () => !$('start').disabled && command('start'),
     p: () => !$('pause').disabled && command('pause'), r: () => !$('resume').disabled && command('resume'), x: () => command('stop'),
     '?': () => $('help').showModal(),
@@ -466,7 +527,7 @@ function frame() {
       pose: state.pose,
       stale: state.stale,
       overlay: state.overlay,
-      obstacles: state.obstacles,
+      obstacles: state.shape ? [...state.obstacles, shapeObstacle(state.shape)].filter(Boolean) : state.obstacles,
     });
     cteChart.draw();
     vChart.draw();

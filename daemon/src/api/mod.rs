@@ -2,6 +2,7 @@
 
 pub mod error;
 pub mod metrics;
+pub mod plan;
 pub mod robots;
 pub mod web;
 pub mod ws;
@@ -77,6 +78,7 @@ pub fn router(state: AppState) -> Router {
         )
         .route("/api/robots/{name}/runs", get(robots::runs))
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
+        .route("/api/plan", post(plan::post))
         .route("/api/runs", get(robots::all_runs))
         .route("/api/runs/{id}", get(robots::run))
         .route("/metrics", get(metrics::prometheus))
