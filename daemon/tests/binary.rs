@@ -84,3 +84,39 @@ fn refuses_a_public_address_without_a_token() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("needs a bearer token"), "{stderr}");
 }
+
+#[test]
+fn plans_from_a_file_and_reports_impossible_requests() {
+    let example =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/plan-paper.json");
+    let output = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
+        .arg("plan")
+        .arg(&example)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let planned: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert!(planned["waypoints"].as_array().unwrap().len() > 10);
+    let dir = common::TempDir::new("plan");
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let bad = dir.0.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"arena":{"width":100,"height":100},"start":{"x":50,"y":50},"goal":{"x":60,"y":60}}"#,
+    )
+    .unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
+        .arg("plan")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    assert!(
+        String::from_utf8_lossy(&output.stderr)
+            .contains("goal (60, 60) is outside the arena or closer than 42 mm")
+    );
+}
