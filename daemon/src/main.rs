@@ -122,7 +122,7 @@ async fn run(cli: Cli) -> Result<()> {
             settings.data_dir.display()
         )
     })?);
-    tracing::info!(data_dir = %settings.data_dir.display(), runs = store.run_count(), "store open");
+    tracing::info!(database = %store.path().display(), runs = store.run_count(), "run history open");
     let (stop_tx, stop_rx) = watch::channel(false);
     let config = SessionConfig {
         link_timeout_ms: settings.link_timeout_ms,

@@ -447,3 +447,46 @@ async fn fifty_viewers_and_one_that_never_reads() {
         "memory grew from {rss_before:.1} to {rss_after:.1} MiB"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_run_history_survives_a_kill_9_mid_run() {
+    let dir = TempDir::new("kill9");
+    let robots = ["emu=emulator:speed=20,telemetry_hz=100".to_string()];
+    let mut daemon = Daemon::start(&dir.0, &robots);
+    daemon.wait_robot("emu", Duration::from_secs(10), "connected", |s| {
+        s["link"] == "connected"
+    });
+    let (code, _) = daemon.put_json(
+        "/api/robots/emu/mission",
+        &json!({"waypoints":[{"x":200,"y":200},{"x":300,"y":200}]}),
+    );
+    assert_eq!(code, 202);
+    daemon.wait_robot("emu", Duration::from_secs(10), "ready", |s| {
+        s["mission"]["state"] == "ready"
+    });
+    assert_eq!(daemon.post("/api/robots/emu/start").0, 200);
+    daemon.wait_robot("emu", Duration::from_secs(20), "completed", |s| {
+        s["mission"]["state"] == "completed"
+    });
+    let (_, before) = daemon.get("/api/runs").unwrap();
+    assert_eq!(before.as_array().unwrap().len(), 1);
+    // A second run, and the daemon is killed without warning while it drives.
+    let (code, _) = daemon.put_json("/api/robots/emu/mission", &rectangle());
+    assert_eq!(code, 202);
+    daemon.wait_robot("emu", Duration::from_secs(10), "ready", |s| {
+        s["mission"]["state"] == "ready"
+    });
+    assert_eq!(daemon.post("/api/robots/emu/start").0, 200);
+    daemon.wait_robot("emu", Duration::from_secs(5), "running", |s| {
+        s["run_id"].is_string()
+    });
+    daemon.process.signal(9);
+    wait_until(Duration::from_secs(5), "waylinkd to die", || {
+        daemon.process.0.try_wait().ok().flatten()
+    });
+    // It starts again on the same database (the integrity check runs at open) with the
+    // committed run intact.
+    let daemon = Daemon::start(&dir.0, &robots);
+    let (_, after) = daemon.get("/api/runs").unwrap();
+    assert_eq!(after, before);
+}

@@ -80,7 +80,10 @@ pub fn router(state: AppState) -> Router {
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
         .route("/api/plan", post(plan::post))
         .route("/api/runs", get(robots::all_runs))
-        .route("/api/runs/{id}", get(robots::run))
+        .route(
+            "/api/runs/{id}",
+            get(robots::run).delete(robots::delete_run),
+        )
         .route("/metrics", get(metrics::prometheus))
         .route_layer(middleware::from_fn_with_state(state.clone(), guard));
     Router::new()

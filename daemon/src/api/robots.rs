@@ -383,3 +383,21 @@ pub async fn run(
         .map(|r| Json(json!(r)))
         .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`")))
 }
+
+/// `DELETE /api/runs/{id}`
+pub async fn delete_run(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    match state.store.delete_run(&id) {
+        Ok(true) => Ok(StatusCode::NO_CONTENT),
+        Ok(false) => Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("no run with id `{id}`"),
+        )),
+        Err(error) => Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            error.to_string(),
+        )),
+    }
+}

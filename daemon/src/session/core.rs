@@ -16,7 +16,7 @@ use waylink_robot::params::RobotParams;
 
 use super::status::*;
 use crate::runs::{RunOutcome, RunReport, RunScorer};
-use crate::store::{Store, StoredMission};
+use crate::store::{Store, StoredMission, UploadRecord};
 
 /// Timing of a session.
 #[derive(Debug, Clone, Copy)]
@@ -161,6 +161,16 @@ impl SessionCore {
             }
             self.link = state;
             self.reason = reason.clone();
+            let name = serde_json::to_value(state)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default();
+            if let Err(error) = self
+                .store
+                .add_link_event(&self.name, &name, reason.as_deref())
+            {
+                tracing::error!(%error, "cannot record the link event");
+            }
             self.events.push(SessionEvent::Link { state, reason });
         }
     }
@@ -489,6 +499,18 @@ impl SessionCore {
                 ));
             }
             _ => {}
+        }
+        if view.state != "uploading" {
+            let record = UploadRecord {
+                robot: self.name.clone(),
+                mission_id: view.mission_id,
+                outcome: view.state.to_string(),
+                error: view.error.clone(),
+                elapsed_ms: view.elapsed_ms,
+            };
+            if let Err(error) = self.store.add_upload(&record) {
+                tracing::error!(%error, "cannot record the upload");
+            }
         }
         self.upload = Some(view.clone());
         self.events.push(SessionEvent::Upload(view));
