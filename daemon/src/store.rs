@@ -181,7 +181,7 @@ impl Store {
     }
 
     /// Stores a finished run.
-    pub fn add_run(&self, report: RunReport) -> Result<(), StoreError> {
+    pub fn add_run(&self, report: &RunReport) -> Result<(), StoreError> {
         let json = serde_json::to_string(&report).expect("run reports serialise");
         let outcome = serde_json::to_value(report.outcome)
             .ok()
@@ -362,7 +362,7 @@ mod tests {
                 6,
             );
             let id = report.id.clone();
-            store.add_run(report).unwrap();
+            store.add_run(&report).unwrap();
             store
                 .add_upload(&UploadRecord {
                     robot: "emu".into(),

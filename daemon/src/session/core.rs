@@ -15,7 +15,7 @@ use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
 
 use super::status::*;
-use crate::runs::{RunOutcome, RunReport, RunScorer};
+use crate::runs::{RunOutcome, RunScorer};
 use crate::store::{Store, StoredMission, UploadRecord};
 
 /// Timing of a session.
@@ -92,7 +92,8 @@ pub struct SessionCore {
     out: Vec<u8>,
     events: Vec<SessionEvent>,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
-    finished: Vec<RunReport>,
+    /// A mission the robot drives that this daemon did not upload (warned about once).
+    unscored: Option<u32>,
 }
 
 /// An `f32` telemetry value as `f64`, rounded to `1/scale` (below the `f32` resolution of
@@ -143,7 +144,7 @@ impl SessionCore {
             out: Vec::new(),
             events: Vec::new(),
             outcomes: Vec::new(),
-            finished: Vec::new(),
+            unscored: None,
         }
     }
 
@@ -323,7 +324,10 @@ impl SessionCore {
             return;
         }
         let Some(path) = self.mission_points(mission_id) else {
-            tracing::warn!(robot = %self.name, mission = %hex(mission_id), "robot drives a mission this daemon did not upload; not scored");
+            if self.unscored != Some(mission_id) {
+                self.unscored = Some(mission_id);
+                tracing::warn!(robot = %self.name, mission = %hex(mission_id), "robot drives a mission this daemon did not upload; not scored");
+            }
             return;
         };
         self.notice = None;
@@ -342,13 +346,12 @@ impl SessionCore {
         let Some(run) = self.run.take() else { return };
         let report = run.finish(outcome, reason, self.epoch_unix_ms + now);
         tracing::info!(robot = %self.name, run = %report.id, ?outcome, cte = report.metrics.avg_cross_track_error_mm, "run ended");
-        if let Err(error) = self.store.add_run(report.clone()) {
+        if let Err(error) = self.store.add_run(&report) {
             tracing::error!(%error, "cannot store the run report");
         }
         self.events.push(SessionEvent::Run {
-            report: Box::new(report.clone()),
+            report: Box::new(report),
         });
-        self.finished.push(report);
     }
 
     fn on_telemetry(&mut self, now: Millis, t: Telemetry) {
@@ -599,11 +602,6 @@ impl SessionCore {
     /// Finished commands since the last call: id, command, outcome.
     pub fn take_outcomes(&mut self) -> Vec<(u16, Command, CommandOutcome)> {
         std::mem::take(&mut self.outcomes)
-    }
-
-    /// Runs finished since the last call.
-    pub fn take_finished_runs(&mut self) -> Vec<RunReport> {
-        std::mem::take(&mut self.finished)
     }
 
     fn require_connected(&self) -> Result<RobotInfo, Refusal> {

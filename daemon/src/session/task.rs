@@ -231,7 +231,6 @@ impl Shell {
                 let _ = reply.send(Ok(outcome));
             }
         }
-        self.core.take_finished_runs();
         let status = self.core.status();
         if self.core.pose_seq() != self.published_seq {
             self.published_seq = self.core.pose_seq();
