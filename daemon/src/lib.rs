@@ -12,6 +12,7 @@
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
 //! - [`plan`]: the PRM path planner.
+//! - [`recording`]: MCAP recordings of runs (Foxglove schemas, raw link bytes).
 //! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
 //! - [`store`]: the data directory.
 
@@ -19,6 +20,7 @@ pub mod address;
 pub mod api;
 pub mod config;
 pub mod plan;
+pub mod recording;
 pub mod runs;
 pub mod session;
 pub mod store;

@@ -53,6 +53,9 @@ pub struct RunReport {
     pub mission: Vec<Point>,
     /// The driven track, one point per 100 ms of robot time or per sample if sparser, mm.
     pub track: Vec<[f32; 2]>,
+    /// File name of the run's MCAP recording, if it was recorded.
+    #[serde(default)]
+    pub recording: Option<String>,
 }
 
 /// A run summary for lists: the report without the mission and track.
@@ -238,6 +241,7 @@ impl RunScorer {
             link_losses: self.link_losses,
             mission: self.path,
             track: self.track,
+            recording: None,
         }
     }
 }

@@ -112,6 +112,7 @@ pub struct UploadRecord {
 /// The data directory's database.
 pub struct Store {
     path: PathBuf,
+    recordings: PathBuf,
     db: Mutex<Connection>,
 }
 
@@ -125,8 +126,9 @@ impl Store {
     /// Opens (creating if needed) `waylink.db` in the data directory `root`, migrates it and
     /// checks its integrity.
     pub fn open(root: &Path) -> Result<Self, StoreError> {
-        std::fs::create_dir_all(root).map_err(|source| StoreError::Io {
-            path: root.to_path_buf(),
+        let recordings = root.join("recordings");
+        std::fs::create_dir_all(&recordings).map_err(|source| StoreError::Io {
+            path: recordings.clone(),
             source,
         })?;
         let path = root.join("waylink.db");
@@ -160,6 +162,7 @@ impl Store {
         }
         Ok(Self {
             path,
+            recordings,
             db: Mutex::new(db),
         })
     }
@@ -167,6 +170,11 @@ impl Store {
     /// The database file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// The directory of the runs' MCAP recordings.
+    pub fn recordings_dir(&self) -> &Path {
+        &self.recordings
     }
 
     fn with<T>(
@@ -233,12 +241,17 @@ impl Store {
             .pop()
     }
 
-    /// Deletes a run; false if there was none.
+    /// Deletes a run and its recording; false if there was none.
     pub fn delete_run(&self, id: &str) -> Result<bool, StoreError> {
-        self.with(|db| {
+        let recording = self.run(id).and_then(|r| r.recording);
+        let deleted = self.with(|db| {
             db.execute("DELETE FROM runs WHERE id = ?1", [id])
                 .map(|n| n > 0)
-        })
+        })?;
+        if let Some(file) = recording {
+            let _ = std::fs::remove_file(self.recordings.join(file));
+        }
+        Ok(deleted)
     }
 
     /// Number of stored runs.

@@ -84,6 +84,7 @@ pub fn router(state: AppState) -> Router {
             "/api/runs/{id}",
             get(robots::run).delete(robots::delete_run),
         )
+        .route("/api/runs/{id}/recording.mcap", get(robots::recording))
         .route("/metrics", get(metrics::prometheus))
         .route_layer(middleware::from_fn_with_state(state.clone(), guard));
     Router::new()

@@ -401,3 +401,37 @@ pub async fn delete_run(
         )),
     }
 }
+
+/// `GET /api/runs/{id}/recording.mcap`
+pub async fn recording(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let report = state
+        .store
+        .run(&id)
+        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`")))?;
+    let file = report.recording.ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("run `{id}` has no recording"),
+        )
+    })?;
+    let bytes = tokio::fs::read(state.store.recordings_dir().join(&file))
+        .await
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("recording of run `{id}` is missing: {e}"),
+            )
+        })?;
+    let disposition = format!("attachment; filename=\"{file}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        bytes,
+    )
+        .into_response())
+}

@@ -15,6 +15,7 @@ use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
 
 use super::status::*;
+use crate::recording::Recorder;
 use crate::runs::{RunOutcome, RunScorer};
 use crate::store::{Store, StoredMission, UploadRecord};
 
@@ -94,6 +95,10 @@ pub struct SessionCore {
     outcomes: Vec<(u16, Command, CommandOutcome)>,
     /// A mission the robot drives that this daemon did not upload (warned about once).
     unscored: Option<u32>,
+    /// The recording of the run in progress.
+    recording: Option<Recorder>,
+    /// The latest time passed in, ms (for timestamps of frames sent).
+    now: Millis,
 }
 
 /// An `f32` telemetry value as `f64`, rounded to `1/scale` (below the `f32` resolution of
@@ -145,6 +150,8 @@ impl SessionCore {
             events: Vec::new(),
             outcomes: Vec::new(),
             unscored: None,
+            recording: None,
+            now: 0,
         }
     }
 
@@ -172,8 +179,21 @@ impl SessionCore {
             {
                 tracing::error!(%error, "cannot record the link event");
             }
-            self.events.push(SessionEvent::Link { state, reason });
+            self.emit(SessionEvent::Link { state, reason });
         }
+    }
+
+    fn now_ns(&self) -> u64 {
+        (self.epoch_unix_ms + self.now) * 1_000_000
+    }
+
+    /// Publishes an event to viewers and records it in the run's recording.
+    fn emit(&mut self, event: SessionEvent) {
+        let now_ns = self.now_ns();
+        if let Some(recording) = self.recording.as_mut() {
+            recording.event(now_ns, &serde_json::to_value(&event).unwrap_or_default());
+        }
+        self.events.push(event);
     }
 
     fn send(&mut self, message: &waylink_protocol::GroundMessage) {
@@ -182,6 +202,10 @@ impl SessionCore {
             Ok(frame) => {
                 self.stats.frames_out += 1;
                 self.stats.bytes_out += frame.len() as u64;
+                let now_ns = self.now_ns();
+                if let Some(recording) = self.recording.as_mut() {
+                    recording.tx(now_ns, frame);
+                }
                 self.out.extend_from_slice(frame);
             }
             Err(error) => tracing::error!(?message, %error, "cannot encode"),
@@ -219,6 +243,11 @@ impl SessionCore {
 
     /// Bytes received from the robot at `now`.
     pub fn on_bytes(&mut self, now: Millis, mut bytes: &[u8]) {
+        self.now = now;
+        let now_ns = self.now_ns();
+        if let Some(recording) = self.recording.as_mut() {
+            recording.rx(now_ns, bytes);
+        }
         while let Some(result) = self.decoder.decode_next(&mut bytes) {
             match result {
                 Ok(frame) => {
@@ -283,7 +312,7 @@ impl SessionCore {
                     }
                 }
                 if self.robot != Some(info) {
-                    self.events.push(SessionEvent::Robot {
+                    self.emit(SessionEvent::Robot {
                         robot: info,
                         rebooted,
                     });
@@ -334,22 +363,43 @@ impl SessionCore {
         let run = RunScorer::new(
             &self.name,
             mission_id,
-            path,
+            path.clone(),
             f64::from(self.params.v_r),
             self.epoch_unix_ms + now,
         );
+        self.now = now;
+        let file = self
+            .store
+            .recordings_dir()
+            .join(format!("{}.mcap", run.id()));
+        self.recording = match Recorder::create(&file, &self.name, &path, self.now_ns()) {
+            Ok(recording) => Some(recording),
+            Err(error) => {
+                tracing::error!(%error, "run not recorded");
+                None
+            }
+        };
         tracing::info!(robot = %self.name, run = run.id(), mission = %hex(mission_id), "run started");
         self.run = Some(run);
     }
 
     fn end_run(&mut self, now: Millis, outcome: RunOutcome, reason: Option<String>) {
         let Some(run) = self.run.take() else { return };
-        let report = run.finish(outcome, reason, self.epoch_unix_ms + now);
+        self.now = now;
+        let mut report = run.finish(outcome, reason, self.epoch_unix_ms + now);
+        if let Some(recording) = self.recording.take() {
+            match recording.finish(self.now_ns()) {
+                Ok(path) => {
+                    report.recording = path.file_name().map(|f| f.to_string_lossy().into_owned())
+                }
+                Err(error) => tracing::error!(%error, "cannot finish the recording"),
+            }
+        }
         tracing::info!(robot = %self.name, run = %report.id, ?outcome, cte = report.metrics.avg_cross_track_error_mm, "run ended");
         if let Err(error) = self.store.add_run(&report) {
             tracing::error!(%error, "cannot store the run report");
         }
-        self.events.push(SessionEvent::Run {
+        self.emit(SessionEvent::Run {
             report: Box::new(report),
         });
     }
@@ -381,6 +431,24 @@ impl SessionCore {
             .filter(|r| r.mission_id() == t.mission_id && t.state == MissionState::Running)
         {
             run.on_telemetry(&t);
+            let (x, y) = (f64::from(t.pose.x), f64::from(t.pose.y));
+            let cte = run.cross_track(x, y, usize::from(t.target_index));
+            self.now = now;
+            let now_ns = self.now_ns();
+            if let Some(recording) = self.recording.as_mut() {
+                recording.pose(
+                    now_ns,
+                    x,
+                    y,
+                    f64::from(t.pose.theta),
+                    f64::from(t.v_cmd),
+                    f64::from(t.v_meas),
+                    f64::from(t.omega_cmd),
+                    f64::from(t.omega_meas),
+                    t.target_index,
+                    cte,
+                );
+            }
         }
         self.telemetry = Some(t);
     }
@@ -441,7 +509,7 @@ impl SessionCore {
             }
             _ => return,
         };
-        self.events.push(SessionEvent::Mission {
+        self.emit(SessionEvent::Mission {
             event: name,
             mission_id: hex(mission_id),
             index,
@@ -516,7 +584,7 @@ impl SessionCore {
             }
         }
         self.upload = Some(view.clone());
-        self.events.push(SessionEvent::Upload(view));
+        self.emit(SessionEvent::Upload(view));
     }
 
     fn collect_outcomes(&mut self) {
@@ -528,16 +596,28 @@ impl SessionCore {
                     _ => {}
                 }
             }
+            let now_ns = self.now_ns();
+            if let Some(recording) = self.recording.as_mut() {
+                recording.command(now_ns, &serde_json::json!({ "id": id, "command": format!("{command:?}"), "outcome": format!("{outcome:?}") }));
+            }
             self.outcomes.push((id, command, outcome));
         }
     }
 
     /// Runs the timers at `now`: heartbeats (or handshake retries), liveness, retransmissions.
     pub fn poll(&mut self, now: Millis) {
+        self.now = now;
         if !self.transport_open || self.incompatible {
             return;
         }
         if self.heartbeat.poll(now) {
+            if self.recording.is_some() {
+                let stats = serde_json::to_value(self.status().stats).unwrap_or_default();
+                let now_ns = self.now_ns();
+                if let Some(recording) = self.recording.as_mut() {
+                    recording.link_stats(now_ns, &stats);
+                }
+            }
             let message = match self.robot {
                 Some(_) if self.link != LinkState::Connecting => {
                     waylink_protocol::GroundMessage::Heartbeat {

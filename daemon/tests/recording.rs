@@ -1,0 +1,163 @@
+//! MCAP recordings: record a run from the emulator, download it, read it back with the `mcap`
+//! crate, and check every channel's schema and message count, that the pose track matches the
+//! run report, and that a recording cut short stays readable up to its last chunk.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use axum::body::Body;
+use axum::http::{Method, Request, StatusCode};
+use common::*;
+use http_body_util::BodyExt;
+use serde_json::{Value, json};
+use tower::ServiceExt;
+use waylinkd::session::status::MissionStateView;
+
+async fn download(d: &TestDaemon, uri: &str) -> (StatusCode, Vec<u8>) {
+    let response = d
+        .router
+        .clone()
+        .oneshot(
+            Request::builder()
+                .method(Method::GET)
+                .uri(uri)
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    let status = response.status();
+    (
+        status,
+        response
+            .into_body()
+            .collect()
+            .await
+            .unwrap()
+            .to_bytes()
+            .to_vec(),
+    )
+}
+
+#[tokio::test]
+async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
+    let d = TestDaemon::emulated();
+    d.connected("emu").await;
+    let (code, _) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::ACCEPTED);
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+    d.wait_for("emu", 30, "completed", |s| {
+        s.mission.state == MissionStateView::Completed
+    })
+    .await;
+    let runs = d.get("/api/runs").await.1;
+    let id = runs[0]["id"].as_str().unwrap().to_string();
+    let report = d.get(&format!("/api/runs/{id}")).await.1;
+    assert_eq!(report["recording"], format!("{id}.mcap"));
+    let (code, bytes) = download(&d, &format!("/api/runs/{id}/recording.mcap")).await;
+    assert_eq!(code, StatusCode::OK);
+
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut schemas: BTreeMap<String, Option<String>> = BTreeMap::new();
+    let mut poses = Vec::new();
+    let mut reference = Value::Null;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let topic = message.channel.topic.clone();
+        *counts.entry(topic.clone()).or_default() += 1;
+        schemas.insert(
+            topic.clone(),
+            message.channel.schema.as_ref().map(|s| s.name.clone()),
+        );
+        if topic == "/pose" {
+            let v: Value = serde_json::from_slice(&message.data).unwrap();
+            poses.push([
+                v["pose"]["position"]["x"].as_f64().unwrap() * 1000.0,
+                v["pose"]["position"]["y"].as_f64().unwrap() * 1000.0,
+            ]);
+        }
+        if topic == "/reference_path" {
+            reference = serde_json::from_slice(&message.data).unwrap();
+        }
+    }
+    assert_eq!(schemas["/pose"].as_deref(), Some("foxglove.PoseInFrame"));
+    assert_eq!(schemas["/tf"].as_deref(), Some("foxglove.FrameTransform"));
+    assert_eq!(
+        schemas["/reference_path"].as_deref(),
+        Some("foxglove.PosesInFrame")
+    );
+    assert_eq!(schemas["/track"].as_deref(), Some("foxglove.PosesInFrame"));
+    assert_eq!(schemas["/metrics"], None);
+    let samples = report["metrics"]["samples"].as_u64().unwrap() as usize;
+    assert_eq!(counts["/pose"], samples, "one pose per scored sample");
+    assert_eq!(counts["/tf"], samples);
+    assert_eq!(counts["/metrics"], samples);
+    assert_eq!(counts["/reference_path"], 1);
+    assert_eq!(counts["/track"], 1);
+    assert!(
+        counts["/events"] >= 5,
+        "started, 4 waypoints, completed: {counts:?}"
+    );
+    assert!(
+        counts["/raw/rx"] > 10 && counts.get("/raw/tx").copied().unwrap_or(0) >= 1,
+        "{counts:?}"
+    );
+    assert!(counts["/link_stats"] >= 1);
+    assert_eq!(reference["poses"].as_array().unwrap().len(), 5);
+    assert_eq!(
+        reference["poses"][1]["position"],
+        json!({"x": 0.6, "y": 0.2, "z": 0.0})
+    );
+    // The report's track is the recorded poses, one every 100 ms of robot time.
+    let track = report["track"].as_array().unwrap();
+    let first = [track[0][0].as_f64().unwrap(), track[0][1].as_f64().unwrap()];
+    assert!(
+        (first[0] - poses[0][0]).abs() < 0.01 && (first[1] - poses[0][1]).abs() < 0.01,
+        "{first:?} vs {:?}",
+        poses[0]
+    );
+    let last_track = track.last().unwrap();
+    assert!(
+        poses
+            .iter()
+            .any(|p| (p[0] - last_track[0].as_f64().unwrap()).abs() < 0.01
+                && (p[1] - last_track[1].as_f64().unwrap()).abs() < 0.01)
+    );
+
+    // Cut short (as by a crash): still readable up to its last complete chunk.
+    let cut = &bytes[..bytes.len() * 6 / 10];
+    let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
+    let readable = mcap::MessageStream::new_with_options(cut, options)
+        .unwrap()
+        .take_while(Result::is_ok)
+        .count();
+    assert!(
+        readable > samples / 3,
+        "{readable} messages readable from 60 % of the file"
+    );
+
+    // Deleting the run removes its recording.
+    assert_eq!(
+        d.call(
+            Method::DELETE,
+            &format!("/api/runs/{id}"),
+            None,
+            Body::empty()
+        )
+        .await
+        .0,
+        StatusCode::NO_CONTENT
+    );
+    assert_eq!(
+        download(&d, &format!("/api/runs/{id}/recording.mcap"))
+            .await
+            .0,
+        StatusCode::NOT_FOUND
+    );
+    assert!(!d.store.recordings_dir().join(format!("{id}.mcap")).exists());
+}
