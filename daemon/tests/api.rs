@@ -462,33 +462,14 @@ async fn plans_over_http_with_the_same_json_as_the_cli() {
 async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
     let d = TestDaemon::emulated();
     d.connected("emu").await;
-    let (code, _) = d
-        .put_json(
-            "/api/robots/emu/mission",
+    let id = d
+        .complete_run(
+            "emu",
             &json!({"waypoints":[{"x":200,"y":200},{"x":260,"y":200}]}),
         )
         .await;
-    assert_eq!(code, StatusCode::ACCEPTED);
-    d.wait_for("emu", 10, "ready", |s| {
-        s.mission.state == MissionStateView::Ready
-    })
-    .await;
-    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
-    d.wait_for("emu", 10, "completed", |s| {
-        s.mission.state == MissionStateView::Completed
-    })
-    .await;
-    let runs = d.get("/api/runs").await.1;
-    let id = runs[0]["id"].as_str().unwrap().to_string();
     assert_eq!(
-        d.call(
-            Method::DELETE,
-            &format!("/api/runs/{id}"),
-            None,
-            Body::empty()
-        )
-        .await
-        .0,
+        d.delete(&format!("/api/runs/{id}")).await,
         StatusCode::NO_CONTENT
     );
     assert_eq!(
@@ -496,14 +477,7 @@ async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
         StatusCode::NOT_FOUND
     );
     assert_eq!(
-        d.call(
-            Method::DELETE,
-            &format!("/api/runs/{id}"),
-            None,
-            Body::empty()
-        )
-        .await
-        .0,
+        d.delete(&format!("/api/runs/{id}")).await,
         StatusCode::NOT_FOUND
     );
     assert_eq!(d.store.uploads("emu").last().unwrap().outcome, "completed");

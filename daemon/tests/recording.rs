@@ -12,7 +12,6 @@ use common::*;
 use http_body_util::BodyExt;
 use serde_json::{Value, json};
 use tower::ServiceExt;
-use waylinkd::session::status::MissionStateView;
 
 async fn download(d: &TestDaemon, uri: &str) -> (StatusCode, Vec<u8>) {
     let response = d
@@ -44,19 +43,7 @@ async fn download(d: &TestDaemon, uri: &str) -> (StatusCode, Vec<u8>) {
 async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
     let d = TestDaemon::emulated();
     d.connected("emu").await;
-    let (code, _) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
-    assert_eq!(code, StatusCode::ACCEPTED);
-    d.wait_for("emu", 10, "ready", |s| {
-        s.mission.state == MissionStateView::Ready
-    })
-    .await;
-    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
-    d.wait_for("emu", 30, "completed", |s| {
-        s.mission.state == MissionStateView::Completed
-    })
-    .await;
-    let runs = d.get("/api/runs").await.1;
-    let id = runs[0]["id"].as_str().unwrap().to_string();
+    let id = d.complete_run("emu", &rectangle()).await;
     let report = d.get(&format!("/api/runs/{id}")).await.1;
     assert_eq!(report["recording"], format!("{id}.mcap"));
     let (code, bytes) = download(&d, &format!("/api/runs/{id}/recording.mcap")).await;

@@ -17,29 +17,31 @@ fn distance(p: Point, q: Point) -> f64 {
     ((p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y)).sqrt()
 }
 
+/// Distance from `p` to the segment `a`–`b`, mm.
+pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 == 0.0 {
+        0.0
+    } else {
+        (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0)
+    };
+    distance(
+        p,
+        Point {
+            x: a.x + t * dx,
+            y: a.y + t * dy,
+        },
+    )
+}
+
 /// Distance from `p` to the nearest point of the polyline `path`, mm.
 pub fn distance_to_polyline(p: Point, path: &[Point]) -> f64 {
     if let [only] = path {
         return distance(p, *only);
     }
     path.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let (dx, dy) = (b.x - a.x, b.y - a.y);
-            let len2 = dx * dx + dy * dy;
-            let t = if len2 == 0.0 {
-                0.0
-            } else {
-                (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0)
-            };
-            distance(
-                p,
-                Point {
-                    x: a.x + t * dx,
-                    y: a.y + t * dy,
-                },
-            )
-        })
+        .map(|w| point_segment_distance(p, w[0], w[1]))
         .fold(f64::INFINITY, f64::min)
 }
 

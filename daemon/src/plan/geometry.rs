@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use waylink_robot::control::Point;
+use waylink_robot::metrics::point_segment_distance;
 
 /// An obstacle, in millimetres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,24 +41,6 @@ pub fn distance(a: Point, b: Point) -> f64 {
     (a.x - b.x).hypot(a.y - b.y)
 }
 
-/// Distance from `p` to the segment `a`–`b`.
-pub fn point_segment(p: Point, a: Point, b: Point) -> f64 {
-    let (dx, dy) = (b.x - a.x, b.y - a.y);
-    let len2 = dx * dx + dy * dy;
-    let t = if len2 == 0.0 {
-        0.0
-    } else {
-        (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0)
-    };
-    distance(
-        p,
-        Point {
-            x: a.x + t * dx,
-            y: a.y + t * dy,
-        },
-    )
-}
-
 fn cross(o: Point, a: Point, b: Point) -> f64 {
     (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
 }
@@ -90,10 +73,10 @@ pub fn segment_segment(a: Point, b: Point, c: Point, d: Point) -> f64 {
     if segments_intersect(a, b, c, d) {
         return 0.0;
     }
-    point_segment(a, c, d)
-        .min(point_segment(b, c, d))
-        .min(point_segment(c, a, b))
-        .min(point_segment(d, a, b))
+    point_segment_distance(a, c, d)
+        .min(point_segment_distance(b, c, d))
+        .min(point_segment_distance(c, a, b))
+        .min(point_segment_distance(d, a, b))
 }
 
 /// True if `p` is inside (or on) the convex polygon.
@@ -124,7 +107,9 @@ impl Obstacle {
     /// Distance from the segment `a`–`b` to this obstacle (0 if they touch or overlap).
     pub fn distance_to_segment(&self, a: Point, b: Point) -> f64 {
         match self {
-            Self::Circle { x, y, r } => (point_segment(Point { x: *x, y: *y }, a, b) - r).max(0.0),
+            Self::Circle { x, y, r } => {
+                (point_segment_distance(Point { x: *x, y: *y }, a, b) - r).max(0.0)
+            }
             Self::Rect { x0, y0, x1, y1 } => polygon_distance(&corners(*x0, *y0, *x1, *y1), a, b),
             Self::Polygon { points } => polygon_distance(points, a, b),
         }

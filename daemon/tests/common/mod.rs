@@ -169,3 +169,50 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+impl TestDaemon {
+    /// Uploads `mission` to `robot`, starts it, waits for it to complete and returns the run id.
+    pub async fn complete_run(&self, robot: &str, mission: &Value) -> String {
+        use waylinkd::session::status::MissionStateView;
+        let (code, answer) = self
+            .put_json(&format!("/api/robots/{robot}/mission"), mission)
+            .await;
+        assert_eq!(code, StatusCode::ACCEPTED, "{answer}");
+        self.wait_for(robot, 10, "ready", |s| {
+            s.mission.state == MissionStateView::Ready
+        })
+        .await;
+        assert_eq!(
+            self.post(&format!("/api/robots/{robot}/start")).await.0,
+            StatusCode::OK
+        );
+        let running = self
+            .wait_for(robot, 10, "running", |s| {
+                s.run_id.is_some() || s.mission.state == MissionStateView::Completed
+            })
+            .await;
+        self.wait_for(robot, 30, "completed", |s| {
+            s.mission.state == MissionStateView::Completed
+        })
+        .await;
+        match running.run_id {
+            Some(id) => id,
+            None => self
+                .get(&format!("/api/robots/{robot}/runs"))
+                .await
+                .1
+                .as_array()
+                .unwrap()
+                .last()
+                .unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        }
+    }
+
+    /// `DELETE uri`, returning the status.
+    pub async fn delete(&self, uri: &str) -> StatusCode {
+        self.call(Method::DELETE, uri, None, Body::empty()).await.0
+    }
+}
