@@ -25,6 +25,13 @@ pub enum Address {
     },
     /// An emulated robot running inside the daemon.
     Emulator(Box<EmulatorOptions>),
+    /// A recording's received bytes played back as if the robot were attached.
+    Replay {
+        /// The MCAP recording.
+        file: std::path::PathBuf,
+        /// Playback speed (1 is as recorded).
+        speed: f64,
+    },
 }
 
 /// Why an address could not be parsed.
@@ -46,7 +53,7 @@ impl Address {
         };
         let (scheme, rest) = text
             .split_once(':')
-            .ok_or_else(|| fail("expected serial:, tcp: or emulator:".into()))?;
+            .ok_or_else(|| fail("expected serial:, tcp:, emulator: or replay:".into()))?;
         match scheme {
             "serial" => {
                 let (path, baud) = match rest.rsplit_once(':') {
@@ -85,6 +92,27 @@ impl Address {
             "emulator" => EmulatorOptions::from_key_values(rest)
                 .map(|o| Self::Emulator(Box::new(o)))
                 .map_err(fail),
+            "replay" => {
+                let (file, speed) = match rest.rsplit_once(":speed=") {
+                    Some((file, speed)) => (
+                        file,
+                        speed
+                            .parse::<f64>()
+                            .map_err(|_| fail(format!("speed `{speed}` is not a number")))?,
+                    ),
+                    None => (rest, 1.0),
+                };
+                if file.is_empty() {
+                    return Err(fail("missing recording file".into()));
+                }
+                if !(speed > 0.0 && speed.is_finite()) {
+                    return Err(fail(format!("speed {speed} must be positive")));
+                }
+                Ok(Self::Replay {
+                    file: file.into(),
+                    speed,
+                })
+            }
             other => Err(fail(format!(
                 "unknown scheme `{other}` (expected serial, tcp or emulator)"
             ))),
@@ -98,6 +126,7 @@ impl fmt::Display for Address {
             Self::Serial { path, baud } => write!(f, "serial:{path}:{baud}"),
             Self::Tcp { target } => write!(f, "tcp:{target}"),
             Self::Emulator(o) => write!(f, "emulator:speed={}", o.speed),
+            Self::Replay { file, speed } => write!(f, "replay:{}:speed={speed}", file.display()),
         }
     }
 }
@@ -123,6 +152,18 @@ mod tests {
         );
         assert!(
             matches!(Address::parse("emulator:speed=20,loss=0.1").unwrap(), Address::Emulator(o) if o.speed == 20.0 && o.loss == 0.1)
+        );
+        assert!(
+            matches!(Address::parse("replay:/tmp/a:b.mcap:speed=5").unwrap(), Address::Replay { file, speed } if file.to_str() == Some("/tmp/a:b.mcap") && speed == 5.0)
+        );
+        assert!(
+            matches!(Address::parse("replay:run.mcap").unwrap(), Address::Replay { speed, .. } if speed == 1.0)
+        );
+        assert!(
+            Address::parse("replay:run.mcap:speed=0")
+                .unwrap_err()
+                .reason
+                .contains("positive")
         );
     }
 

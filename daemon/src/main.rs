@@ -28,7 +28,8 @@ struct Cli {
     /// HTTP listen address [default: 127.0.0.1:8080].
     #[arg(long, value_name = "ADDR")]
     listen: Option<std::net::SocketAddr>,
-    /// A robot, NAME=ADDRESS with ADDRESS serial:PATH[:BAUD], tcp:HOST:PORT or emulator:[options]
+    /// A robot, NAME=ADDRESS with ADDRESS serial:PATH[:BAUD], tcp:HOST:PORT, emulator:[options]
+    /// or replay:FILE.mcap[:speed=K]
     /// (repeatable). Without any, one emulated robot `emu` is started.
     #[arg(long = "robot", value_name = "NAME=ADDRESS")]
     robots: Vec<String>,

@@ -11,9 +11,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::store::StoredMission;
 use mcap::records::MessageHeader;
 use serde_json::{Value, json};
-use waylink_robot::control::Point;
 
 /// Topics of a recording.
 pub mod topics {
@@ -23,6 +23,9 @@ pub mod topics {
     pub const TF: &str = "/tf";
     /// `foxglove.PosesInFrame`: the mission's waypoints, once at the start.
     pub const REFERENCE: &str = "/reference_path";
+    /// JSON: the mission exactly as uploaded (`mission_id`, `crc`, `waypoints` in mm), once at
+    /// the start, so a replay can score the run.
+    pub const MISSION: &str = "/mission";
     /// `foxglove.PosesInFrame`: the driven track, at the end.
     pub const TRACK: &str = "/track";
     /// JSON: cross-track error, commanded and measured velocities, target.
@@ -107,11 +110,14 @@ fn pose(x_mm: f64, y_mm: f64, theta: f64) -> Value {
 }
 
 impl Recorder {
-    /// Creates `path` for robot `robot` driving `mission`, starting at `now_ns` (Unix ns).
+    /// Creates `path` for the run of robot `robot` on `mission` starting at `now_ns` (Unix
+    /// ns). `hello`, the robot's hello as a wire frame, opens the raw received bytes, so a replay
+    /// starts with a handshake.
     pub fn create(
         path: &Path,
         robot: &str,
-        mission: &[Point],
+        mission: &StoredMission,
+        hello: Option<&[u8]>,
         now_ns: u64,
     ) -> Result<Self, RecordingError> {
         let fail = |message: String| RecordingError {
@@ -130,7 +136,8 @@ impl Recorder {
         }
         let metadata = BTreeMap::from([("robot".to_string(), robot.to_string())]);
         let mut channels = BTreeMap::new();
-        let layout: [(&str, Option<&str>, &str); 10] = [
+        let layout: [(&str, Option<&str>, &str); 11] = [
+            (topics::MISSION, None, "json"),
             (topics::POSE, Some("foxglove.PoseInFrame"), "json"),
             (topics::TF, Some("foxglove.FrameTransform"), "json"),
             (topics::REFERENCE, Some("foxglove.PosesInFrame"), "json"),
@@ -157,7 +164,19 @@ impl Recorder {
             last_flush_ns: now_ns,
             track: Vec::new(),
         };
-        let poses: Vec<Value> = mission.iter().map(|p| pose(p.x, p.y, 0.0)).collect();
+        recorder.json(
+            topics::MISSION,
+            now_ns,
+            &serde_json::to_value(mission).unwrap_or_default(),
+        );
+        if let Some(hello) = hello {
+            recorder.rx(now_ns, hello);
+        }
+        let poses: Vec<Value> = mission
+            .waypoints
+            .iter()
+            .map(|p| pose(p.x, p.y, 0.0))
+            .collect();
         recorder.json(
             topics::REFERENCE,
             now_ns,
@@ -274,4 +293,44 @@ impl Recorder {
         })?;
         Ok(self.path)
     }
+}
+
+/// What a replay needs from a recording: the mission and the received bytes with their times.
+pub struct Replay {
+    /// The mission the run drove.
+    pub mission: Option<StoredMission>,
+    /// Received bytes, with their log times in ns.
+    pub rx: Vec<(u64, Vec<u8>)>,
+}
+
+/// Reads a recording for replay (a recording cut short is read up to its last chunk).
+pub fn read_replay(path: &Path) -> Result<Replay, RecordingError> {
+    let fail = |message: String| RecordingError {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    let mut replay = Replay {
+        mission: None,
+        rx: Vec::new(),
+    };
+    for message in stream {
+        let Ok(message) = message else { break };
+        match message.channel.topic.as_str() {
+            topics::MISSION => replay.mission = serde_json::from_slice(&message.data).ok(),
+            topics::RX => replay
+                .rx
+                .push((message.log_time, message.data.into_owned())),
+            _ => {}
+        }
+    }
+    if replay.rx.is_empty() {
+        return Err(fail("no received bytes to replay".into()));
+    }
+    Ok(replay)
 }

@@ -148,3 +148,62 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
     );
     assert!(!d.store.recordings_dir().join(format!("{id}.mcap")).exists());
 }
+
+#[tokio::test]
+async fn a_replayed_recording_gives_the_same_run_report() {
+    let recorded = TestDaemon::emulated();
+    recorded.connected("emu").await;
+    let id = recorded.complete_run("emu", &rectangle()).await;
+    let original = recorded.get(&format!("/api/runs/{id}")).await.1;
+    let file = TempDir::new("replay");
+    std::fs::create_dir_all(&file.0).unwrap();
+    let copy = file.0.join("run.mcap");
+    std::fs::copy(
+        recorded.store.recordings_dir().join(format!("{id}.mcap")),
+        &copy,
+    )
+    .unwrap();
+    drop(recorded);
+
+    // A fresh daemon, which never saw the robot or the mission, replays it 5× faster.
+    let address = format!("replay:{}:speed=5", copy.display());
+    let replay = TestDaemon::start(&[("again", address.as_str())], None);
+    let status = replay
+        .wait_for("again", 10, "connected", |s| {
+            s.link == waylinkd::session::status::LinkState::Connected
+        })
+        .await;
+    assert!(
+        status.robot.is_some(),
+        "the recording opens with the robot's hello"
+    );
+    replay
+        .wait_for("again", 30, "a finished run", |s| {
+            s.mission.state == waylinkd::session::status::MissionStateView::Completed
+        })
+        .await;
+    let runs = replay.get("/api/robots/again/runs").await.1;
+    let replayed = replay
+        .get(&format!("/api/runs/{}", runs[0]["id"].as_str().unwrap()))
+        .await
+        .1;
+    assert_eq!(replayed["outcome"], original["outcome"]);
+    assert_eq!(replayed["mission_id"], original["mission_id"]);
+    assert_eq!(
+        replayed["metrics"]["samples"],
+        original["metrics"]["samples"]
+    );
+    for metric in [
+        "avg_cross_track_error_mm",
+        "avg_velocity_error_mm_s",
+        "max_cross_track_error_mm",
+    ] {
+        let (a, b) = (
+            replayed["metrics"][metric].as_f64().unwrap(),
+            original["metrics"][metric].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-9, "{metric}: replay {a}, original {b}");
+    }
+    assert_eq!(replayed["duration_s"], original["duration_s"]);
+    assert_eq!(replayed["waypoints_reached"], original["waypoints_reached"]);
+}

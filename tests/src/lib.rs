@@ -22,22 +22,17 @@ fn profile_dir() -> PathBuf {
     }
 }
 
-/// Path of a workspace binary, brought up to date (same profile) once per test process: the
-/// e2e crate does not depend on the binaries' crates, so cargo would not rebuild them for it.
+/// Path of a workspace binary, brought up to date (same profile) once per process: the e2e
+/// crate does not depend on the binaries' crates, so cargo would not rebuild them for it.
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: std::sync::OnceLock<()> = std::sync::OnceLock::new();
     BUILT.get_or_init(|| {
         let release = profile_dir().ends_with("release");
         let mut cargo = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        cargo.args([
-            "build",
-            "--quiet",
-            "--bins",
-            "-p",
-            "waylinkd",
-            "-p",
-            "waylink-robot",
-        ]);
+        // The same selection as the test build (the workspace with its test targets, so the
+        // same feature unification): a no-op right after `cargo test` or `nextest`, a rebuild
+        // of the binaries after a change when one test crate is run alone.
+        cargo.args(["build", "--quiet", "--workspace", "--tests"]);
         if release {
             cargo.arg("--release");
         }

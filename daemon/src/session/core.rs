@@ -372,13 +372,38 @@ impl SessionCore {
             .store
             .recordings_dir()
             .join(format!("{}.mcap", run.id()));
-        self.recording = match Recorder::create(&file, &self.name, &path, self.now_ns()) {
-            Ok(recording) => Some(recording),
-            Err(error) => {
-                tracing::error!(%error, "run not recorded");
-                None
-            }
+        let crc = self.store.mission(mission_id).map_or(0, |m| m.crc);
+        let stored = StoredMission {
+            mission_id,
+            crc,
+            waypoints: path,
         };
+        let hello = self.robot.map(|robot| {
+            let message = RobotMessage::Hello {
+                protocol_version: robot.protocol_version,
+                boot_id: robot.boot_id,
+                waypoint_capacity: robot.waypoint_capacity,
+                mission: self.summary.unwrap_or(MissionSummary {
+                    mission_id,
+                    count: 0,
+                    crc,
+                    state: MissionState::Running,
+                }),
+            };
+            let mut buf = [0u8; MAX_FRAME_LEN];
+            FrameEncoder::new()
+                .encode(&message, &mut buf)
+                .map(<[u8]>::to_vec)
+                .unwrap_or_default()
+        });
+        self.recording =
+            match Recorder::create(&file, &self.name, &stored, hello.as_deref(), self.now_ns()) {
+                Ok(recording) => Some(recording),
+                Err(error) => {
+                    tracing::error!(%error, "run not recorded");
+                    None
+                }
+            };
         tracing::info!(robot = %self.name, run = run.id(), mission = %hex(mission_id), "run started");
         self.run = Some(run);
     }
@@ -454,6 +479,16 @@ impl SessionCore {
     }
 
     fn on_event(&mut self, now: Millis, event: MissionEvent) {
+        let state = match event {
+            MissionEvent::Started { .. } => Some(MissionState::Running),
+            MissionEvent::Completed { .. } => Some(MissionState::Completed),
+            MissionEvent::Aborted { .. } => Some(MissionState::Aborted),
+            MissionEvent::Failsafe { stopped: true, .. } => Some(MissionState::Failsafe),
+            _ => None,
+        };
+        if let (Some(state), Some(summary)) = (state, self.summary.as_mut()) {
+            summary.state = state;
+        }
         let (name, mission_id, index, detail) = match event {
             MissionEvent::Accepted {
                 mission_id,

@@ -107,13 +107,28 @@ impl SessionHandle {
 
 /// How a session reaches its robot.
 enum Connector {
-    Serial { path: String, baud: u32 },
-    Tcp { target: String },
-    Emulator { robot: RobotHandle },
+    Serial {
+        path: String,
+        baud: u32,
+    },
+    Tcp {
+        target: String,
+    },
+    Emulator {
+        robot: RobotHandle,
+    },
+    Replay {
+        rx: Arc<Vec<(u64, Vec<u8>)>>,
+        speed: f64,
+    },
 }
 
 impl Connector {
-    fn new(address: &Address, shutdown: &watch::Receiver<bool>) -> Result<Self, String> {
+    fn new(
+        address: &Address,
+        store: &Store,
+        shutdown: &watch::Receiver<bool>,
+    ) -> Result<Self, String> {
         Ok(match address {
             Address::Serial { path, baud } => Self::Serial {
                 path: path.clone(),
@@ -126,6 +141,16 @@ impl Connector {
                 let (firmware, link) = options.configs()?;
                 let (robot, _task) = spawn_robot(Firmware::new(firmware), link, shutdown.clone());
                 Self::Emulator { robot }
+            }
+            Address::Replay { file, speed } => {
+                let replay = crate::recording::read_replay(file).map_err(|e| e.to_string())?;
+                if let Some(mission) = replay.mission {
+                    store.add_mission(mission).map_err(|e| e.to_string())?;
+                }
+                Self::Replay {
+                    rx: Arc::new(replay.rx),
+                    speed: *speed,
+                }
             }
         })
     }
@@ -150,8 +175,34 @@ impl Connector {
                 }
                 Ok(Box::new(ours))
             }
+            Self::Replay { rx, speed } => {
+                let (ours, theirs) = tokio::io::duplex(64 * 1024);
+                tokio::spawn(play(theirs, rx.clone(), *speed));
+                Ok(Box::new(ours))
+            }
         }
     }
+}
+
+/// Writes the recorded bytes into `stream` at the recorded pace (divided by `speed`),
+/// discarding what the session sends; then holds the stream open, silent, as a robot that
+/// stopped talking.
+async fn play(stream: tokio::io::DuplexStream, rx: Arc<Vec<(u64, Vec<u8>)>>, speed: f64) {
+    let (mut reader, mut writer) = tokio::io::split(stream);
+    let drain = tokio::spawn(async move {
+        let mut sink = vec![0u8; 4096];
+        while matches!(reader.read(&mut sink).await, Ok(n) if n > 0) {}
+    });
+    let start = Instant::now();
+    let first = rx.first().map_or(0, |(t, _)| *t);
+    for (t, bytes) in rx.iter() {
+        let at = start + Duration::from_secs_f64((t - first) as f64 / 1e9 / speed);
+        tokio::time::sleep_until(at).await;
+        if writer.write_all(bytes).await.is_err() {
+            return;
+        }
+    }
+    let _ = drain.await;
 }
 
 use tokio_serial::SerialPortBuilderExt;
@@ -170,7 +221,7 @@ pub fn spawn_session(
     store: Arc<Store>,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), String> {
-    let connector = Connector::new(address, &shutdown)?;
+    let connector = Connector::new(address, &store, &shutdown)?;
     let core = SessionCore::new(name, &address.to_string(), config, store, unix_ms());
     let (requests_tx, requests_rx) = mpsc::channel(64);
     let (status_tx, status_rx) = watch::channel(core.status());
