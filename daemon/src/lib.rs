@@ -9,6 +9,7 @@
 //!
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`).
 //! - [`api`]: the HTTP and WebSocket API.
+//! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
 //! - [`plan`]: the PRM path planner.
@@ -18,6 +19,7 @@
 
 pub mod address;
 pub mod api;
+pub mod clock;
 pub mod config;
 pub mod plan;
 pub mod recording;

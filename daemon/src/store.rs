@@ -117,9 +117,7 @@ pub struct Store {
 }
 
 fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
+    crate::clock::unix_time().as_millis() as i64
 }
 
 impl Store {

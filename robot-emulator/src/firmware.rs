@@ -163,11 +163,6 @@ impl Firmware {
         self.telemetry_dropped
     }
 
-    /// Counters of the frames received.
-    pub fn link_counters(&self) -> &waylink_protocol::LinkCounters {
-        self.decoder.counters()
-    }
-
     fn hello(&self) -> RobotMessage {
         RobotMessage::Hello {
             protocol_version: self.config.protocol_version,
@@ -212,11 +207,6 @@ impl Firmware {
                 None
             }
         }
-    }
-
-    /// True if frames are waiting to be sent.
-    pub fn has_output(&self) -> bool {
-        !self.outbox.is_empty()
     }
 
     /// Handles bytes received from the ground at link time `now`.

@@ -180,9 +180,13 @@ fn serve(args: ServeArgs) -> Result<()> {
         );
         shutdown_signal().await;
         stop_tx.send_replace(true);
-        task.await?;
+        let firmware = task.await?;
         let report = robot.report();
-        tracing::info!(?report, "stopped");
+        tracing::info!(
+            ?report,
+            telemetry_dropped = firmware.telemetry_dropped(),
+            "stopped"
+        );
         Ok(())
     })
 }

@@ -5,11 +5,12 @@
 use std::collections::HashMap;
 use std::io;
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio::time::Instant;
+use tokio_serial::SerialPortBuilderExt;
 use waylink_protocol::{Command, CommandOutcome, Millis};
 use waylink_robot::control::Point;
 use waylink_robot::firmware::Firmware;
@@ -18,6 +19,7 @@ use waylink_robot::link::{RobotHandle, Stream, spawn_robot};
 use super::core::{Refusal, SessionConfig, SessionCore};
 use super::status::{PoseView, RobotStatus, SessionEvent};
 use crate::address::Address;
+use crate::clock::unix_time;
 use crate::store::{Store, StoredMission};
 
 /// First reconnect delay.
@@ -205,14 +207,6 @@ async fn play(stream: tokio::io::DuplexStream, rx: Arc<Vec<(u64, Vec<u8>)>>, spe
     let _ = drain.await;
 }
 
-use tokio_serial::SerialPortBuilderExt;
-
-fn unix_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
-
 /// Spawns the session of robot `name` at `address`. It runs until `shutdown` turns true.
 pub fn spawn_session(
     name: &str,
@@ -222,7 +216,13 @@ pub fn spawn_session(
     shutdown: watch::Receiver<bool>,
 ) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), String> {
     let connector = Connector::new(address, &store, &shutdown)?;
-    let core = SessionCore::new(name, &address.to_string(), config, store, unix_ms());
+    let core = SessionCore::new(
+        name,
+        &address.to_string(),
+        config,
+        store,
+        unix_time().as_millis() as u64,
+    );
     let (requests_tx, requests_rx) = mpsc::channel(64);
     let (status_tx, status_rx) = watch::channel(core.status());
     let (poses_tx, poses_rx) = watch::channel(None);
@@ -286,9 +286,7 @@ impl Shell {
         if self.core.pose_seq() != self.published_seq {
             self.published_seq = self.core.pose_seq();
             if let Some(pose) = status.pose {
-                let received_at_us = SystemTime::now()
-                    .duration_since(UNIX_EPOCH)
-                    .map_or(0, |d| d.as_micros() as u64);
+                let received_at_us = unix_time().as_micros() as u64;
                 let mut sample = PoseSample {
                     seq: self.published_seq,
                     pose,
@@ -387,6 +385,9 @@ impl Shell {
                 .next_deadline()
                 .map(|at| self.start + Duration::from_millis(at));
             tokio::select! {
+                // A shutdown also stops in-process emulators: see it before their closed link.
+                biased;
+                _ = self.shutdown.changed() => return Ended::Shutdown,
                 read = reader.read(&mut buf) => match read {
                     Ok(0) => return Ended::Link("link closed by the robot side".into()),
                     Ok(n) => {
@@ -405,7 +406,6 @@ impl Shell {
                     let now = self.now();
                     self.core.poll(now);
                 }
-                _ = self.shutdown.changed() => return Ended::Shutdown,
             }
         }
     }
