@@ -16,6 +16,7 @@
 //! - [`recording`]: MCAP recordings of runs (Foxglove schemas, raw link bytes).
 //! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
 //! - [`store`]: the data directory.
+//! - [`topics`]: the Foxglove channels of recordings and the live server.
 
 pub mod address;
 pub mod api;
@@ -26,3 +27,4 @@ pub mod recording;
 pub mod runs;
 pub mod session;
 pub mod store;
+pub mod topics;

@@ -1,7 +1,7 @@
 //! Run recordings in MCAP: pose samples, mission events, command outcomes, link statistics,
 //! and the raw link bytes in both directions with their times (a tlog, but in MCAP). Poses use
-//! Foxglove's well-known schemas (JSON encoding, metres and quaternions), so Foxglove opens a
-//! recording with no setup; scalar series go in plain JSON messages the Plot panel can chart.
+//! Foxglove's well-known schemas (the channels of [`crate::topics`]), so Foxglove opens a
+//! recording with no setup.
 //!
 //! The writer finishes a chunk every second, so a recording cut short by a crash stays
 //! readable up to its last chunk; the run's end finishes and indexes the file.
@@ -11,71 +11,11 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::session::status::PoseView;
 use crate::store::StoredMission;
+use crate::topics;
 use mcap::records::MessageHeader;
-use serde_json::{Value, json};
-
-/// Topics of a recording.
-pub mod topics {
-    /// `foxglove.PoseInFrame`: the robot's pose in `map`.
-    pub const POSE: &str = "/pose";
-    /// `foxglove.FrameTransform`: map → base_link.
-    pub const TF: &str = "/tf";
-    /// `foxglove.PosesInFrame`: the mission's waypoints, once at the start.
-    pub const REFERENCE: &str = "/reference_path";
-    /// JSON: the mission exactly as uploaded (`mission_id`, `crc`, `waypoints` in mm), once at
-    /// the start, so a replay can score the run.
-    pub const MISSION: &str = "/mission";
-    /// `foxglove.PosesInFrame`: the driven track, at the end.
-    pub const TRACK: &str = "/track";
-    /// JSON: cross-track error, commanded and measured velocities, target.
-    pub const METRICS: &str = "/metrics";
-    /// JSON: mission events and link state changes.
-    pub const EVENTS: &str = "/events";
-    /// JSON: commands and how they ended.
-    pub const COMMANDS: &str = "/commands";
-    /// JSON: link statistics, every second.
-    pub const LINK: &str = "/link_stats";
-    /// Raw bytes received from the robot (schema-less, encoding `waylink-bytes`).
-    pub const RX: &str = "/raw/rx";
-    /// Raw frames sent to the robot.
-    pub const TX: &str = "/raw/tx";
-}
-
-const TIME: &str =
-    r#"{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}}"#;
-const VECTOR: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
-const QUATERNION: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
-
-fn pose_schema() -> String {
-    format!(
-        r#"{{"type":"object","properties":{{"position":{VECTOR},"orientation":{QUATERNION}}}}}"#
-    )
-}
-
-fn schemas() -> [(&'static str, String); 3] {
-    let pose = pose_schema();
-    [
-        (
-            "foxglove.PoseInFrame",
-            format!(
-                r#"{{"title":"foxglove.PoseInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"pose":{pose}}}}}"#
-            ),
-        ),
-        (
-            "foxglove.PosesInFrame",
-            format!(
-                r#"{{"title":"foxglove.PosesInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"poses":{{"type":"array","items":{pose}}}}}}}"#
-            ),
-        ),
-        (
-            "foxglove.FrameTransform",
-            format!(
-                r#"{{"title":"foxglove.FrameTransform","type":"object","properties":{{"timestamp":{TIME},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{VECTOR},"rotation":{QUATERNION}}}}}"#
-            ),
-        ),
-    ]
-}
+use serde_json::Value;
 
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -97,18 +37,6 @@ pub struct Recorder {
     track: Vec<[f64; 2]>,
 }
 
-fn stamp(ns: u64) -> Value {
-    json!({ "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 })
-}
-
-fn quaternion(theta: f64) -> Value {
-    json!({ "x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos() })
-}
-
-fn pose(x_mm: f64, y_mm: f64, theta: f64) -> Value {
-    json!({ "position": { "x": x_mm / 1000.0, "y": y_mm / 1000.0, "z": 0.0 }, "orientation": quaternion(theta) })
-}
-
 impl Recorder {
     /// Creates `path` for the run of robot `robot` on `mission` starting at `now_ns` (Unix
     /// ns). `hello`, the robot's hello as a wire frame, opens the raw received bytes, so a replay
@@ -128,33 +56,27 @@ impl Recorder {
         let mut writer =
             mcap::Writer::new(BufWriter::new(file)).map_err(|e| fail(e.to_string()))?;
         let mut schema_ids = BTreeMap::new();
-        for (name, schema) in schemas() {
-            let id = writer
-                .add_schema(name, "jsonschema", schema.as_bytes())
-                .map_err(|e| fail(e.to_string()))?;
-            schema_ids.insert(name, id);
-        }
         let metadata = BTreeMap::from([("robot".to_string(), robot.to_string())]);
         let mut channels = BTreeMap::new();
-        let layout: [(&str, Option<&str>, &str); 11] = [
-            (topics::MISSION, None, "json"),
-            (topics::POSE, Some("foxglove.PoseInFrame"), "json"),
-            (topics::TF, Some("foxglove.FrameTransform"), "json"),
-            (topics::REFERENCE, Some("foxglove.PosesInFrame"), "json"),
-            (topics::TRACK, Some("foxglove.PosesInFrame"), "json"),
-            (topics::METRICS, None, "json"),
-            (topics::EVENTS, None, "json"),
-            (topics::COMMANDS, None, "json"),
-            (topics::LINK, None, "json"),
-            (topics::RX, None, "waylink-bytes"),
-            (topics::TX, None, "waylink-bytes"),
-        ];
-        for (topic, schema, encoding) in layout {
-            let schema_id = schema.map_or(0, |s| schema_ids[s]);
+        for channel in topics::RECORDED {
+            let schema_id = match channel.schema {
+                None => 0,
+                Some(name) => match schema_ids.get(name) {
+                    Some(&id) => id,
+                    None => {
+                        let schema = topics::json_schema(name).unwrap_or_default();
+                        let id = writer
+                            .add_schema(name, "jsonschema", schema.as_bytes())
+                            .map_err(|e| fail(e.to_string()))?;
+                        schema_ids.insert(name, id);
+                        id
+                    }
+                },
+            };
             let id = writer
-                .add_channel(schema_id, topic, encoding, &metadata)
+                .add_channel(schema_id, channel.topic, channel.encoding, &metadata)
                 .map_err(|e| fail(e.to_string()))?;
-            channels.insert(topic, id);
+            channels.insert(channel.topic, id);
         }
         let mut recorder = Self {
             path: path.to_path_buf(),
@@ -172,16 +94,8 @@ impl Recorder {
         if let Some(hello) = hello {
             recorder.rx(now_ns, hello);
         }
-        let poses: Vec<Value> = mission
-            .waypoints
-            .iter()
-            .map(|p| pose(p.x, p.y, 0.0))
-            .collect();
-        recorder.json(
-            topics::REFERENCE,
-            now_ns,
-            &json!({ "timestamp": stamp(now_ns), "frame_id": "map", "poses": poses }),
-        );
+        let reference = topics::path(now_ns, mission.waypoints.iter().map(|p| (p.x, p.y)));
+        recorder.json(topics::REFERENCE, now_ns, &reference);
         Ok(recorder)
     }
 
@@ -222,39 +136,11 @@ impl Recorder {
     }
 
     /// Records a pose sample with its metrics.
-    #[allow(clippy::too_many_arguments)]
-    pub fn pose(
-        &mut self,
-        now_ns: u64,
-        x: f64,
-        y: f64,
-        theta: f64,
-        v_cmd: f64,
-        v_meas: f64,
-        omega_cmd: f64,
-        omega_meas: f64,
-        target: u16,
-        cross_track_error_mm: Option<f64>,
-    ) {
-        let t = stamp(now_ns);
-        self.json(
-            topics::POSE,
-            now_ns,
-            &json!({ "timestamp": t, "frame_id": "map", "pose": pose(x, y, theta) }),
-        );
-        self.json(
-            topics::TF,
-            now_ns,
-            &json!({ "timestamp": t, "parent_frame_id": "map", "child_frame_id": "base_link",
-                     "translation": { "x": x / 1000.0, "y": y / 1000.0, "z": 0.0 }, "rotation": quaternion(theta) }),
-        );
-        self.json(
-            topics::METRICS,
-            now_ns,
-            &json!({ "cross_track_error_mm": cross_track_error_mm, "v_cmd": v_cmd, "v_meas": v_meas,
-                     "omega_cmd": omega_cmd, "omega_meas": omega_meas, "target": target, "x_mm": x, "y_mm": y }),
-        );
-        self.track.push([x, y]);
+    pub fn pose(&mut self, now_ns: u64, pose: &PoseView) {
+        for (topic, message) in topics::pose_messages(now_ns, "base_link", pose) {
+            self.json(topic, now_ns, &message);
+        }
+        self.track.push([pose.x, pose.y]);
     }
 
     /// Records an event (mission or link).
@@ -284,8 +170,7 @@ impl Recorder {
 
     /// Writes the driven track, then finishes and indexes the file.
     pub fn finish(mut self, now_ns: u64) -> Result<PathBuf, RecordingError> {
-        let poses: Vec<Value> = self.track.iter().map(|p| pose(p[0], p[1], 0.0)).collect();
-        let track = json!({ "timestamp": stamp(now_ns), "frame_id": "map", "poses": poses });
+        let track = topics::path(now_ns, self.track.iter().map(|p| (p[0], p[1])));
         self.json(topics::TRACK, now_ns, &track);
         self.writer.finish().map_err(|e| RecordingError {
             path: self.path.clone(),

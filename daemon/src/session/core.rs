@@ -103,10 +103,6 @@ pub struct SessionCore {
 
 /// An `f32` telemetry value as `f64`, rounded to `1/scale` (below the `f32` resolution of
 /// the values the robot sends), so JSON shows 282.29 rather than 282.2900085449219.
-fn round(value: f32, scale: f64) -> f64 {
-    (f64::from(value) * scale).round() / scale
-}
-
 fn hex(id: u32) -> String {
     format!("{id:08x}")
 }
@@ -461,18 +457,7 @@ impl SessionCore {
             self.now = now;
             let now_ns = self.now_ns();
             if let Some(recording) = self.recording.as_mut() {
-                recording.pose(
-                    now_ns,
-                    x,
-                    y,
-                    f64::from(t.pose.theta),
-                    f64::from(t.v_cmd),
-                    f64::from(t.v_meas),
-                    f64::from(t.omega_cmd),
-                    f64::from(t.omega_meas),
-                    t.target_index,
-                    cte,
-                );
+                recording.pose(now_ns, &PoseView::from_telemetry(&t, cte));
             }
         }
         self.telemetry = Some(t);
@@ -831,18 +816,7 @@ impl SessionCore {
                     usize::from(t.target_index),
                 )
             });
-            PoseView {
-                t_ms: t.time_ms,
-                x: round(t.pose.x, 1e3),
-                y: round(t.pose.y, 1e3),
-                theta: round(t.pose.theta, 1e5),
-                v_cmd: round(t.v_cmd, 1e3),
-                omega_cmd: round(t.omega_cmd, 1e4),
-                v_meas: round(t.v_meas, 1e3),
-                omega_meas: round(t.omega_meas, 1e4),
-                target: t.target_index,
-                cross_track_error_mm: cte.map(|e| (e * 1e3).round() / 1e3),
-            }
+            PoseView::from_telemetry(&t, cte).rounded()
         });
         let uploading = matches!(self.uploader.status(), UploadStatus::Uploading { .. });
         let summary = self.summary;

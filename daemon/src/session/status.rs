@@ -2,7 +2,7 @@
 //! the JSON shapes of the HTTP and WebSocket API (docs/API.md).
 
 use serde::Serialize;
-use waylink_protocol::LinkCounters;
+use waylink_protocol::{LinkCounters, Telemetry};
 
 use crate::runs::RunReport;
 
@@ -60,6 +60,41 @@ pub struct PoseView {
     pub target: u16,
     /// Distance to the line through the previous and current target, mm (if the mission is known).
     pub cross_track_error_mm: Option<f64>,
+}
+
+impl PoseView {
+    /// The pose of a telemetry frame, with its cross-track error if the mission is known.
+    pub fn from_telemetry(t: &Telemetry, cross_track_error_mm: Option<f64>) -> Self {
+        Self {
+            t_ms: t.time_ms,
+            x: f64::from(t.pose.x),
+            y: f64::from(t.pose.y),
+            theta: f64::from(t.pose.theta),
+            v_cmd: f64::from(t.v_cmd),
+            omega_cmd: f64::from(t.omega_cmd),
+            v_meas: f64::from(t.v_meas),
+            omega_meas: f64::from(t.omega_meas),
+            target: t.target_index,
+            cross_track_error_mm,
+        }
+    }
+
+    /// Rounded to what the sensors resolve (µm, 10 µrad, µm/s, 100 µrad/s), for the API: the
+    /// f32 telemetry values read as short decimals.
+    pub fn rounded(self) -> Self {
+        let round = |value: f64, scale: f64| (value * scale).round() / scale;
+        Self {
+            x: round(self.x, 1e3),
+            y: round(self.y, 1e3),
+            theta: round(self.theta, 1e5),
+            v_cmd: round(self.v_cmd, 1e3),
+            omega_cmd: round(self.omega_cmd, 1e4),
+            v_meas: round(self.v_meas, 1e3),
+            omega_meas: round(self.omega_meas, 1e4),
+            cross_track_error_mm: self.cross_track_error_mm.map(|e| round(e, 1e3)),
+            ..self
+        }
+    }
 }
 
 /// Mission state as the API reports it.
