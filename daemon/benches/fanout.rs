@@ -1,9 +1,11 @@
 //! Daemon load, measured on a separate `waylinkd` process over loopback:
 //! 1. one emulated robot at 200 Hz telemetry fanned out to 100 WebSocket clients: daemon CPU
 //!    time per second and fan-out latency (daemon receive → client receive) p50/p99;
-//! 2. 50 emulated robots at 50 Hz in one daemon: CPU time per second and peak memory.
+//! 2. 50 emulated robots at 50 Hz in one daemon: CPU time per second and peak memory;
+//! 3. with `--features foxglove`: the same robot to 10 Foxglove clients of the live server,
+//!    subscribed to pose, transform and metrics: daemon CPU and latency (receive → client).
 //!
-//! `cargo bench -p waylinkd --bench fanout`
+//! `cargo bench -p waylinkd --bench fanout [--features foxglove]`
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -33,7 +35,7 @@ fn free_port() -> u16 {
         .port()
 }
 
-async fn start(robots: &[String]) -> Daemon {
+async fn start(robots: &[String], args: &[&str]) -> Daemon {
     let port = free_port();
     let dir = std::env::temp_dir().join(format!("waylinkd-bench-{}", std::process::id()));
     let mut command = Command::new(env!("CARGO_BIN_EXE_waylinkd"));
@@ -43,6 +45,7 @@ async fn start(robots: &[String]) -> Daemon {
     for robot in robots {
         command.args(["--robot", robot]);
     }
+    command.args(args);
     let child = command
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
@@ -115,7 +118,7 @@ fn now_us() -> u64 {
 }
 
 async fn fanout(clients: usize, seconds: u64) {
-    let daemon = start(&["emu=emulator:telemetry_hz=200".to_string()]).await;
+    let daemon = start(&["emu=emulator:telemetry_hz=200".to_string()], &[]).await;
     let url = format!("ws://{}/api/robots/emu/telemetry", daemon.addr);
     let mut tasks = Vec::new();
     let (start_tx, _) = tokio::sync::broadcast::channel::<()>(1);
@@ -163,7 +166,7 @@ async fn many_robots(robots: usize, seconds: u64) {
     let names: Vec<String> = (0..robots)
         .map(|i| format!("r{i}=emulator:telemetry_hz=50"))
         .collect();
-    let daemon = start(&names).await;
+    let daemon = start(&names, &[]).await;
     let pid = daemon.child.id();
     let before = cpu_seconds(pid);
     tokio::time::sleep(Duration::from_secs(seconds)).await;
@@ -178,8 +181,79 @@ async fn many_robots(robots: usize, seconds: u64) {
     );
 }
 
+#[cfg(feature = "foxglove")]
+#[path = "../tests/common/foxglove.rs"]
+mod foxglove_client;
+
+#[cfg(feature = "foxglove")]
+async fn foxglove_fanout(clients: usize, seconds: u64) {
+    use foxglove_client::{advertised, connect, message_data, subscribe};
+    let port = free_port();
+    let address = format!("127.0.0.1:{port}");
+    let daemon = start(
+        &["emu=emulator:telemetry_hz=200".to_string()],
+        &["--foxglove", &address],
+    )
+    .await;
+    let pid = daemon.child.id();
+    let idle_before = cpu_seconds(pid);
+    tokio::time::sleep(Duration::from_secs(seconds)).await;
+    let idle = cpu_seconds(pid) - idle_before;
+    let topics = ["/emu/pose", "/emu/tf", "/emu/metrics"];
+    let (start_tx, _) = tokio::sync::broadcast::channel::<()>(1);
+    let mut tasks = Vec::new();
+    for _ in 0..clients {
+        let mut socket = connect(&format!("ws://{address}/")).await.unwrap();
+        let channels = advertised(&mut socket, 6).await;
+        subscribe(&mut socket, &channels, &topics).await;
+        let mut go = start_tx.subscribe();
+        tasks.push(tokio::spawn(async move {
+            let _ = go.recv().await;
+            let end = tokio::time::Instant::now() + Duration::from_secs(seconds);
+            let mut latencies = Vec::new();
+            let mut messages = 0usize;
+            while let Ok(Some(Ok(message))) = tokio::time::timeout_at(end, socket.next()).await {
+                if let Message::Binary(bytes) = message
+                    && let Some((subscription, log_time, _)) = message_data(&bytes)
+                {
+                    messages += 1;
+                    if subscription == 0 {
+                        latencies.push((now_us() * 1000).saturating_sub(log_time) / 1000);
+                    }
+                }
+            }
+            (messages, latencies)
+        }));
+    }
+    let cpu_before = cpu_seconds(pid);
+    let _ = start_tx.send(());
+    let mut all = Vec::new();
+    let mut messages = 0;
+    for task in tasks {
+        let (count, latencies) = task.await.unwrap();
+        messages += count;
+        all.extend(latencies);
+    }
+    let cpu = cpu_seconds(pid) - cpu_before;
+    all.sort_unstable();
+    let pct = |p: f64| all[((all.len() - 1) as f64 * p) as usize] as f64 / 1000.0;
+    println!(
+        "1 robot at 200 Hz → {clients} Foxglove clients (pose, tf, metrics), {seconds} s: {:.0} poses/s and {:.0} messages/s per client, \
+         daemon CPU {:.0} ms per s ({:.0} with no client), latency (daemon receive → client receive) p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB",
+        all.len() as f64 / clients as f64 / seconds as f64,
+        messages as f64 / clients as f64 / seconds as f64,
+        cpu * 1000.0 / seconds as f64,
+        idle * 1000.0 / seconds as f64,
+        pct(0.5),
+        pct(0.99),
+        peak_rss_mib(pid)
+    );
+}
+
 #[tokio::main]
 async fn main() {
     fanout(100, 10).await;
     many_robots(50, 10).await;
+    #[cfg(feature = "foxglove")]
+    foxglove_fanout(10, 10).await;
 }

@@ -26,6 +26,8 @@ pub struct FileConfig {
     pub token: Option<String>,
     /// Link-lost timeout, ms.
     pub link_timeout_ms: Option<u32>,
+    /// Live Foxglove WebSocket server address (feature `foxglove`).
+    pub foxglove: Option<SocketAddr>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -51,6 +53,8 @@ pub struct Settings {
     pub token: Option<String>,
     /// Link-lost timeout, ms.
     pub link_timeout_ms: u32,
+    /// Live Foxglove WebSocket server address, if it is to run.
+    pub foxglove: Option<SocketAddr>,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
 }
@@ -78,6 +82,8 @@ pub struct Overrides {
     pub token: Option<String>,
     /// `--link-timeout`.
     pub link_timeout_ms: Option<u32>,
+    /// `--foxglove`.
+    pub foxglove: Option<SocketAddr>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
 }
@@ -129,10 +135,26 @@ impl Settings {
             .or(file.token)
             .or(env_token)
             .filter(|t| !t.is_empty());
-        if !listen.ip().is_loopback() && token.is_none() {
+        let foxglove = flags.foxglove.or(file.foxglove);
+        if let Some(address) = foxglove
+            && !cfg!(feature = "foxglove")
+        {
             return Err(format!(
-                "listening on {listen}, which is not a loopback address, needs a bearer token: set --token, `token` in the config file, or {TOKEN_ENV}"
+                "the Foxglove server on {address}: this waylinkd was built without it; build it with `--features foxglove`"
             ));
+        }
+        for (what, address) in [
+            ("listening", Some(listen)),
+            ("the Foxglove server", foxglove),
+        ] {
+            if let Some(address) = address
+                && !address.ip().is_loopback()
+                && token.is_none()
+            {
+                return Err(format!(
+                    "{what} on {address}, which is not a loopback address, needs a bearer token: set --token, `token` in the config file, or {TOKEN_ENV}"
+                ));
+            }
         }
         let link_timeout_ms = flags
             .link_timeout_ms
@@ -151,6 +173,7 @@ impl Settings {
                 .unwrap_or_else(default_data_dir),
             token,
             link_timeout_ms,
+            foxglove,
             robots,
         })
     }
@@ -197,6 +220,36 @@ mod tests {
             ..Overrides::default()
         };
         assert!(Settings::resolve(FileConfig::default(), flags, Some("secret".into())).is_ok());
+    }
+
+    #[test]
+    #[cfg(not(feature = "foxglove"))]
+    fn the_foxglove_server_needs_the_feature() {
+        let flags = Overrides {
+            foxglove: Some("127.0.0.1:8765".parse().unwrap()),
+            ..Overrides::default()
+        };
+        let error = Settings::resolve(FileConfig::default(), flags, None).unwrap_err();
+        assert!(error.contains("--features foxglove"), "{error}");
+    }
+
+    #[test]
+    #[cfg(feature = "foxglove")]
+    fn a_public_foxglove_address_needs_a_token_too() {
+        let file: FileConfig = toml::from_str("foxglove = \"0.0.0.0:8765\"\n").unwrap();
+        let error = Settings::resolve(file, Overrides::default(), None).unwrap_err();
+        assert!(
+            error.contains("the Foxglove server on 0.0.0.0:8765") && error.contains("bearer token"),
+            "{error}"
+        );
+        let flags = Overrides {
+            foxglove: Some("127.0.0.1:8765".parse().unwrap()),
+            ..Overrides::default()
+        };
+        let s = Settings::resolve(FileConfig::default(), flags, None).unwrap();
+        assert_eq!(s.foxglove, Some("127.0.0.1:8765".parse().unwrap()));
+        let file: FileConfig = toml::from_str("foxglove = \"0.0.0.0:8765\"\n").unwrap();
+        assert!(Settings::resolve(file, Overrides::default(), Some("secret".into())).is_ok());
     }
 
     #[test]

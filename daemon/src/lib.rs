@@ -11,6 +11,7 @@
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
+//! - `live` (feature `foxglove`): the live Foxglove WebSocket server.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
 //! - [`plan`]: the PRM path planner.
 //! - [`recording`]: MCAP recordings of runs (Foxglove schemas, raw link bytes).
@@ -22,6 +23,8 @@ pub mod address;
 pub mod api;
 pub mod clock;
 pub mod config;
+#[cfg(feature = "foxglove")]
+pub mod live;
 pub mod plan;
 pub mod recording;
 pub mod runs;

@@ -45,6 +45,10 @@ struct Cli {
     /// Silence after which a robot's link counts as lost, ms [default: 3000].
     #[arg(long, value_name = "MS")]
     link_timeout: Option<u32>,
+    /// Also serve the robots live to Foxglove on this WebSocket address (e.g. 127.0.0.1:8765;
+    /// needs the `foxglove` feature; off by default).
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 #[derive(clap::Subcommand)]
@@ -103,6 +107,27 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+#[cfg(feature = "foxglove")]
+async fn start_live(
+    address: Option<std::net::SocketAddr>,
+    token: Option<&str>,
+    sessions: &[waylinkd::session::task::SessionHandle],
+    store: &Arc<Store>,
+) -> Result<Option<waylinkd::live::LiveServer>> {
+    let Some(address) = address else {
+        return Ok(None);
+    };
+    let live =
+        waylinkd::live::LiveServer::start(address, token.map(Arc::from), sessions, store.clone())
+            .await?;
+    let url = match token {
+        Some(_) => format!("ws://{}/?token=TOKEN", live.local_addr()),
+        None => format!("ws://{}", live.local_addr()),
+    };
+    tracing::info!("Foxglove live server ready: open {url} in Foxglove");
+    Ok(Some(live))
+}
+
 async fn run(cli: Cli) -> Result<()> {
     let file = match &cli.config {
         Some(path) => FileConfig::load(path).map_err(anyhow::Error::msg)?,
@@ -113,6 +138,7 @@ async fn run(cli: Cli) -> Result<()> {
         data_dir: cli.data_dir,
         token: cli.token,
         link_timeout_ms: cli.link_timeout,
+        foxglove: cli.foxglove,
         robots: cli.robots,
     };
     let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())
@@ -143,6 +169,14 @@ async fn run(cli: Cli) -> Result<()> {
         .with_context(|| format!("cannot listen on {}", settings.listen))?;
     let local = listener.local_addr()?;
     tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
+    #[cfg(feature = "foxglove")]
+    let live = start_live(
+        settings.foxglove,
+        settings.token.as_deref(),
+        &sessions,
+        &store,
+    )
+    .await?;
     let app = router(AppState::new(sessions, store, settings.token));
     let mut stop_for_server = stop_rx.clone();
     let server = axum::serve(listener, app).with_graceful_shutdown(async move {
@@ -154,6 +188,10 @@ async fn run(cli: Cli) -> Result<()> {
         stop_tx.send_replace(true);
     });
     server.await.context("HTTP server failed")?;
+    #[cfg(feature = "foxglove")]
+    if let Some(live) = live {
+        live.stop().await;
+    }
     for task in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
     }

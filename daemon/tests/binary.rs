@@ -6,40 +6,50 @@ use std::time::Duration;
 
 mod common;
 
-fn run_and_signal(signal: i32) {
+/// What `waylinkd` logged, line by line.
+struct Log(std::sync::mpsc::Receiver<String>);
+
+impl Log {
+    /// The text after `needle` on the first line (from here on) that holds it, up to the next
+    /// `/` or space.
+    fn after(&self, needle: &str) -> String {
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let line = self
+                .0
+                .recv_timeout(left)
+                .unwrap_or_else(|_| panic!("waylinkd logged no `{needle}`"));
+            if let Some(rest) = line.split(needle).nth(1) {
+                return rest.split(['/', ' ']).next().unwrap_or("").to_string();
+            }
+        }
+    }
+}
+
+/// Runs waylinkd with `args`, lets `check` look at it while it runs (given its HTTP address
+/// and its log), then sends `signal` and expects a clean exit.
+fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) {
     let dir = common::TempDir::new("binary");
     let mut child = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
         .args(["--listen", "127.0.0.1:0", "--data-dir"])
         .arg(&dir.0)
+        .args(args)
         .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let stderr = child.stderr.take().unwrap();
-    let (url_tx, url_rx) = std::sync::mpsc::channel();
+    let (line_tx, line_rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(rest) = line.split("open http://").nth(1) {
-                let _ = url_tx.send(rest.split('/').next().unwrap_or("").to_string());
-            }
+            let _ = line_tx.send(line);
         }
     });
-    let addr = url_rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("waylinkd logged no URL");
-    let mut stream = std::net::TcpStream::connect(&addr).unwrap();
-    std::io::Write::write_all(
-        &mut stream,
-        format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
-    )
-    .unwrap();
-    let mut response = String::new();
-    std::io::Read::read_to_string(&mut stream, &mut response).unwrap();
-    assert!(response.starts_with("HTTP/1.1 200"), "{response}");
-    assert!(
-        response.contains("\"robots\":1"),
-        "one default robot: {response}"
-    );
+    let log = Log(line_rx);
+    let addr = log.after("open http://");
+    check(&addr, &log);
     assert_eq!(unsafe_kill(child.id(), signal), 0);
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     loop {
@@ -55,6 +65,51 @@ fn run_and_signal(signal: i32) {
     }
 }
 
+/// Sends `request` to `addr` and reads until the end of the response head.
+fn http_head(addr: &str, request: &str) -> String {
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    std::io::Write::write_all(&mut stream, request.as_bytes()).unwrap();
+    let mut response = Vec::new();
+    let mut byte = [0u8; 1];
+    while !response.ends_with(b"\r\n\r\n") {
+        match std::io::Read::read(&mut stream, &mut byte) {
+            Ok(1) => response.push(byte[0]),
+            _ => break,
+        }
+    }
+    if !response.ends_with(b"\r\n\r\n") {
+        return String::from_utf8_lossy(&response).into_owned();
+    }
+    let text = String::from_utf8_lossy(&response).into_owned();
+    let length = text
+        .lines()
+        .find_map(|l| {
+            l.to_ascii_lowercase()
+                .strip_prefix("content-length: ")
+                .map(str::to_string)
+        })
+        .and_then(|n| n.trim().parse::<usize>().ok())
+        .unwrap_or(0);
+    let mut body = vec![0u8; length];
+    std::io::Read::read_exact(&mut stream, &mut body).unwrap();
+    text + &String::from_utf8_lossy(&body)
+}
+
+fn health(addr: &str, _log: &Log) {
+    let response = http_head(
+        addr,
+        &format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"),
+    );
+    assert!(response.starts_with("HTTP/1.1 200"), "{response}");
+    assert!(
+        response.contains("\"robots\":1"),
+        "one default robot: {response}"
+    );
+}
+
 fn unsafe_kill(pid: u32, signal: i32) -> i32 {
     Command::new("kill")
         .arg(format!("-{signal}"))
@@ -65,12 +120,32 @@ fn unsafe_kill(pid: u32, signal: i32) -> i32 {
 
 #[test]
 fn exits_cleanly_on_sigterm() {
-    run_and_signal(15);
+    run_and_signal(15, &[], health);
 }
 
 #[test]
 fn exits_cleanly_on_sigint() {
-    run_and_signal(2);
+    run_and_signal(2, &[], health);
+}
+
+#[test]
+#[cfg(feature = "foxglove")]
+fn serves_foxglove_live_when_asked() {
+    run_and_signal(15, &["--foxglove", "127.0.0.1:0"], |addr, log| {
+        health(addr, log);
+        let foxglove = log.after("open ws://");
+        let upgrade = format!(
+            "GET / HTTP/1.1\r\nHost: {foxglove}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+        );
+        let response = http_head(&foxglove, &upgrade);
+        assert!(response.starts_with("HTTP/1.1 101"), "{response}");
+        assert!(
+            response
+                .to_ascii_lowercase()
+                .contains("sec-websocket-protocol: foxglove.sdk.v1"),
+            "{response}"
+        );
+    });
 }
 
 #[test]

@@ -29,10 +29,16 @@ pub fn bin(name: &str) -> PathBuf {
     BUILT.get_or_init(|| {
         let release = profile_dir().ends_with("release");
         let mut cargo = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        // The same selection as the test build (the workspace with its test targets, so the
-        // same feature unification): a no-op right after `cargo test` or `nextest`, a rebuild
-        // of the binaries after a change when one test crate is run alone.
-        cargo.args(["build", "--quiet", "--workspace", "--tests"]);
+        // The same selection as the test build of scripts/test.sh (the workspace with its test
+        // targets and every feature, so the same feature unification): a no-op right after
+        // it, a rebuild of the binaries after a change when one test crate is run alone.
+        cargo.args([
+            "build",
+            "--quiet",
+            "--workspace",
+            "--tests",
+            "--all-features",
+        ]);
         if release {
             cargo.arg("--release");
         }

@@ -2,6 +2,9 @@
 //! directory, and helpers to call routes and wait for conditions with a deadline.
 #![allow(dead_code)]
 
+#[cfg(feature = "foxglove")]
+pub mod foxglove;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;

@@ -1,0 +1,260 @@
+//! The door of the live server: listens on the `--foxglove` address, reads each client's HTTP
+//! upgrade request, checks the bearer token when one is set, and relays the admitted connection
+//! byte for byte to the SDK's server on its loopback port (the handshake included, so the
+//! WebSocket subprotocol is negotiated with the SDK itself).
+//!
+//! Foxglove's app opens a WebSocket from the browser, which cannot set headers: the token comes
+//! as `?token=` in the URL, or as `Authorization: Bearer` from other clients.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::Semaphore;
+
+/// Longest request head accepted, bytes.
+pub const MAX_HEAD: usize = 8 * 1024;
+/// Time a client has to send its request head.
+pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
+/// Connections relayed at once; more are refused with 503.
+pub const MAX_CLIENTS: usize = 64;
+
+/// Why a request was not admitted, as an HTTP status and a sentence.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{status} {message}")]
+pub struct Refusal {
+    /// HTTP status code.
+    pub status: u16,
+    /// What was wrong.
+    pub message: String,
+}
+
+impl Refusal {
+    fn new(status: u16, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            message: message.into(),
+        }
+    }
+
+    /// The HTTP response that carries the refusal.
+    pub fn response(&self) -> String {
+        let reason = match self.status {
+            400 => "Bad Request",
+            401 => "Unauthorized",
+            408 => "Request Timeout",
+            431 => "Request Header Fields Too Large",
+            _ => "Service Unavailable",
+        };
+        let body = format!("{}\n", self.message);
+        format!(
+            "HTTP/1.1 {} {reason}\r\ncontent-type: text/plain; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
+            self.status,
+            body.len()
+        )
+    }
+}
+
+/// Length of the request head in `buf` (through the blank line), once it is all there.
+pub fn head_len(buf: &[u8]) -> Option<usize> {
+    buf.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4)
+}
+
+/// Checks a complete request head: it must parse as HTTP/1.1 and, when `token` is set, carry
+/// it as `Authorization: Bearer` or as `token=` in the query.
+pub fn admit(head: &[u8], token: Option<&str>) -> Result<(), Refusal> {
+    let mut headers = [httparse::EMPTY_HEADER; 64];
+    let mut request = httparse::Request::new(&mut headers);
+    match request.parse(head) {
+        Ok(httparse::Status::Complete(_)) => {}
+        Ok(httparse::Status::Partial) => return Err(Refusal::new(400, "incomplete request head")),
+        Err(error) => return Err(Refusal::new(400, format!("malformed request: {error}"))),
+    }
+    let Some(expected) = token else {
+        return Ok(());
+    };
+    let bearer = request
+        .headers
+        .iter()
+        .find(|h| h.name.eq_ignore_ascii_case("authorization"))
+        .and_then(|h| std::str::from_utf8(h.value).ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    let query = request
+        .path
+        .and_then(|path| path.split_once('?'))
+        .and_then(|(_, query)| {
+            query
+                .split('&')
+                .find_map(|pair| pair.strip_prefix("token="))
+        });
+    if bearer.or(query) == Some(expected) {
+        Ok(())
+    } else {
+        Err(Refusal::new(
+            401,
+            "missing or wrong token: connect to ws://HOST:PORT/?token=TOKEN",
+        ))
+    }
+}
+
+/// Accepts clients on `listener` and relays those admitted to `upstream`, until dropped.
+pub async fn serve(listener: TcpListener, upstream: SocketAddr, token: Option<Arc<str>>) {
+    let slots = Arc::new(Semaphore::new(MAX_CLIENTS));
+    loop {
+        let (client, peer) = match listener.accept().await {
+            Ok(accepted) => accepted,
+            Err(error) => {
+                tracing::warn!(%error, "Foxglove server: accept failed");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let slot = slots.clone().try_acquire_owned();
+        let token = token.clone();
+        tokio::spawn(async move {
+            let result = match slot {
+                Ok(_slot) => relay(client, upstream, token.as_deref()).await,
+                Err(_) => {
+                    refuse(
+                        client,
+                        &Refusal::new(503, format!("{MAX_CLIENTS} Foxglove clients at most")),
+                    )
+                    .await
+                }
+            };
+            match result {
+                Ok(()) => tracing::debug!(%peer, "Foxglove client gone"),
+                Err(error) => tracing::info!(%peer, %error, "Foxglove client refused or dropped"),
+            }
+        });
+    }
+}
+
+/// Why a relayed connection ended early.
+#[derive(Debug, thiserror::Error)]
+enum RelayError {
+    #[error("refused: {0}")]
+    Refused(Refusal),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+async fn refuse(mut client: TcpStream, refusal: &Refusal) -> Result<(), RelayError> {
+    client.write_all(refusal.response().as_bytes()).await?;
+    client.shutdown().await?;
+    Err(RelayError::Refused(refusal.clone()))
+}
+
+async fn read_head(client: &mut TcpStream) -> Result<Result<Vec<u8>, Refusal>, RelayError> {
+    let mut buf = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 1024];
+    let read = async {
+        loop {
+            if head_len(&buf).is_some() {
+                return Ok(Ok(()));
+            }
+            if buf.len() >= MAX_HEAD {
+                return Ok(Err(Refusal::new(
+                    431,
+                    format!("request head longer than {MAX_HEAD} bytes"),
+                )));
+            }
+            let n = client.read(&mut chunk).await?;
+            if n == 0 {
+                return Err(std::io::Error::from(std::io::ErrorKind::UnexpectedEof));
+            }
+            buf.extend_from_slice(&chunk[..n]);
+        }
+    };
+    match tokio::time::timeout(HEAD_TIMEOUT, read).await {
+        Ok(Ok(Ok(()))) => Ok(Ok(buf)),
+        Ok(Ok(Err(refusal))) => Ok(Err(refusal)),
+        Ok(Err(error)) => Err(RelayError::Io(error)),
+        Err(_) => Ok(Err(Refusal::new(
+            408,
+            format!(
+                "no complete request head within {} s",
+                HEAD_TIMEOUT.as_secs()
+            ),
+        ))),
+    }
+}
+
+async fn relay(
+    mut client: TcpStream,
+    upstream: SocketAddr,
+    token: Option<&str>,
+) -> Result<(), RelayError> {
+    let head = match read_head(&mut client).await? {
+        Ok(head) => head,
+        Err(refusal) => return refuse(client, &refusal).await,
+    };
+    let end = head_len(&head).unwrap_or(head.len());
+    if let Err(refusal) = admit(&head[..end], token) {
+        return refuse(client, &refusal).await;
+    }
+    let mut server = TcpStream::connect(upstream).await?;
+    client.set_nodelay(true)?;
+    server.set_nodelay(true)?;
+    server.write_all(&head).await?;
+    tokio::io::copy_bidirectional(&mut client, &mut server).await?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const UPGRADE: &str = "GET /?token=s3cret HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n";
+
+    #[test]
+    fn the_head_ends_at_the_blank_line() {
+        assert_eq!(head_len(b"GET / HTTP/1.1\r\nHost: x\r\n"), None);
+        assert_eq!(head_len(b"GET / HTTP/1.1\r\n\r\nrest"), Some(18));
+    }
+
+    #[test]
+    fn without_a_token_any_well_formed_request_is_admitted() {
+        assert_eq!(admit(UPGRADE.as_bytes(), None), Ok(()));
+    }
+
+    #[test]
+    fn the_token_is_taken_from_the_query_or_the_bearer_header() {
+        assert_eq!(admit(UPGRADE.as_bytes(), Some("s3cret")), Ok(()));
+        let bearer = "GET / HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer s3cret\r\n\r\n";
+        assert_eq!(admit(bearer.as_bytes(), Some("s3cret")), Ok(()));
+        let other = "GET /?a=1&token=s3cret&b=2 HTTP/1.1\r\nHost: x\r\n\r\n";
+        assert_eq!(admit(other.as_bytes(), Some("s3cret")), Ok(()));
+    }
+
+    #[test]
+    fn a_missing_or_wrong_token_is_refused_with_401() {
+        for head in [
+            "GET / HTTP/1.1\r\nHost: x\r\n\r\n",
+            "GET /?token=guess HTTP/1.1\r\nHost: x\r\n\r\n",
+            "GET /?token=s3cretX HTTP/1.1\r\nHost: x\r\n\r\n",
+            "GET / HTTP/1.1\r\nAuthorization: Basic s3cret\r\n\r\n",
+        ] {
+            let refusal = admit(head.as_bytes(), Some("s3cret")).unwrap_err();
+            assert_eq!(refusal.status, 401, "{head:?}");
+            assert!(
+                refusal
+                    .response()
+                    .starts_with("HTTP/1.1 401 Unauthorized\r\n")
+            );
+            assert!(refusal.response().ends_with("?token=TOKEN\n"));
+        }
+    }
+
+    #[test]
+    fn garbage_is_refused_with_400_and_the_reason() {
+        let refusal = admit(b"\x16\x03\x01 not http\r\n\r\n", None).unwrap_err();
+        assert_eq!(refusal.status, 400);
+        assert!(
+            refusal.message.starts_with("malformed request"),
+            "{refusal}"
+        );
+    }
+}

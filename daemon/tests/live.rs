@@ -1,0 +1,209 @@
+//! The live Foxglove server (feature `foxglove`) over loopback, with a client speaking the
+//! Foxglove WebSocket protocol as the app does: channels advertised per robot with their
+//! schemas, a run's poses, transforms, metrics, reference path, events and link statistics
+//! delivered to a subscriber, and the token checked at the door.
+#![cfg(feature = "foxglove")]
+
+mod common;
+
+use std::time::Duration;
+
+use common::foxglove::*;
+use common::*;
+use futures_util::StreamExt;
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::{self, Message};
+use waylinkd::live::LiveServer;
+
+const ROBOT_TOPICS: [&str; 6] = [
+    "/emu/pose",
+    "/emu/tf",
+    "/emu/metrics",
+    "/emu/reference_path",
+    "/emu/events",
+    "/emu/link_stats",
+];
+
+#[tokio::test]
+async fn a_run_is_published_live_on_foxglove_channels() {
+    let d = TestDaemon::start(
+        &[
+            ("emu", "emulator:speed=20,telemetry_hz=200"),
+            ("second", "emulator:telemetry_hz=20"),
+        ],
+        None,
+    );
+    d.connected("emu").await;
+    let live = LiveServer::start(
+        "127.0.0.1:0".parse().unwrap(),
+        None,
+        &d.sessions,
+        d.store.clone(),
+    )
+    .await
+    .unwrap();
+    let mut socket = connect(&format!("ws://{}/", live.local_addr()))
+        .await
+        .unwrap();
+    let channels = advertised(&mut socket, 12).await;
+    let schema_of = |topic: &str| channels[topic].schema_name.as_str();
+    assert_eq!(schema_of("/emu/pose"), "foxglove.PoseInFrame");
+    assert_eq!(schema_of("/emu/tf"), "foxglove.FrameTransform");
+    assert_eq!(schema_of("/emu/reference_path"), "foxglove.PosesInFrame");
+    assert_eq!(schema_of("/second/pose"), "foxglove.PoseInFrame");
+    assert_eq!(schema_of("/emu/metrics"), "");
+    assert!(channels.values().all(|c| c.encoding == "json"));
+
+    subscribe(&mut socket, &channels, &ROBOT_TOPICS).await;
+    let session = d.session("emu").clone();
+    let collector = tokio::spawn(async move {
+        let mut received: Vec<Vec<(u64, Value)>> = vec![Vec::new(); ROBOT_TOPICS.len()];
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(40);
+        // Done once the run completed and the robot, standing still, was seen where it stopped.
+        let done = |received: &Vec<Vec<(u64, Value)>>| {
+            let completed = received[4]
+                .iter()
+                .any(|(_, e)| e["type"] == "mission" && e["event"] == "completed");
+            let at_rest =
+                received[0]
+                    .last()
+                    .zip(session.status().pose)
+                    .is_some_and(|((_, p), end)| {
+                        let position = &p["pose"]["position"];
+                        (position["x"].as_f64().unwrap() * 1000.0 - end.x).abs() < 0.01
+                            && (position["y"].as_f64().unwrap() * 1000.0 - end.y).abs() < 0.01
+                    });
+            completed && at_rest && !received[3].is_empty() && !received[5].is_empty()
+        };
+        while !done(&received) {
+            let Ok(Some(Ok(message))) = tokio::time::timeout_at(deadline, socket.next()).await
+            else {
+                break;
+            };
+            if let Message::Binary(bytes) = message
+                && let Some((subscription, log_time, value)) = message_data(&bytes)
+            {
+                received[subscription].push((log_time, value));
+            }
+        }
+        received
+    });
+    d.complete_run("emu", &rectangle()).await;
+    let received = collector.await.unwrap();
+    let [poses, tfs, metrics, reference, events, link] = &received[..] else {
+        unreachable!()
+    };
+    assert!(
+        events
+            .iter()
+            .any(|(_, e)| e["type"] == "mission" && e["event"] == "completed"),
+        "no completed event among {events:?}"
+    );
+
+    // Poses: in metres in `map`, inside the rectangle's neighbourhood, timestamped now.
+    assert!(poses.len() > 100, "{} poses", poses.len());
+    let now_ns = waylinkd::clock::unix_time().as_nanos() as u64;
+    for (log_time, pose) in poses {
+        assert_eq!(pose["frame_id"], "map");
+        let (x, y) = (
+            pose["pose"]["position"]["x"].as_f64().unwrap(),
+            pose["pose"]["position"]["y"].as_f64().unwrap(),
+        );
+        assert!(
+            (0.15..0.65).contains(&x) && (0.15..0.55).contains(&y),
+            "({x}, {y})"
+        );
+        assert!(now_ns - log_time < 120_000_000_000, "log time {log_time}");
+        assert_eq!(
+            *log_time,
+            pose["timestamp"]["sec"].as_u64().unwrap() * 1_000_000_000
+                + pose["timestamp"]["nsec"].as_u64().unwrap()
+        );
+    }
+    // The robot was seen where it stopped, near the last waypoint.
+    let end = &poses.last().unwrap().1["pose"]["position"];
+    let (x, y) = (end["x"].as_f64().unwrap(), end["y"].as_f64().unwrap());
+    assert!((x - 0.2).hypot(y - 0.2) < 0.03, "stopped at ({x}, {y})");
+
+    // A sample's messages go out in order (pose, transform, metrics), and the collector stops
+    // after a pose: its transform and metrics may not be in yet.
+    assert!(poses.len() - tfs.len() <= 1, "a transform per pose");
+    assert!(
+        tfs.iter().all(
+            |(_, tf)| tf["parent_frame_id"] == "map" && tf["child_frame_id"] == "emu/base_link"
+        )
+    );
+    assert!(poses.len() - metrics.len() <= 1, "metrics per pose");
+    let scored: Vec<f64> = metrics
+        .iter()
+        .filter_map(|(_, m)| m["cross_track_error_mm"].as_f64())
+        .collect();
+    assert!(
+        scored.len() > poses.len() / 2 && scored.iter().all(|e| (0.0..30.0).contains(e)),
+        "{} of {} samples scored",
+        scored.len(),
+        poses.len()
+    );
+
+    let path = &reference.last().unwrap().1;
+    assert_eq!(path["frame_id"], "map");
+    assert_eq!(path["poses"].as_array().unwrap().len(), 5);
+    assert_eq!(
+        path["poses"][2]["position"],
+        json!({ "x": 0.6, "y": 0.5, "z": 0.0 })
+    );
+    assert!(link.last().unwrap().1["frames_in"].as_u64().unwrap() > 100);
+    assert!(
+        events
+            .iter()
+            .any(|(_, e)| e["type"] == "mission" && e["event"] == "started")
+    );
+    assert_eq!(live.client_count(), 1);
+    live.stop().await;
+}
+
+#[tokio::test]
+async fn the_token_is_checked_at_the_door() {
+    let d = TestDaemon::emulated();
+    let live = LiveServer::start(
+        "127.0.0.1:0".parse().unwrap(),
+        Some("s3cret".into()),
+        &d.sessions,
+        d.store.clone(),
+    )
+    .await
+    .unwrap();
+    let addr = live.local_addr();
+    for url in [format!("ws://{addr}/"), format!("ws://{addr}/?token=guess")] {
+        match connect(&url).await {
+            Err(tungstenite::Error::Http(response)) => {
+                assert_eq!(response.status(), 401, "{url}");
+                let body = String::from_utf8(response.body().clone().unwrap_or_default()).unwrap();
+                assert!(body.contains("?token=TOKEN"), "{body}");
+            }
+            other => panic!("{url}: expected 401, got {other:?}"),
+        }
+    }
+    let mut socket = connect(&format!("ws://{addr}/?token=s3cret"))
+        .await
+        .unwrap();
+    let channels = advertised(&mut socket, ROBOT_TOPICS.len()).await;
+    assert!(ROBOT_TOPICS.iter().all(|t| channels.contains_key(*t)));
+
+    // Not HTTP at all: refused with the reason, and the door stays open for others.
+    let mut raw = tokio::net::TcpStream::connect(addr).await.unwrap();
+    tokio::io::AsyncWriteExt::write_all(&mut raw, b"\x16\x03\x01garbage\r\n\r\n")
+        .await
+        .unwrap();
+    let mut answer = String::new();
+    tokio::time::timeout(
+        Duration::from_secs(5),
+        tokio::io::AsyncReadExt::read_to_string(&mut raw, &mut answer),
+    )
+    .await
+    .unwrap()
+    .unwrap();
+    assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
+    assert!(connect(&format!("ws://{addr}/?token=s3cret")).await.is_ok());
+    live.stop().await;
+}
