@@ -120,10 +120,18 @@ async fn a_run_is_published_live_on_foxglove_channels() {
                 + pose["timestamp"]["nsec"].as_u64().unwrap()
         );
     }
-    // The robot was seen where it stopped, near the last waypoint.
+    // The robot was seen where it stopped (the collector waited for the resting pose), near the
+    // last waypoint: within d_T (27 mm) and the last command period's travel.
     let end = &poses.last().unwrap().1["pose"]["position"];
     let (x, y) = (end["x"].as_f64().unwrap(), end["y"].as_f64().unwrap());
-    assert!((x - 0.2).hypot(y - 0.2) < 0.03, "stopped at ({x}, {y})");
+    assert!((x - 0.2).hypot(y - 0.2) < 0.05, "stopped at ({x}, {y})");
+    let rest = d.session("emu").status().pose.unwrap();
+    assert!(
+        (x * 1000.0 - rest.x).abs() < 0.01 && (y * 1000.0 - rest.y).abs() < 0.01,
+        "last pose ({x}, {y}) m, robot at rest at ({}, {}) mm",
+        rest.x,
+        rest.y
+    );
 
     // A sample's messages go out in order (pose, transform, metrics), and the collector stops
     // after a pose: its transform and metrics may not be in yet.

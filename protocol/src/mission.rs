@@ -457,6 +457,13 @@ mod uploader {
         transmissions: u32,
         highest_acked_order: u32,
         last_progress: Millis,
+        /// Time of the latest acknowledgement that acknowledged a chunk.
+        last_chunk_ack: Option<Millis>,
+        /// Smoothed interval between chunk acknowledgements while chunks flow, ms: the wire
+        /// time of a chunk on a paced link.
+        ack_gap_ms: Option<f32>,
+        /// Shortest chunk round trip measured, ms: a chunk on an empty wire.
+        min_chunk_rtt_ms: Option<u64>,
         started_at: Millis,
         status: UploadStatus,
         retransmissions: u64,
@@ -479,6 +486,9 @@ mod uploader {
                 transmissions: 0,
                 highest_acked_order: 0,
                 last_progress: 0,
+                last_chunk_ack: None,
+                ack_gap_ms: None,
+                min_chunk_rtt_ms: None,
                 started_at: 0,
                 status: UploadStatus::Idle,
                 retransmissions: 0,
@@ -499,6 +509,7 @@ mod uploader {
             self.transmissions = 0;
             self.highest_acked_order = 0;
             self.last_progress = now;
+            self.last_chunk_ack = None;
             self.started_at = now;
             self.cancel_pending = false;
             self.phase = Phase::Begin;
@@ -602,6 +613,7 @@ mod uploader {
         }
 
         fn poll_chunk(&mut self, now: Millis) -> Option<GroundMessage> {
+            let tail = self.all_sent();
             let mut in_flight = 0usize;
             let mut resend = None;
             let mut fresh = None;
@@ -614,7 +626,7 @@ mod uploader {
                     continue;
                 }
                 in_flight += 1;
-                let due = self.chunk_due(chunk);
+                let due = self.chunk_due(chunk, tail);
                 if chunk.pending.attempts >= self.config.retry.max_attempts && now >= due {
                     let attempts = chunk.pending.attempts;
                     self.fail(UploadError::Timeout {
@@ -659,13 +671,37 @@ mod uploader {
             })
         }
 
+        /// True once every chunk has been sent at least once: the tail of the transfer.
+        fn all_sent(&self) -> bool {
+            self.chunks.iter().all(|c| c.pending.attempts > 0)
+        }
+
         /// When an unacknowledged chunk counts as lost: its timeout runs from its latest
         /// transmission or from the latest acknowledgement that made progress, whichever is
         /// later (as TCP restarts its timer on every new ack), so chunks queued behind others
-        /// on a slow wire are not resent while the transfer is flowing.
-        fn chunk_due(&self, chunk: &ChunkState) -> Millis {
+        /// on a slow wire are not resent while the transfer flows.
+        fn chunk_due(&self, chunk: &ChunkState, tail: bool) -> Millis {
             let sent_at = chunk.pending.sent_at.unwrap_or(0);
-            sent_at.max(self.last_progress) + self.chunk_rtt.timeout_ms(chunk.pending.attempts)
+            sent_at.max(self.last_progress) + self.chunk_timeout(chunk.pending.attempts, tail)
+        }
+
+        /// The chunk timeout for transmission number `attempt`. At the tail of the transfer
+        /// no later chunk can reveal a loss, and the round trips measured while the window was
+        /// full hold the queueing of up to `window` chunks, which the last ones no longer see:
+        /// there the timeout is the round trip of a chunk on an empty wire plus two
+        /// acknowledgement intervals (one chunk's wire time each on a paced link), at least the
+        /// policy's shortest timeout, doubled on each retry and never longer than the regular
+        /// timeout.
+        fn chunk_timeout(&self, attempt: u8, tail: bool) -> u64 {
+            let regular = self.chunk_rtt.timeout_ms(attempt);
+            match (tail, self.min_chunk_rtt_ms, self.ack_gap_ms) {
+                (true, Some(min_rtt), Some(gap)) => {
+                    let base = (min_rtt + (2.0 * gap) as u64)
+                        .max(u64::from(self.config.retry.min_timeout_ms));
+                    (base << u32::from(attempt.saturating_sub(1)).min(16)).min(regular)
+                }
+                _ => regular,
+            }
         }
 
         /// The next instant at which [`poll_transmit`](Self::poll_transmit) may have something
@@ -677,12 +713,14 @@ mod uploader {
             match self.phase {
                 Phase::Finished => None,
                 Phase::Begin | Phase::Commit => Some(self.control.due_at(&self.control_rtt)),
-                Phase::Chunks => self
-                    .chunks
-                    .iter()
-                    .filter(|c| !c.acked && c.pending.attempts > 0)
-                    .map(|c| self.chunk_due(c))
-                    .min(),
+                Phase::Chunks => {
+                    let tail = self.all_sent();
+                    self.chunks
+                        .iter()
+                        .filter(|c| !c.acked && c.pending.attempts > 0)
+                        .map(|c| self.chunk_due(c, tail))
+                        .min()
+                }
             }
         }
 
@@ -744,6 +782,7 @@ mod uploader {
             let selective = (0..32usize)
                 .filter(|bit| received & (1 << bit) != 0)
                 .map(|bit| next_missing + 1 + bit);
+            let mut progress = false;
             for index in (0..next_missing.min(total)).chain(selective.filter(|&i| i < total)) {
                 let chunk = &mut self.chunks[index];
                 if chunk.acked || chunk.pending.attempts == 0 {
@@ -751,11 +790,22 @@ mod uploader {
                 }
                 chunk.acked = true;
                 chunk.pending.answered(now, &mut self.chunk_rtt);
-                self.last_progress = now;
-                if chunk.pending.attempts == 1 {
+                progress = true;
+                if let (1, Some(sent_at)) = (chunk.pending.attempts, chunk.pending.sent_at) {
                     // Only an unambiguous ack says which transmission got through.
                     self.highest_acked_order = self.highest_acked_order.max(chunk.order);
+                    let rtt = now.saturating_sub(sent_at);
+                    self.min_chunk_rtt_ms = Some(self.min_chunk_rtt_ms.map_or(rtt, |m| m.min(rtt)));
                 }
+            }
+            if progress {
+                if let Some(previous) = self.last_chunk_ack {
+                    let gap = now.saturating_sub(previous) as f32;
+                    self.ack_gap_ms =
+                        Some(self.ack_gap_ms.map_or(gap, |g| 0.875 * g + 0.125 * gap));
+                }
+                self.last_chunk_ack = Some(now);
+                self.last_progress = now;
             }
             let count = self.points.len();
             let acked = (0..total)

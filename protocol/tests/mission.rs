@@ -257,6 +257,59 @@ fn uploader_keeps_no_more_than_the_window_in_flight() {
     assert_eq!(chunks, 8);
 }
 
+fn chunk_ack(next_missing: u16) -> RobotMessage {
+    RobotMessage::MissionChunkAck {
+        mission_id: 1,
+        next_missing,
+        received: 0,
+    }
+}
+
+fn sent_chunk(message: Option<GroundMessage>) -> Option<u16> {
+    match message? {
+        GroundMessage::MissionChunk { chunk, .. } => Some(chunk),
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn a_lost_last_chunk_is_resent_after_an_empty_wires_round_trip() {
+    let mut uploader = MissionUploader::new(UploadConfig::default());
+    uploader.start(0, 1, waypoints(5 * CHUNK_POINTS, 1), 1024);
+    assert!(uploader.poll_transmit(0).is_some());
+    uploader.on_message(
+        1,
+        &RobotMessage::MissionBeginAck {
+            mission_id: 1,
+            refusal: None,
+        },
+    );
+    let sent: Vec<u16> = std::iter::from_fn(|| sent_chunk(uploader.poll_transmit(1))).collect();
+    assert_eq!(sent, [0, 1, 2, 3, 4]);
+    // A paced wire: one acknowledgement every 20 ms, the first 20 ms after sending; the last
+    // chunk is lost. The round trips measured grow with the queue (20 to 80 ms), so the
+    // regular timeout is well over 100 ms.
+    for (i, at) in [21, 41, 61, 81].into_iter().enumerate() {
+        uploader.on_message(at, &chunk_ack(i as u16 + 1));
+        assert_eq!(uploader.poll_transmit(at), None);
+    }
+    // At the tail: an empty wire's round trip (20 ms) plus two ack intervals (40 ms) after
+    // the last progress.
+    assert_eq!(uploader.poll_timeout(), Some(141));
+    assert_eq!(sent_chunk(uploader.poll_transmit(140)), None);
+    assert_eq!(sent_chunk(uploader.poll_transmit(141)), Some(4));
+    // Lost again: the retry waits twice as long.
+    assert_eq!(uploader.poll_timeout(), Some(261));
+    assert_eq!(sent_chunk(uploader.poll_transmit(260)), None);
+    assert_eq!(sent_chunk(uploader.poll_transmit(261)), Some(4));
+    uploader.on_message(281, &chunk_ack(5));
+    assert!(matches!(
+        uploader.poll_transmit(281),
+        Some(GroundMessage::MissionCommit { mission_id: 1 })
+    ));
+    assert_eq!(uploader.retransmissions(), 2);
+}
+
 #[test]
 fn uploader_reports_a_refusal() {
     let mut uploader = MissionUploader::new(UploadConfig::default());
