@@ -120,6 +120,12 @@ mod client {
             self.rtt.srtt_ms()
         }
 
+        /// Adds a round trip of a small frame measured elsewhere on this link (the
+        /// heartbeats), so the first command is not timed by the initial guess.
+        pub fn observe_round_trip(&mut self, rtt_ms: u64) {
+            self.rtt.sample(rtt_ms);
+        }
+
         /// The next message to send at `now`, if any.
         pub fn poll_transmit(&mut self, now: Millis) -> Option<GroundMessage> {
             if self.in_flight.is_none() {

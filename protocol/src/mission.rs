@@ -558,6 +558,13 @@ mod uploader {
             self.control_rtt.srtt_ms()
         }
 
+        /// Adds a round trip of a small frame measured elsewhere on this link (the
+        /// heartbeats) to the estimator of begin and commit, which are small frames too: a
+        /// lost begin is then resent after the link's measured timeout, not the initial guess.
+        pub fn observe_round_trip(&mut self, rtt_ms: u64) {
+            self.control_rtt.sample(rtt_ms);
+        }
+
         fn fail(&mut self, error: UploadError) {
             self.phase = Phase::Finished;
             self.status = UploadStatus::Failed {

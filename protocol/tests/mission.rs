@@ -242,6 +242,24 @@ fn uploader_backs_off_exponentially_and_gives_up_when_nobody_answers() {
 }
 
 #[test]
+fn a_round_trip_measured_on_the_link_times_the_first_begin() {
+    let mut uploader = MissionUploader::new(UploadConfig::default());
+    // A heartbeat's 8 ms round trip: timeout 8 + 4 × 4 = 24 ms, raised to the 50 ms floor.
+    uploader.observe_round_trip(8);
+    uploader.start(0, 1, waypoints(10, 1), 1024);
+    assert!(matches!(
+        uploader.poll_transmit(0),
+        Some(GroundMessage::MissionBegin { .. })
+    ));
+    assert_eq!(uploader.poll_timeout(), Some(50));
+    assert_eq!(uploader.poll_transmit(49), None);
+    assert!(matches!(
+        uploader.poll_transmit(50),
+        Some(GroundMessage::MissionBegin { .. })
+    ));
+}
+
+#[test]
 fn uploader_keeps_no_more_than_the_window_in_flight() {
     let mut uploader = MissionUploader::new(UploadConfig::default());
     uploader.start(0, 1, waypoints(500, 1), 1024);

@@ -322,6 +322,8 @@ impl SessionCore {
                 let rtt = (now as u32).wrapping_sub(echo_ms);
                 if rtt < 60_000 {
                     self.rtt_ms = Some(f64::from(rtt));
+                    self.uploader.observe_round_trip(u64::from(rtt));
+                    self.commands.observe_round_trip(u64::from(rtt));
                 }
                 self.summary = Some(mission);
             }
