@@ -143,6 +143,7 @@ async fn run(cli: Cli) -> Result<()> {
     };
     let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())
         .map_err(anyhow::Error::msg)?;
+    let shutdown = shutdown_signal().context("cannot listen for signals")?;
     let store = Arc::new(Store::open(&settings.data_dir).with_context(|| {
         format!(
             "cannot open the data directory {}",
@@ -183,7 +184,7 @@ async fn run(cli: Cli) -> Result<()> {
         let _ = stop_for_server.changed().await;
     });
     tokio::spawn(async move {
-        shutdown_signal().await;
+        shutdown.await;
         tracing::info!("shutting down");
         stop_tx.send_replace(true);
     });

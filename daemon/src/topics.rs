@@ -20,7 +20,8 @@ pub const REFERENCE: &str = "/reference_path";
 /// JSON: the mission exactly as uploaded (`mission_id`, `crc`, `waypoints` in mm), once at the
 /// start of a recording, so a replay can score the run.
 pub const MISSION: &str = "/mission";
-/// `foxglove.PosesInFrame`: the driven track, at the end of a recording.
+/// `foxglove.PosesInFrame`: the driven track (recordings: at the end; live: every second, the
+/// current or last run's, a pose every 100 ms).
 pub const TRACK: &str = "/track";
 /// JSON: cross-track error, commanded and measured velocities, target.
 pub const METRICS: &str = "/metrics";
@@ -66,10 +67,11 @@ const POSES_IN_FRAME: &str = "foxglove.PosesInFrame";
 const FRAME_TRANSFORM: &str = "foxglove.FrameTransform";
 
 /// The channels published live.
-pub const LIVE: [Channel; 6] = [
+pub const LIVE: [Channel; 7] = [
     channel(POSE, Some(POSE_IN_FRAME), "json"),
     channel(TF, Some(FRAME_TRANSFORM), "json"),
     channel(REFERENCE, Some(POSES_IN_FRAME), "json"),
+    channel(TRACK, Some(POSES_IN_FRAME), "json"),
     channel(METRICS, None, "json"),
     channel(EVENTS, None, "json"),
     channel(LINK, None, "json"),
@@ -83,8 +85,8 @@ pub const RECORDED: [Channel; 11] = [
     LIVE[3],
     LIVE[4],
     LIVE[5],
+    LIVE[6],
     channel(MISSION, None, "json"),
-    channel(TRACK, Some(POSES_IN_FRAME), "json"),
     channel(COMMANDS, None, "json"),
     channel(RX, None, "waylink-bytes"),
     channel(TX, None, "waylink-bytes"),

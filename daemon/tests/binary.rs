@@ -129,6 +129,16 @@ fn exits_cleanly_on_sigint() {
 }
 
 #[test]
+fn a_signal_right_after_ready_is_still_handled() {
+    // The signal handlers are installed before the ready line, so even a signal sent the
+    // moment it is logged ends the process cleanly rather than by the default action.
+    for _ in 0..5 {
+        run_and_signal(15, &[], |_, _| {});
+        run_and_signal(2, &[], |_, _| {});
+    }
+}
+
+#[test]
 #[cfg(feature = "foxglove")]
 fn serves_foxglove_live_when_asked() {
     run_and_signal(15, &["--foxglove", "127.0.0.1:0"], |addr, log| {

@@ -15,13 +15,14 @@ use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::{self, Message};
 use waylinkd::live::LiveServer;
 
-const ROBOT_TOPICS: [&str; 6] = [
+const ROBOT_TOPICS: [&str; 7] = [
     "/emu/pose",
     "/emu/tf",
     "/emu/metrics",
     "/emu/reference_path",
     "/emu/events",
     "/emu/link_stats",
+    "/emu/track",
 ];
 
 #[tokio::test]
@@ -45,11 +46,12 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     let mut socket = connect(&format!("ws://{}/", live.local_addr()))
         .await
         .unwrap();
-    let channels = advertised(&mut socket, 12).await;
+    let channels = advertised(&mut socket, 2 * ROBOT_TOPICS.len()).await;
     let schema_of = |topic: &str| channels[topic].schema_name.as_str();
     assert_eq!(schema_of("/emu/pose"), "foxglove.PoseInFrame");
     assert_eq!(schema_of("/emu/tf"), "foxglove.FrameTransform");
     assert_eq!(schema_of("/emu/reference_path"), "foxglove.PosesInFrame");
+    assert_eq!(schema_of("/emu/track"), "foxglove.PosesInFrame");
     assert_eq!(schema_of("/second/pose"), "foxglove.PoseInFrame");
     assert_eq!(schema_of("/emu/metrics"), "");
     assert!(channels.values().all(|c| c.encoding == "json"));
@@ -59,11 +61,15 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     let collector = tokio::spawn(async move {
         let mut received: Vec<Vec<(u64, Value)>> = vec![Vec::new(); ROBOT_TOPICS.len()];
         let deadline = tokio::time::Instant::now() + Duration::from_secs(40);
-        // Done once the run completed and the robot, standing still, was seen where it stopped.
+        // Done once the run completed, the robot, standing still, was seen where it stopped,
+        // and the whole track was published.
         let done = |received: &Vec<Vec<(u64, Value)>>| {
-            let completed = received[4]
+            let completed_at = received[4]
                 .iter()
-                .any(|(_, e)| e["type"] == "mission" && e["event"] == "completed");
+                .find(|(_, e)| e["type"] == "mission" && e["event"] == "completed")
+                .map(|(t, _)| *t);
+            let whole_track =
+                completed_at.is_some_and(|at| received[6].last().is_some_and(|(t, _)| *t > at));
             let at_rest =
                 received[0]
                     .last()
@@ -73,7 +79,7 @@ async fn a_run_is_published_live_on_foxglove_channels() {
                         (position["x"].as_f64().unwrap() * 1000.0 - end.x).abs() < 0.01
                             && (position["y"].as_f64().unwrap() * 1000.0 - end.y).abs() < 0.01
                     });
-            completed && at_rest && !received[3].is_empty() && !received[5].is_empty()
+            whole_track && at_rest && !received[3].is_empty() && !received[5].is_empty()
         };
         while !done(&received) {
             let Ok(Some(Ok(message))) = tokio::time::timeout_at(deadline, socket.next()).await
@@ -90,7 +96,7 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     });
     d.complete_run("emu", &rectangle()).await;
     let received = collector.await.unwrap();
-    let [poses, tfs, metrics, reference, events, link] = &received[..] else {
+    let [poses, tfs, metrics, reference, events, link, track] = &received[..] else {
         unreachable!()
     };
     assert!(
@@ -161,6 +167,34 @@ async fn a_run_is_published_live_on_foxglove_channels() {
         json!({ "x": 0.6, "y": 0.5, "z": 0.0 })
     );
     assert!(link.last().unwrap().1["frames_in"].as_u64().unwrap() > 100);
+    // After the run, the track is the run report's.
+    let report = &d.session("emu").status().run_id;
+    assert!(report.is_none(), "the run has ended");
+    let runs = d.store.runs(Some("emu"));
+    let expected = &runs.last().unwrap().track;
+    let driven = track.last().unwrap().1["poses"].as_array().unwrap().clone();
+    assert!(driven.len() > 100, "{} track poses", driven.len());
+    assert_eq!(driven.len(), expected.len());
+    for (pose, point) in driven.iter().zip(expected) {
+        let position = &pose["position"];
+        assert!(
+            (position["x"].as_f64().unwrap() * 1000.0 - f64::from(point[0])).abs() < 1e-6
+                && (position["y"].as_f64().unwrap() * 1000.0 - f64::from(point[1])).abs() < 1e-6,
+            "{position} against {point:?}"
+        );
+    }
+    // It was published while the run drove too.
+    let completed_at = events
+        .iter()
+        .find(|(_, e)| e["event"] == "completed")
+        .unwrap()
+        .0;
+    assert!(
+        track
+            .iter()
+            .any(|(t, m)| *t < completed_at && !m["poses"].as_array().unwrap().is_empty()),
+        "no track published during the run"
+    );
     assert!(
         events
             .iter()

@@ -151,6 +151,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         .enable_all()
         .build()?;
     runtime.block_on(async move {
+        let shutdown = shutdown_signal().context("cannot listen for signals")?;
         let (stop_tx, stop_rx) = watch::channel(false);
         let boot_id = firmware_config.boot_id;
         let (robot, task) = spawn_robot(Firmware::new(firmware_config), link, stop_rx);
@@ -178,7 +179,7 @@ fn serve(args: ServeArgs) -> Result<()> {
             speed = args.options.speed,
             "robot running"
         );
-        shutdown_signal().await;
+        shutdown.await;
         stop_tx.send_replace(true);
         let firmware = task.await?;
         let report = robot.report();

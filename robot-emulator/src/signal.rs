@@ -1,18 +1,19 @@
 //! Waiting for the signals that ask a process to stop, for both binaries.
 
-/// Resolves on SIGINT (Ctrl-C) or SIGTERM.
-pub async fn shutdown_signal() {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-    let terminate = async {
-        match term.as_mut() {
-            Some(term) => {
-                term.recv().await;
-            }
-            None => std::future::pending().await,
+use std::future::Future;
+
+use tokio::signal::unix::{SignalKind, signal};
+
+/// Starts listening for SIGINT (Ctrl-C) and SIGTERM at once, before the process says it is
+/// ready, so a signal sent right after that is never met by the default action; the future
+/// resolves on the first of them. Needs a Tokio runtime.
+pub fn shutdown_signal() -> std::io::Result<impl Future<Output = ()>> {
+    let mut interrupt = signal(SignalKind::interrupt())?;
+    let mut terminate = signal(SignalKind::terminate())?;
+    Ok(async move {
+        tokio::select! {
+            _ = interrupt.recv() => {}
+            _ = terminate.recv() => {}
         }
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        () = terminate => {}
-    }
+    })
 }

@@ -1,5 +1,6 @@
 //! The live Foxglove WebSocket server (cargo feature `foxglove`, `waylinkd --foxglove ADDR`):
-//! each robot's pose, transform, metrics, reference path, events and link statistics on the
+//! each robot's pose, transform, metrics, reference path, driven track, events and link
+//! statistics on the
 //! channels of [`crate::topics`] under `/{robot}`, so Foxglove's 3D, Plot and Raw Messages panels
 //! show the robots as the browser UI does. Built on the official `foxglove` SDK.
 //!
@@ -10,7 +11,8 @@
 //! ```
 //!
 //! Poses are published as they arrive (the newest wins if the publisher falls behind); the
-//! reference path and the link statistics every second, so a panel opened late has them. The
+//! reference path, the track of the current (or last) run and the link statistics every
+//! second, so a panel opened late has them. The
 //! SDK drops the oldest messages for a client that does not keep up. The server only publishes:
 //! it offers no services and accepts no client channels.
 
@@ -26,7 +28,8 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::task::JoinHandle;
 
-use crate::session::task::SessionHandle;
+use crate::session::status::SessionEvent;
+use crate::session::task::{PoseSample, SessionHandle};
 use crate::store::Store;
 use crate::topics;
 
@@ -163,12 +166,61 @@ fn now_ns() -> u64 {
     u64::try_from(crate::clock::unix_time().as_nanos()).unwrap_or(u64::MAX)
 }
 
+/// Interval of the poses kept in the live track, ms of robot time (as the run report's).
+const TRACK_INTERVAL_MS: u32 = 100;
+
+/// The driven track of the current or last run: a pose every [`TRACK_INTERVAL_MS`] while it
+/// runs, then the run report's track.
+#[derive(Default)]
+struct Track {
+    points: Vec<(f64, f64)>,
+    driving: bool,
+    last_t_ms: Option<u32>,
+}
+
+impl Track {
+    fn on_event(&mut self, event: &SessionEvent) {
+        match event {
+            SessionEvent::Mission {
+                event: "started", ..
+            } => {
+                self.points.clear();
+                self.driving = true;
+                self.last_t_ms = None;
+            }
+            SessionEvent::Run { report } => {
+                // The run report's track is complete (the live one may have missed samples).
+                self.points = report
+                    .track
+                    .iter()
+                    .map(|p| (f64::from(p[0]), f64::from(p[1])))
+                    .collect();
+                self.driving = false;
+            }
+            _ => {}
+        }
+    }
+
+    fn on_pose(&mut self, sample: &PoseSample) {
+        let t = sample.pose.t_ms;
+        if self.driving
+            && self
+                .last_t_ms
+                .is_none_or(|last| t.wrapping_sub(last) >= TRACK_INTERVAL_MS)
+        {
+            self.points.push((sample.pose.x, sample.pose.y));
+            self.last_t_ms = Some(t);
+        }
+    }
+}
+
 /// Publishes one robot's session until the session ends.
 async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChannels) {
     let mut poses = session.poses();
     let mut events = session.events();
     let mut every_second = tokio::time::interval(Duration::from_secs(1));
     let mut reference: Option<(u32, Vec<(f64, f64)>)> = None;
+    let mut track = Track::default();
     loop {
         tokio::select! {
             changed = poses.changed() => {
@@ -176,6 +228,7 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
                     return;
                 }
                 let Some(sample) = poses.borrow_and_update().clone() else { continue };
+                track.on_pose(&sample);
                 if ![topics::POSE, topics::TF, topics::METRICS].iter().any(|t| channels.subscribed(t)) {
                     continue;
                 }
@@ -186,7 +239,10 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
             }
             event = events.recv() => {
                 let message = match event {
-                    Ok(event) => serde_json::to_value(&*event).unwrap_or_default(),
+                    Ok(event) => {
+                        track.on_event(&event);
+                        serde_json::to_value(&*event).unwrap_or_default()
+                    }
                     Err(RecvError::Lagged(missed)) => json!({ "type": "lagged", "missed_events": missed }),
                     Err(RecvError::Closed) => return,
                 };
@@ -208,6 +264,9 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
                 }
                 if let Some((_, points)) = &reference {
                     channels.log(topics::REFERENCE, ns, &topics::path(ns, points.iter().copied()));
+                }
+                if !track.points.is_empty() {
+                    channels.log(topics::TRACK, ns, &topics::path(ns, track.points.iter().copied()));
                 }
             }
         }
