@@ -1,4 +1,4 @@
-//! Run recordings in MCAP: pose samples, mission events, command outcomes, link statistics,
+//! Run recordings in MCAP: pose samples, mission events and command outcomes, link statistics,
 //! and the raw link bytes in both directions with their times (a tlog, but in MCAP). Poses use
 //! Foxglove's well-known schemas (the channels of [`crate::topics`]), so Foxglove opens a
 //! recording with no setup.
@@ -143,14 +143,9 @@ impl Recorder {
         self.track.push([pose.x, pose.y]);
     }
 
-    /// Records an event (mission or link).
+    /// Records an event (mission, link, command, upload).
     pub fn event(&mut self, now_ns: u64, event: &Value) {
         self.json(topics::EVENTS, now_ns, event);
-    }
-
-    /// Records a command outcome.
-    pub fn command(&mut self, now_ns: u64, command: &Value) {
-        self.json(topics::COMMANDS, now_ns, command);
     }
 
     /// Records link statistics.

@@ -25,10 +25,9 @@ pub const MISSION: &str = "/mission";
 pub const TRACK: &str = "/track";
 /// JSON: cross-track error, commanded and measured velocities, target.
 pub const METRICS: &str = "/metrics";
-/// JSON: mission events and link state changes.
+/// JSON: the session's events (docs/API.md, the WebSocket's `link`, `robot`, `mission`,
+/// `upload`, `command` and `run` messages).
 pub const EVENTS: &str = "/events";
-/// JSON: commands and how they ended.
-pub const COMMANDS: &str = "/commands";
 /// JSON: link statistics, every second.
 pub const LINK: &str = "/link_stats";
 /// Raw bytes received from the robot (schema-less, encoding `waylink-bytes`).
@@ -78,7 +77,7 @@ pub const LIVE: [Channel; 7] = [
 ];
 
 /// The channels of a recording: the live ones, then what only a recording holds.
-pub const RECORDED: [Channel; 11] = [
+pub const RECORDED: [Channel; 10] = [
     LIVE[0],
     LIVE[1],
     LIVE[2],
@@ -87,7 +86,6 @@ pub const RECORDED: [Channel; 11] = [
     LIVE[5],
     LIVE[6],
     channel(MISSION, None, "json"),
-    channel(COMMANDS, None, "json"),
     channel(RX, None, "waylink-bytes"),
     channel(TX, None, "waylink-bytes"),
 ];

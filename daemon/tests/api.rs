@@ -125,10 +125,29 @@ async fn a_run_is_scored_like_the_simulator() {
     assert!(report["track"].as_array().unwrap().len() > 50);
 }
 
+/// The next `command` event, as the WebSocket shows it.
+async fn next_command_event(
+    events: &mut tokio::sync::broadcast::Receiver<
+        std::sync::Arc<waylinkd::session::status::SessionEvent>,
+    >,
+) -> Value {
+    loop {
+        let event = tokio::time::timeout(std::time::Duration::from_secs(5), events.recv())
+            .await
+            .expect("no event within 5 s")
+            .unwrap();
+        let value = serde_json::to_value(&*event).unwrap();
+        if value["type"] == "command" {
+            return value;
+        }
+    }
+}
+
 #[tokio::test]
 async fn commands_follow_the_robot_state() {
     let d = TestDaemon::emulated();
     d.connected("emu").await;
+    let mut events = d.session("emu").events();
     let (code, body) = d.post("/api/robots/emu/start").await;
     assert_eq!(
         code,
@@ -136,6 +155,13 @@ async fn commands_follow_the_robot_state() {
         "start without a mission: {body}"
     );
     assert!(body["error"].as_str().unwrap().contains("no mission"));
+    // Viewers hear how it ended, in the words of the HTTP answer.
+    let event = next_command_event(&mut events).await;
+    assert_eq!(
+        (event["command"].as_str(), event["result"].as_str()),
+        (Some("start"), Some("refused"))
+    );
+    assert_eq!(event["detail"], body["error"]);
     let (code, _) = d.post("/api/robots/emu/resume").await;
     assert_eq!(code, StatusCode::CONFLICT);
     upload_rectangle(&d).await;
@@ -153,6 +179,31 @@ async fn commands_follow_the_robot_state() {
     .await;
     assert_eq!(d.post("/api/robots/emu/resume").await.0, StatusCode::OK);
     assert_eq!(d.post("/api/robots/emu/stop").await.0, StatusCode::OK);
+    let mut ended = Vec::new();
+    while ended.last().map(|e: &Value| e["command"].clone()) != Some(json!("stop")) {
+        ended.push(next_command_event(&mut events).await);
+    }
+    let names: Vec<_> = ended
+        .iter()
+        .map(|e| {
+            format!(
+                "{} {}",
+                e["command"].as_str().unwrap(),
+                e["result"].as_str().unwrap()
+            )
+        })
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "resume refused",
+            "start done",
+            "pause done",
+            "resume done",
+            "stop done"
+        ]
+    );
+    assert!(ended[1]["detail"].is_null());
     let stopped = d
         .wait_for("emu", 5, "aborted", |s| {
             s.mission.state == MissionStateView::Aborted

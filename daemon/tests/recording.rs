@@ -53,6 +53,7 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
     let mut schemas: BTreeMap<String, Option<String>> = BTreeMap::new();
     let mut poses = Vec::new();
     let mut reference = Value::Null;
+    let mut events = Vec::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let topic = message.channel.topic.clone();
@@ -70,6 +71,9 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
         }
         if topic == "/reference_path" {
             reference = serde_json::from_slice(&message.data).unwrap();
+        }
+        if topic == "/events" {
+            events.push(serde_json::from_slice::<Value>(&message.data).unwrap());
         }
     }
     assert_eq!(schemas["/pose"].as_deref(), Some("foxglove.PoseInFrame"));
@@ -95,6 +99,14 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
         "{counts:?}"
     );
     assert!(counts["/link_stats"] >= 1);
+    // Command outcomes are events: the run's start was recorded as it ended.
+    assert!(
+        events
+            .iter()
+            .any(|e| e["type"] == "command" && e["command"] == "start" && e["result"] == "done"),
+        "{events:?}"
+    );
+    assert!(!counts.contains_key("/commands"));
     assert_eq!(reference["poses"].as_array().unwrap().len(), 5);
     assert_eq!(
         reference["poses"][1]["position"],

@@ -9,15 +9,14 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use tokio::sync::oneshot;
-use waylink_protocol::{
-    AckResult, Command, CommandOutcome, CommandRefusal, ControllerParams, Pose,
-};
+use waylink_protocol::{Command, ControllerParams, Pose};
 use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
 use waylink_robot::paths::{PathError, parse_csv, validate_path};
 
 use super::AppState;
 use super::error::ApiError;
+use crate::session::outcome::{Ending, PARAM_FIELDS, describe};
 use crate::session::status::RobotStatus;
 use crate::session::task::{Request, SessionHandle};
 
@@ -163,59 +162,16 @@ async fn command(state: &AppState, name: &str, command: Command) -> Result<Json<
     if !session.request(Request::Command { command, reply }).await {
         return Err(ApiError::session_gone());
     }
-    match answer.await.map_err(|_| ApiError::session_gone())?? {
-        CommandOutcome::Answered(AckResult::Done) => Ok(Json(json!({ "result": "done" }))),
-        CommandOutcome::Answered(AckResult::Refused(refusal)) => Err(refused(refusal, &command)),
-        CommandOutcome::TimedOut { attempts } => Err(ApiError::new(
-            StatusCode::GATEWAY_TIMEOUT,
-            format!("the robot did not acknowledge the command after {attempts} attempts"),
-        )),
-    }
+    let outcome = answer.await.map_err(|_| ApiError::session_gone())??;
+    let (ending, detail) = describe(&command, outcome);
+    let status = match ending {
+        Ending::Done => return Ok(Json(json!({ "result": "done" }))),
+        Ending::Refused => StatusCode::CONFLICT,
+        Ending::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,
+        Ending::TimedOut => StatusCode::GATEWAY_TIMEOUT,
+    };
+    Err(ApiError::new(status, detail.unwrap_or_default()))
 }
-
-fn refused(refusal: CommandRefusal, command: &Command) -> ApiError {
-    match refusal {
-        CommandRefusal::NoMission => ApiError::new(
-            StatusCode::CONFLICT,
-            "the robot has no mission: upload one first",
-        ),
-        CommandRefusal::WrongState(state) => ApiError::new(
-            StatusCode::CONFLICT,
-            format!(
-                "not allowed while the mission is {}",
-                format!("{state:?}").to_lowercase()
-            ),
-        ),
-        CommandRefusal::OutOfRange(index) => {
-            let field = match command {
-                Command::SetParams(_) => {
-                    PARAM_FIELDS.get(usize::from(index)).copied().unwrap_or("?")
-                }
-                _ => "value",
-            };
-            ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                format!("the robot refused {field}: out of range"),
-            )
-        }
-        _ => ApiError::new(
-            StatusCode::CONFLICT,
-            format!("the robot refused: {refusal:?}"),
-        ),
-    }
-}
-
-const PARAM_FIELDS: [&str; 9] = [
-    "k1",
-    "k2",
-    "k3",
-    "v_r",
-    "v_min",
-    "v_max",
-    "omega_min",
-    "omega_max",
-    "d_t",
-];
 
 /// `POST /api/robots/{name}/start`
 pub async fn start(

@@ -618,10 +618,13 @@ impl SessionCore {
                     _ => {}
                 }
             }
-            let now_ns = self.now_ns();
-            if let Some(recording) = self.recording.as_mut() {
-                recording.command(now_ns, &serde_json::json!({ "id": id, "command": format!("{command:?}"), "outcome": format!("{outcome:?}") }));
-            }
+            let (ending, detail) = super::outcome::describe(&command, outcome);
+            self.emit(SessionEvent::Command {
+                id,
+                command: super::outcome::command_name(&command),
+                result: ending.as_str(),
+                detail,
+            });
             self.outcomes.push((id, command, outcome));
         }
     }

@@ -264,6 +264,18 @@ pub enum SessionEvent {
     },
     /// Upload progress.
     Upload(UploadView),
+    /// A command ended.
+    Command {
+        /// Command id (as the robot saw it).
+        id: u16,
+        /// `start`, `stop`, `pause`, `resume`, `set_pose`, `set_params`,
+        /// `set_telemetry_rate` or `clear_mission`.
+        command: &'static str,
+        /// `done`, `refused` or `timed_out`.
+        result: &'static str,
+        /// Why, unless done (the sentence of the HTTP answer).
+        detail: Option<String>,
+    },
     /// A run ended.
     Run {
         /// The report.

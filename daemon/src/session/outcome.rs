@@ -1,0 +1,99 @@
+//! How a command ended, in the words the operator sees: shared by the HTTP answer of a
+//! command route and the `command` event every viewer (and every recording) gets.
+
+use waylink_protocol::{AckResult, Command, CommandOutcome, CommandRefusal};
+
+/// The controller parameters, in the order of the protocol's `ControllerParams` (a refusal's
+/// `OutOfRange` index counts in this order).
+pub const PARAM_FIELDS: [&str; 9] = [
+    "k1",
+    "k2",
+    "k3",
+    "v_r",
+    "v_min",
+    "v_max",
+    "omega_min",
+    "omega_max",
+    "d_t",
+];
+
+/// The kind of ending, which the API maps to an HTTP status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// Carried out.
+    Done,
+    /// Refused in the robot's state (no mission, wrong mission state, other).
+    Refused,
+    /// Refused: a parameter out of range.
+    OutOfRange,
+    /// Never acknowledged.
+    TimedOut,
+}
+
+impl Ending {
+    /// `done`, `refused` or `timed_out`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Ending::Done => "done",
+            Ending::Refused | Ending::OutOfRange => "refused",
+            Ending::TimedOut => "timed_out",
+        }
+    }
+}
+
+/// The command's name in the API (`start`, `set_params`, ...).
+pub fn command_name(command: &Command) -> &'static str {
+    match command {
+        Command::Start => "start",
+        Command::Stop => "stop",
+        Command::Pause => "pause",
+        Command::Resume => "resume",
+        Command::SetPose(_) => "set_pose",
+        Command::SetParams(_) => "set_params",
+        Command::SetTelemetryRate { .. } => "set_telemetry_rate",
+        Command::ClearMission => "clear_mission",
+        _ => "command",
+    }
+}
+
+/// How `command` ended, and why in a sentence unless it was done.
+pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<String>) {
+    match outcome {
+        CommandOutcome::Answered(AckResult::Done) => (Ending::Done, None),
+        CommandOutcome::Answered(AckResult::Refused(refusal)) => match refusal {
+            CommandRefusal::NoMission => (
+                Ending::Refused,
+                Some("the robot has no mission: upload one first".into()),
+            ),
+            CommandRefusal::WrongState(state) => (
+                Ending::Refused,
+                Some(format!(
+                    "not allowed while the mission is {}",
+                    format!("{state:?}").to_lowercase()
+                )),
+            ),
+            CommandRefusal::OutOfRange(index) => {
+                let field = match command {
+                    Command::SetParams(_) => {
+                        PARAM_FIELDS.get(usize::from(index)).copied().unwrap_or("?")
+                    }
+                    _ => "value",
+                };
+                (
+                    Ending::OutOfRange,
+                    Some(format!("the robot refused {field}: out of range")),
+                )
+            }
+            _ => (
+                Ending::Refused,
+                Some(format!("the robot refused: {refusal:?}")),
+            ),
+        },
+        CommandOutcome::TimedOut { attempts } => (
+            Ending::TimedOut,
+            Some(format!(
+                "the robot did not acknowledge the command after {attempts} attempts"
+            )),
+        ),
+    }
+}
