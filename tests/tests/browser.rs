@@ -208,6 +208,14 @@ async fn the_ground_station_page_flies_a_robot() {
         t == "running" || t == "completed"
     })
     .await;
+    wait_text(
+        &client,
+        "#command-log li",
+        10,
+        "the start in the command log",
+        |t| t.ends_with("start done"),
+    )
+    .await;
 
     // 4. The drawn pose changes, then the run completes and appears in the table.
     let deadline = tokio::time::Instant::now() + Duration::from_secs(10);

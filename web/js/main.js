@@ -14,6 +14,7 @@ const PARAMS = [
   ['omega_min', 'ω_min', 'rad/s', 0, 10, 0], ['omega_max', 'ω_max', 'rad/s', 0, 10, 0.747], ['d_t', 'd_T', 'mm', 0.001, 500, 27],
 ];
 const MAX_TRAIL = 20000;
+const MAX_COMMAND_LOG = 5;
 
 const state = {
   robots: [],
@@ -219,9 +220,23 @@ function onMessage(m) {
     case 'run':
       loadRuns();
       break;
+    case 'command':
+      logCommand(m);
+      break;
     default:
       break;
   }
+}
+
+// Shows how a command ended (whoever sent it), newest first.
+function logCommand(m) {
+  const item = document.createElement('li');
+  item.className = m.result;
+  const time = new Date().toLocaleTimeString();
+  item.textContent = `${time} ${m.command} ${m.result.replace('_', ' ')}${m.detail ? `: ${m.detail}` : ''}`;
+  const log = $('command-log');
+  log.prepend(item);
+  while (log.children.length > MAX_COMMAND_LOG) log.lastElementChild.remove();
 }
 
 function selectRobot(name) {
