@@ -154,7 +154,7 @@ mod tests {
             matches!(Address::parse("emulator:speed=20,loss=0.1").unwrap(), Address::Emulator(o) if o.speed == 20.0 && o.loss == 0.1)
         );
         assert!(
-            matches!(Address::parse("replay:/tmp/a:b.mcap:speed=5").unwrap(), Address::Replay { file, speed } if file.to_str() == Some("/tmp/a:b.mcap") && speed == 5.0)
+            matches!(Address::parse("replay:runs/a:b.mcap:speed=5").unwrap(), Address::Replay { file, speed } if file.to_str() == Some("runs/a:b.mcap") && speed == 5.0)
         );
         assert!(
             matches!(Address::parse("replay:run.mcap").unwrap(), Address::Replay { speed, .. } if speed == 1.0)
