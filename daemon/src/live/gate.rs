@@ -147,39 +147,41 @@ async fn refuse(mut client: TcpStream, refusal: &Refusal) -> Result<(), RelayErr
     Err(RelayError::Refused(refusal.clone()))
 }
 
-async fn read_head(client: &mut TcpStream) -> Result<Result<Vec<u8>, Refusal>, RelayError> {
+/// Reads until the request head is complete; returns what was read (the head, and any bytes
+/// the client sent after it) and the head's length. A head too long or too slow is refused.
+async fn read_head(client: &mut TcpStream) -> Result<(Vec<u8>, usize), RelayError> {
     let mut buf = Vec::with_capacity(1024);
     let mut chunk = [0u8; 1024];
     let read = async {
         loop {
-            if head_len(&buf).is_some() {
-                return Ok(Ok(()));
+            if let Some(end) = head_len(&buf) {
+                return Ok(end);
             }
             if buf.len() >= MAX_HEAD {
-                return Ok(Err(Refusal::new(
+                return Err(RelayError::Refused(Refusal::new(
                     431,
                     format!("request head longer than {MAX_HEAD} bytes"),
                 )));
             }
             let n = client.read(&mut chunk).await?;
             if n == 0 {
-                return Err(std::io::Error::from(std::io::ErrorKind::UnexpectedEof));
+                return Err(std::io::Error::from(std::io::ErrorKind::UnexpectedEof).into());
             }
             buf.extend_from_slice(&chunk[..n]);
         }
     };
-    match tokio::time::timeout(HEAD_TIMEOUT, read).await {
-        Ok(Ok(Ok(()))) => Ok(Ok(buf)),
-        Ok(Ok(Err(refusal))) => Ok(Err(refusal)),
-        Ok(Err(error)) => Err(RelayError::Io(error)),
-        Err(_) => Ok(Err(Refusal::new(
-            408,
-            format!(
-                "no complete request head within {} s",
-                HEAD_TIMEOUT.as_secs()
-            ),
-        ))),
-    }
+    let end = tokio::time::timeout(HEAD_TIMEOUT, read)
+        .await
+        .map_err(|_| {
+            RelayError::Refused(Refusal::new(
+                408,
+                format!(
+                    "no complete request head within {} s",
+                    HEAD_TIMEOUT.as_secs()
+                ),
+            ))
+        })??;
+    Ok((buf, end))
 }
 
 async fn relay(
@@ -187,14 +189,15 @@ async fn relay(
     upstream: SocketAddr,
     token: Option<&str>,
 ) -> Result<(), RelayError> {
-    let head = match read_head(&mut client).await? {
+    let admitted = read_head(&mut client).await.and_then(|(head, end)| {
+        admit(&head[..end], token).map_err(RelayError::Refused)?;
+        Ok(head)
+    });
+    let head = match admitted {
         Ok(head) => head,
-        Err(refusal) => return refuse(client, &refusal).await,
+        Err(RelayError::Refused(refusal)) => return refuse(client, &refusal).await,
+        Err(error) => return Err(error),
     };
-    let end = head_len(&head).unwrap_or(head.len());
-    if let Err(refusal) = admit(&head[..end], token) {
-        return refuse(client, &refusal).await;
-    }
     let mut server = TcpStream::connect(upstream).await?;
     client.set_nodelay(true)?;
     server.set_nodelay(true)?;

@@ -219,7 +219,9 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
     let mut poses = session.poses();
     let mut events = session.events();
     let mut every_second = tokio::time::interval(Duration::from_secs(1));
-    let mut reference: Option<(u32, Vec<(f64, f64)>)> = None;
+    // The mission the robot holds, looked up in the store once per mission id.
+    let mut reference_id: Option<u32> = None;
+    let mut reference: Vec<(f64, f64)> = Vec::new();
     let mut track = Track::default();
     loop {
         tokio::select! {
@@ -257,13 +259,15 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
                     .mission_id
                     .as_deref()
                     .and_then(|id| u32::from_str_radix(id, 16).ok());
-                if reference.as_ref().map(|(id, _)| *id) != held {
-                    reference = held.and_then(|id| store.mission(id)).map(|m| {
-                        (m.mission_id, m.waypoints.iter().map(|p| (p.x, p.y)).collect())
-                    });
+                if held != reference_id {
+                    reference_id = held;
+                    reference = held
+                        .and_then(|id| store.mission(id))
+                        .map(|m| m.waypoints.iter().map(|p| (p.x, p.y)).collect())
+                        .unwrap_or_default();
                 }
-                if let Some((_, points)) = &reference {
-                    channels.log(topics::REFERENCE, ns, &topics::path(ns, points.iter().copied()));
+                if !reference.is_empty() {
+                    channels.log(topics::REFERENCE, ns, &topics::path(ns, reference.iter().copied()));
                 }
                 if !track.points.is_empty() {
                     channels.log(topics::TRACK, ns, &topics::path(ns, track.points.iter().copied()));
