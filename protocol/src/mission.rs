@@ -796,12 +796,10 @@ mod uploader {
                     continue;
                 }
                 chunk.acked = true;
-                chunk.pending.answered(now, &mut self.chunk_rtt);
                 progress = true;
-                if let (1, Some(sent_at)) = (chunk.pending.attempts, chunk.pending.sent_at) {
+                if let Some(rtt) = chunk.pending.answered(now, &mut self.chunk_rtt) {
                     // Only an unambiguous ack says which transmission got through.
                     self.highest_acked_order = self.highest_acked_order.max(chunk.order);
-                    let rtt = now.saturating_sub(sent_at);
                     self.min_chunk_rtt_ms = Some(self.min_chunk_rtt_ms.map_or(rtt, |m| m.min(rtt)));
                 }
             }

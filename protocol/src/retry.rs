@@ -121,10 +121,14 @@ impl Pending {
         self.attempts = self.attempts.saturating_add(1);
     }
 
-    /// Feeds the round trip to `rtt` if this request was sent exactly once.
-    pub fn answered(&self, now: Millis, rtt: &mut RttEstimator) {
-        if let (1, Some(at)) = (self.attempts, self.sent_at) {
-            rtt.sample(now.saturating_sub(at));
-        }
+    /// Feeds the round trip to `rtt` if this request was sent exactly once (Karn), and
+    /// returns that unambiguous sample.
+    pub fn answered(&self, now: Millis, rtt: &mut RttEstimator) -> Option<u64> {
+        let (1, Some(at)) = (self.attempts, self.sent_at) else {
+            return None;
+        };
+        let sample = now.saturating_sub(at);
+        rtt.sample(sample);
+        Some(sample)
     }
 }
