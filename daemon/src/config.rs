@@ -14,6 +14,59 @@ pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
 /// Environment variable holding the API bearer token.
 pub const TOKEN_ENV: &str = "WAYLINK_TOKEN";
 
+/// Why the settings do not hold. Each message names the file, flag or value at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The configuration file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The configuration file is not valid TOML for these settings.
+    #[error("{}: {source}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        source: Box<toml::de::Error>,
+    },
+    /// A `--robot` flag is not `NAME=ADDRESS`.
+    #[error("--robot `{0}` is not NAME=ADDRESS")]
+    RobotFlag(String),
+    /// A robot name breaks the naming rule.
+    #[error("robot name `{0}` must be 1 to 64 letters, digits, - or _")]
+    RobotName(String),
+    /// A robot address does not parse.
+    #[error("robot `{name}`: {source}")]
+    Address {
+        /// Robot name.
+        name: String,
+        /// Cause.
+        source: crate::address::AddressError,
+    },
+    /// The Foxglove server was asked of a build without it.
+    #[error(
+        "the Foxglove server on {0}: this waylinkd was built without it; build it with `--features foxglove`"
+    )]
+    NoFoxglove(SocketAddr),
+    /// A non-loopback address without a token.
+    #[error(
+        "{what} on {address}, which is not a loopback address, needs a bearer token: set --token, `token` in the config file, or {TOKEN_ENV}"
+    )]
+    NeedsToken {
+        /// What listens there.
+        what: &'static str,
+        /// The address.
+        address: SocketAddr,
+    },
+    /// The link timeout is out of range.
+    #[error("link timeout {0} ms is outside 100 ms to 10 min")]
+    LinkTimeout(u32),
+}
+
 /// The configuration file.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -35,10 +88,15 @@ pub struct FileConfig {
 
 impl FileConfig {
     /// Reads and parses `path`.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|source| ConfigError::Parse {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })
     }
 }
 
@@ -102,12 +160,12 @@ impl Settings {
         file: FileConfig,
         flags: Overrides,
         env_token: Option<String>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ConfigError> {
         let mut robots: BTreeMap<String, String> = file.robots;
         for item in &flags.robots {
             let (name, address) = item
                 .split_once('=')
-                .ok_or_else(|| format!("--robot `{item}` is not NAME=ADDRESS"))?;
+                .ok_or_else(|| ConfigError::RobotFlag(item.clone()))?;
             robots.insert(name.to_string(), address.to_string());
         }
         if robots.is_empty() {
@@ -117,13 +175,12 @@ impl Settings {
             .into_iter()
             .map(|(name, address)| {
                 if !valid_name(&name) {
-                    return Err(format!(
-                        "robot name `{name}` must be 1 to 64 letters, digits, - or _"
-                    ));
+                    return Err(ConfigError::RobotName(name));
                 }
-                Address::parse(&address)
-                    .map(|a| (name, a))
-                    .map_err(|e| e.to_string())
+                match Address::parse(&address) {
+                    Ok(address) => Ok((name, address)),
+                    Err(source) => Err(ConfigError::Address { name, source }),
+                }
             })
             .collect::<Result<Vec<_>, _>>()?;
         let listen = match flags.listen.or(file.listen) {
@@ -139,9 +196,7 @@ impl Settings {
         if let Some(address) = foxglove
             && !cfg!(feature = "foxglove")
         {
-            return Err(format!(
-                "the Foxglove server on {address}: this waylinkd was built without it; build it with `--features foxglove`"
-            ));
+            return Err(ConfigError::NoFoxglove(address));
         }
         for (what, address) in [
             ("listening", Some(listen)),
@@ -151,9 +206,7 @@ impl Settings {
                 && !address.ip().is_loopback()
                 && token.is_none()
             {
-                return Err(format!(
-                    "{what} on {address}, which is not a loopback address, needs a bearer token: set --token, `token` in the config file, or {TOKEN_ENV}"
-                ));
+                return Err(ConfigError::NeedsToken { what, address });
             }
         }
         let link_timeout_ms = flags
@@ -161,9 +214,7 @@ impl Settings {
             .or(file.link_timeout_ms)
             .unwrap_or(waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS);
         if !(100..=600_000).contains(&link_timeout_ms) {
-            return Err(format!(
-                "link timeout {link_timeout_ms} ms is outside 100 ms to 10 min"
-            ));
+            return Err(ConfigError::LinkTimeout(link_timeout_ms));
         }
         Ok(Self {
             listen,
@@ -213,6 +264,7 @@ mod tests {
         assert!(
             Settings::resolve(FileConfig::default(), flags, None)
                 .unwrap_err()
+                .to_string()
                 .contains("bearer token")
         );
         let flags = Overrides {
@@ -229,7 +281,9 @@ mod tests {
             foxglove: Some("127.0.0.1:8765".parse().unwrap()),
             ..Overrides::default()
         };
-        let error = Settings::resolve(FileConfig::default(), flags, None).unwrap_err();
+        let error = Settings::resolve(FileConfig::default(), flags, None)
+            .unwrap_err()
+            .to_string();
         assert!(error.contains("--features foxglove"), "{error}");
     }
 
@@ -237,7 +291,9 @@ mod tests {
     #[cfg(feature = "foxglove")]
     fn a_public_foxglove_address_needs_a_token_too() {
         let file: FileConfig = toml::from_str("foxglove = \"0.0.0.0:8765\"\n").unwrap();
-        let error = Settings::resolve(file, Overrides::default(), None).unwrap_err();
+        let error = Settings::resolve(file, Overrides::default(), None)
+            .unwrap_err()
+            .to_string();
         assert!(
             error.contains("the Foxglove server on 0.0.0.0:8765") && error.contains("bearer token"),
             "{error}"
@@ -261,6 +317,7 @@ mod tests {
         assert!(
             Settings::resolve(FileConfig::default(), flags, None)
                 .unwrap_err()
+                .to_string()
                 .contains("robot name")
         );
         let flags = Overrides {
@@ -270,6 +327,7 @@ mod tests {
         assert!(
             Settings::resolve(FileConfig::default(), flags, None)
                 .unwrap_err()
+                .to_string()
                 .contains("NAME=ADDRESS")
         );
         assert!(toml::from_str::<FileConfig>("lisen = 1").is_err());

@@ -2,32 +2,41 @@
 //!
 //! ```text
 //! HTTP / WebSocket (api) ──requests──▶ session task (one per robot) ──bytes──▶ transport
-//!        ▲                               │ SessionCore: handshake, heartbeats, liveness,
-//!        └── status, poses, events ──────┘ uploads, commands, telemetry, run scoring
-//!                                          store: missions and run reports on disk
+//!        ▲                               │ SessionCore decides (sans-IO): handshake,
+//!        │                               │ heartbeats, liveness, uploads, commands,
+//!        │                               │ telemetry, run lifecycle → bytes + effects
+//!        └── status, poses, events ──────┤ the shell carries the effects out
+//!                                        ▼
+//!                      store: one writer thread (SQLite history, MCAP recordings)
 //! ```
 //!
-//! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`).
+//! - [`server`]: the daemon assembled, and [`server::run`], which serves it.
+//! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
+//! - [`ids`]: mission and run ids, their hex form, and where new ones come from.
 //! - `live` (feature `foxglove`): the live Foxglove WebSocket server.
+//! - [`mission`]: missions as the daemon keeps them.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
 //! - [`plan`]: the PRM path planner.
 //! - [`recording`]: MCAP recordings of runs (Foxglove schemas, raw link bytes).
 //! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
-//! - [`store`]: the data directory.
+//! - [`store`]: the data directory behind its writer thread.
 //! - [`topics`]: the Foxglove channels of recordings and the live server.
 
 pub mod address;
 pub mod api;
 pub mod clock;
 pub mod config;
+pub mod ids;
 #[cfg(feature = "foxglove")]
 pub mod live;
+pub mod mission;
 pub mod plan;
 pub mod recording;
 pub mod runs;
+pub mod server;
 pub mod session;
 pub mod store;
 pub mod topics;

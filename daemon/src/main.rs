@@ -3,18 +3,11 @@
 //! serves on 127.0.0.1:8080.
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use tokio::sync::watch;
 use waylink_robot::signal::shutdown_signal;
-use waylinkd::api::{AppState, router};
 use waylinkd::config::{FileConfig, Overrides, Settings, TOKEN_ENV};
-use waylinkd::session::core::SessionConfig;
-use waylinkd::session::task::spawn_session;
-use waylinkd::store::Store;
 
 #[derive(Parser)]
 #[command(
@@ -107,30 +100,9 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-#[cfg(feature = "foxglove")]
-async fn start_live(
-    address: Option<std::net::SocketAddr>,
-    token: Option<&str>,
-    sessions: &[waylinkd::session::task::SessionHandle],
-    store: &Arc<Store>,
-) -> Result<Option<waylinkd::live::LiveServer>> {
-    let Some(address) = address else {
-        return Ok(None);
-    };
-    let live =
-        waylinkd::live::LiveServer::start(address, token.map(Arc::from), sessions, store.clone())
-            .await?;
-    let url = match token {
-        Some(_) => format!("ws://{}/?token=TOKEN", live.local_addr()),
-        None => format!("ws://{}", live.local_addr()),
-    };
-    tracing::info!("Foxglove live server ready: open {url} in Foxglove");
-    Ok(Some(live))
-}
-
 async fn run(cli: Cli) -> Result<()> {
     let file = match &cli.config {
-        Some(path) => FileConfig::load(path).map_err(anyhow::Error::msg)?,
+        Some(path) => FileConfig::load(path)?,
         None => FileConfig::default(),
     };
     let flags = Overrides {
@@ -141,61 +113,11 @@ async fn run(cli: Cli) -> Result<()> {
         foxglove: cli.foxglove,
         robots: cli.robots,
     };
-    let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())
-        .map_err(anyhow::Error::msg)?;
+    let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())?;
     let shutdown = shutdown_signal().context("cannot listen for signals")?;
-    let store = Arc::new(Store::open(&settings.data_dir).with_context(|| {
-        format!(
-            "cannot open the data directory {}",
-            settings.data_dir.display()
-        )
-    })?);
-    tracing::info!(database = %store.path().display(), runs = store.run_count(), "run history open");
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let config = SessionConfig {
-        link_timeout_ms: settings.link_timeout_ms,
-        ..SessionConfig::default()
-    };
-    let mut sessions = Vec::new();
-    let mut tasks = Vec::new();
-    for (name, address) in &settings.robots {
-        let (session, task) = spawn_session(name, address, config, store.clone(), stop_rx.clone())
-            .map_err(anyhow::Error::msg)?;
-        tracing::info!(robot = %name, %address, "robot");
-        sessions.push(session);
-        tasks.push(task);
-    }
     let listener = tokio::net::TcpListener::bind(settings.listen)
         .await
         .with_context(|| format!("cannot listen on {}", settings.listen))?;
-    let local = listener.local_addr()?;
-    tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
-    #[cfg(feature = "foxglove")]
-    let live = start_live(
-        settings.foxglove,
-        settings.token.as_deref(),
-        &sessions,
-        &store,
-    )
-    .await?;
-    let app = router(AppState::new(sessions, store, settings.token));
-    let mut stop_for_server = stop_rx.clone();
-    let server = axum::serve(listener, app).with_graceful_shutdown(async move {
-        let _ = stop_for_server.changed().await;
-    });
-    tokio::spawn(async move {
-        shutdown.await;
-        tracing::info!("shutting down");
-        stop_tx.send_replace(true);
-    });
-    server.await.context("HTTP server failed")?;
-    #[cfg(feature = "foxglove")]
-    if let Some(live) = live {
-        live.stop().await;
-    }
-    for task in tasks {
-        let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
-    }
-    tracing::info!("stopped");
+    waylinkd::server::run(listener, settings, shutdown).await?;
     Ok(())
 }

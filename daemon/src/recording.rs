@@ -11,8 +11,8 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::mission::StoredMission;
 use crate::session::status::PoseView;
-use crate::store::StoredMission;
 use crate::topics;
 use mcap::records::MessageHeader;
 use serde_json::Value;

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 use waylink_protocol::Telemetry;
+
+use crate::ids::{MissionId, RunId};
 use waylink_robot::control::Point;
 use waylink_robot::metrics::{MetricsSummary, TrackingMetrics, cross_track_error};
 
@@ -20,15 +22,27 @@ pub enum RunOutcome {
     Interrupted,
 }
 
+impl RunOutcome {
+    /// The outcome's name, as the API and the store spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Aborted => "aborted",
+            Self::Failsafe => "failsafe",
+            Self::Interrupted => "interrupted",
+        }
+    }
+}
+
 /// A finished run: `GET /api/runs/{id}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
     /// Run id.
-    pub id: String,
+    pub id: RunId,
     /// Robot name.
     pub robot: String,
-    /// Mission id (hex).
-    pub mission_id: String,
+    /// Mission id.
+    pub mission_id: MissionId,
     /// Waypoints in the mission (the start included).
     pub waypoints: usize,
     /// Outcome.
@@ -62,11 +76,11 @@ pub struct RunReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary<'a> {
     /// Run id.
-    pub id: &'a str,
+    pub id: &'a RunId,
     /// Robot name.
     pub robot: &'a str,
     /// Mission id.
-    pub mission_id: &'a str,
+    pub mission_id: MissionId,
     /// Waypoints.
     pub waypoints: usize,
     /// Outcome.
@@ -91,7 +105,7 @@ impl RunReport {
         RunSummary {
             id: &self.id,
             robot: &self.robot,
-            mission_id: &self.mission_id,
+            mission_id: self.mission_id,
             waypoints: self.waypoints,
             outcome: self.outcome,
             reason: self.reason.as_deref(),
@@ -110,9 +124,9 @@ const MAX_TRACK_POINTS: usize = 20_000;
 /// Scores a run in progress.
 #[derive(Debug, Clone)]
 pub struct RunScorer {
-    id: String,
+    id: RunId,
     robot: String,
-    mission_id: u32,
+    mission_id: MissionId,
     path: Vec<Point>,
     v_r: f64,
     metrics: TrackingMetrics,
@@ -126,16 +140,16 @@ pub struct RunScorer {
 }
 
 impl RunScorer {
-    /// A run of mission `mission_id` along `path`, at reference velocity `v_r`, started at
-    /// `started_at_ms` (Unix ms).
+    /// Run `id` of mission `mission_id` along `path`, at reference velocity `v_r`, started
+    /// at `started_at_ms` (Unix ms).
     pub fn new(
+        id: RunId,
         robot: &str,
-        mission_id: u32,
+        mission_id: MissionId,
         path: Vec<Point>,
         v_r: f64,
         started_at_ms: u64,
     ) -> Self {
-        let id = format!("{started_at_ms:013x}{:04x}", rand::random::<u16>());
         Self {
             id,
             robot: robot.to_string(),
@@ -154,12 +168,12 @@ impl RunScorer {
     }
 
     /// Run id.
-    pub fn id(&self) -> &str {
+    pub fn id(&self) -> &RunId {
         &self.id
     }
 
     /// Mission id.
-    pub fn mission_id(&self) -> u32 {
+    pub fn mission_id(&self) -> MissionId {
         self.mission_id
     }
 
@@ -225,7 +239,7 @@ impl RunScorer {
         RunReport {
             id: self.id,
             robot: self.robot,
-            mission_id: format!("{:08x}", self.mission_id),
+            mission_id: self.mission_id,
             waypoints: self.path.len(),
             outcome,
             reason,
@@ -274,7 +288,14 @@ mod tests {
             Point { x: 100.0, y: 0.0 },
             Point { x: 100.0, y: 100.0 },
         ];
-        let mut run = RunScorer::new("emu", 1, path, 40.0, 1000);
+        let mut run = RunScorer::new(
+            RunId::new(1000, 1),
+            "emu",
+            MissionId::new(1),
+            path,
+            40.0,
+            1000,
+        );
         run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
         run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
         run.on_telemetry(&sample(500, 30.0, -4.0, 1, 38.0));

@@ -3,6 +3,8 @@
 
 mod common;
 
+use waylinkd::session::status::UploadState;
+
 use axum::body::Body;
 use axum::http::{Method, StatusCode};
 use common::*;
@@ -15,7 +17,8 @@ async fn upload_rectangle(d: &TestDaemon) -> String {
     assert_eq!(status, StatusCode::ACCEPTED, "{body}");
     let id = body["mission_id"].as_str().unwrap().to_string();
     d.wait_for("emu", 10, "ready", |s| {
-        s.mission.state == MissionStateView::Ready && s.mission.mission_id.as_deref() == Some(&id)
+        s.mission.state == MissionStateView::Ready
+            && s.mission.mission_id.map(|m| m.to_string()).as_deref() == Some(id.as_str())
     })
     .await;
     id
@@ -23,7 +26,7 @@ async fn upload_rectangle(d: &TestDaemon) -> String {
 
 #[tokio::test]
 async fn lists_robots_and_reports_link_robot_and_pose() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     let status = d.connected("emu").await;
     assert_eq!(status.robot.unwrap().waypoint_capacity, 1024);
     let (code, list) = d.get("/api/robots").await;
@@ -48,7 +51,7 @@ async fn lists_robots_and_reports_link_robot_and_pose() {
 
 #[tokio::test]
 async fn uploads_json_and_csv_and_returns_the_held_mission() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let id = upload_rectangle(&d).await;
     let (code, mission) = d.get("/api/robots/emu/mission").await;
@@ -69,14 +72,15 @@ async fn uploads_json_and_csv_and_returns_the_held_mission() {
     assert_eq!(code, StatusCode::ACCEPTED, "{body}");
     let new_id = body["mission_id"].as_str().unwrap().to_string();
     d.wait_for("emu", 10, "holding the CSV mission", |s| {
-        s.mission.mission_id.as_deref() == Some(&new_id) && s.mission.count == 3
+        s.mission.mission_id.map(|m| m.to_string()).as_deref() == Some(new_id.as_str())
+            && s.mission.count == 3
     })
     .await;
 }
 
 #[tokio::test]
 async fn a_run_is_scored_like_the_simulator() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     upload_rectangle(&d).await;
     let (code, body) = d.post("/api/robots/emu/start").await;
@@ -145,7 +149,7 @@ async fn next_command_event(
 
 #[tokio::test]
 async fn commands_follow_the_robot_state() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let mut events = d.session("emu").events();
     let (code, body) = d.post("/api/robots/emu/start").await;
@@ -230,7 +234,7 @@ async fn commands_follow_the_robot_state() {
 
 #[tokio::test]
 async fn params_are_validated_merged_and_applied() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let (code, body) = d
         .put_json("/api/robots/emu/params", &json!({"v_max": 60, "k1": 0.03}))
@@ -271,7 +275,7 @@ async fn params_are_validated_merged_and_applied() {
 
 #[tokio::test]
 async fn every_bad_request_gets_its_status_and_changes_nothing() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let id = upload_rectangle(&d).await;
     let runs_before = d.get("/api/runs").await.1;
@@ -392,7 +396,7 @@ async fn every_bad_request_gets_its_status_and_changes_nothing() {
 
 #[tokio::test]
 async fn a_token_protects_the_api_but_not_health() {
-    let d = TestDaemon::start(&[("emu", "emulator:")], Some("s3cret"));
+    let d = TestDaemon::start(&[("emu", "emulator:")], Some("s3cret")).await;
     assert_eq!(d.get("/api/robots").await.0, StatusCode::UNAUTHORIZED);
     assert_eq!(d.get("/metrics").await.0, StatusCode::UNAUTHORIZED);
     assert_eq!(d.get("/healthz").await.0, StatusCode::OK);
@@ -409,7 +413,7 @@ async fn a_token_protects_the_api_but_not_health() {
 
 #[tokio::test]
 async fn metrics_speak_prometheus() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     upload_rectangle(&d).await;
     let (code, body) = d.get("/metrics").await;
@@ -428,7 +432,7 @@ async fn metrics_speak_prometheus() {
 
 #[tokio::test]
 async fn an_unreachable_robot_answers_503_with_the_reason() {
-    let d = TestDaemon::start(&[("r1", "serial:/dev/waylink-absent")], None);
+    let d = TestDaemon::start(&[("r1", "serial:/dev/waylink-absent")], None).await;
     d.wait_for("r1", 5, "in error", |s| {
         s.link == waylinkd::session::status::LinkState::Error
     })
@@ -450,7 +454,7 @@ async fn an_unreachable_robot_answers_503_with_the_reason() {
 
 #[tokio::test]
 async fn plans_over_http_with_the_same_json_as_the_cli() {
-    let d = TestDaemon::start(&[("emu", "emulator:")], None);
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
     let request: Value =
         serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
     let (code, planned) = d
@@ -511,7 +515,7 @@ async fn plans_over_http_with_the_same_json_as_the_cli() {
 
 #[tokio::test]
 async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let id = d
         .complete_run(
@@ -531,10 +535,21 @@ async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
         d.delete(&format!("/api/runs/{id}")).await,
         StatusCode::NOT_FOUND
     );
-    assert_eq!(d.store.uploads("emu").last().unwrap().outcome, "completed");
+    assert_eq!(
+        d.store
+            .uploads("emu".into())
+            .await
+            .unwrap()
+            .last()
+            .unwrap()
+            .outcome,
+        UploadState::Completed
+    );
     assert!(
         d.store
-            .link_events("emu")
+            .link_events("emu".into())
+            .await
+            .unwrap()
             .iter()
             .any(|(state, _)| state == "connected")
     );

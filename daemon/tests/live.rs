@@ -33,16 +33,12 @@ async fn a_run_is_published_live_on_foxglove_channels() {
             ("second", "emulator:telemetry_hz=20"),
         ],
         None,
-    );
-    d.connected("emu").await;
-    let live = LiveServer::start(
-        "127.0.0.1:0".parse().unwrap(),
-        None,
-        &d.sessions,
-        d.store.clone(),
     )
-    .await
-    .unwrap();
+    .await;
+    d.connected("emu").await;
+    let live = LiveServer::start("127.0.0.1:0".parse().unwrap(), None, &d.sessions)
+        .await
+        .unwrap();
     let mut socket = connect(&format!("ws://{}/", live.local_addr()))
         .await
         .unwrap();
@@ -170,7 +166,7 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     // After the run, the track is the run report's.
     let report = &d.session("emu").status().run_id;
     assert!(report.is_none(), "the run has ended");
-    let runs = d.store.runs(Some("emu"));
+    let runs = d.store.runs(Some("emu".into())).await.unwrap();
     let expected = &runs.last().unwrap().track;
     let driven = track.last().unwrap().1["poses"].as_array().unwrap().clone();
     assert!(driven.len() > 100, "{} track poses", driven.len());
@@ -206,12 +202,11 @@ async fn a_run_is_published_live_on_foxglove_channels() {
 
 #[tokio::test]
 async fn the_token_is_checked_at_the_door() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     let live = LiveServer::start(
         "127.0.0.1:0".parse().unwrap(),
         Some("s3cret".into()),
         &d.sessions,
-        d.store.clone(),
     )
     .await
     .unwrap();

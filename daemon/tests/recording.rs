@@ -41,7 +41,7 @@ async fn download(d: &TestDaemon, uri: &str) -> (StatusCode, Vec<u8>) {
 
 #[tokio::test]
 async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let id = d.complete_run("emu", &rectangle()).await;
     let report = d.get(&format!("/api/runs/{id}")).await.1;
@@ -163,7 +163,7 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
 
 #[tokio::test]
 async fn a_replayed_recording_gives_the_same_run_report() {
-    let recorded = TestDaemon::emulated();
+    let recorded = TestDaemon::emulated().await;
     recorded.connected("emu").await;
     let id = recorded.complete_run("emu", &rectangle()).await;
     let original = recorded.get(&format!("/api/runs/{id}")).await.1;
@@ -179,7 +179,7 @@ async fn a_replayed_recording_gives_the_same_run_report() {
 
     // A fresh daemon, which never saw the robot or the mission, replays it 5× faster.
     let address = format!("replay:{}:speed=5", copy.display());
-    let replay = TestDaemon::start(&[("again", address.as_str())], None);
+    let replay = TestDaemon::start(&[("again", address.as_str())], None).await;
     let status = replay
         .wait_for("again", 10, "connected", |s| {
             s.link == waylinkd::session::status::LinkState::Connected

@@ -14,6 +14,7 @@ use waylink_robot::firmware::{Firmware, FirmwareConfig};
 use waylink_robot::link::{LinkConfig, spawn_robot};
 use waylink_robot::paths;
 use waylinkd::address::Address;
+use waylinkd::ids::{Hex, RandomIds};
 use waylinkd::runs::RunOutcome;
 use waylinkd::session::core::{Refusal, SessionConfig, SessionCore};
 use waylinkd::session::status::{LinkState, MissionStateView, SessionEvent};
@@ -26,14 +27,17 @@ struct Bench {
     now: u64,
     cut: bool,
     sent: Vec<GroundMessage>,
-    _dir: common::TempDir,
 }
 
 impl Bench {
     fn new(config: FirmwareConfig) -> Self {
-        let dir = common::TempDir::new("session");
-        let store = Arc::new(Store::open(&dir.0).unwrap());
-        let mut core = SessionCore::new("r1", "test", SessionConfig::default(), store, 0);
+        let mut core = SessionCore::new(
+            "r1",
+            "test",
+            SessionConfig::default(),
+            0,
+            Box::new(RandomIds::seeded(1)),
+        );
         core.on_connected(0);
         Self {
             core,
@@ -41,7 +45,6 @@ impl Bench {
             now: 0,
             cut: false,
             sent: Vec::new(),
-            _dir: dir,
         }
     }
 
@@ -78,7 +81,7 @@ impl Bench {
         }
     }
 
-    fn events(&mut self) -> Vec<SessionEvent> {
+    fn events(&mut self) -> Vec<Arc<SessionEvent>> {
         self.core.take_events()
     }
 }
@@ -95,7 +98,7 @@ fn handshake_then_a_heartbeat_every_second() {
     });
     b.run_until(100, connected);
     let status = b.core.status();
-    assert_eq!(status.robot.unwrap().boot_id, 0xabc);
+    assert_eq!(status.robot.unwrap().boot_id, Hex(0xabc));
     assert!(matches!(
         b.sent[0],
         GroundMessage::Hello {
@@ -185,7 +188,7 @@ fn a_reboot_during_a_run_interrupts_it() {
         ..FirmwareConfig::default()
     });
     b.run_until(2000, |b| {
-        b.core.status().robot.is_some_and(|r| r.boot_id == 2)
+        b.core.status().robot.is_some_and(|r| r.boot_id == Hex(2))
     });
     let status = b.core.status();
     assert_eq!(status.mission.state, MissionStateView::Interrupted);
@@ -200,12 +203,12 @@ fn a_reboot_during_a_run_interrupts_it() {
     assert!(
         events
             .iter()
-            .any(|e| matches!(e, SessionEvent::Robot { rebooted: true, .. }))
+            .any(|e| matches!(&**e, SessionEvent::Robot { rebooted: true, .. }))
     );
     let report = events
         .iter()
         .find_map(|e| {
-            if let SessionEvent::Run { report } = e {
+            if let SessionEvent::Run { report } = &**e {
                 Some(report.clone())
             } else {
                 None
@@ -252,7 +255,7 @@ fn an_unanswered_command_times_out_after_its_retries() {
 #[tokio::test(start_paused = true)]
 async fn a_failing_link_is_retried_with_capped_backoff() {
     let dir = common::TempDir::new("backoff");
-    let store = Arc::new(Store::open(&dir.0).unwrap());
+    let store = Store::open(&dir.0).unwrap();
     let (_stop, stop_rx) = watch::channel(false);
     let address = Address::parse("serial:/dev/waylink-does-not-exist").unwrap();
     let (session, _task) =
@@ -295,7 +298,7 @@ async fn a_failing_link_is_retried_with_capped_backoff() {
 #[tokio::test]
 async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
     let dir = common::TempDir::new("recover");
-    let store = Arc::new(Store::open(&dir.0).unwrap());
+    let store = Store::open(&dir.0).unwrap();
     let serve = |port: u16, boot_id: u32| async move {
         let listener = tokio::net::TcpListener::bind(("127.0.0.1", port))
             .await
@@ -330,7 +333,7 @@ async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
         }
     };
     let first = wait("connected", |s| s.link == LinkState::Connected).await;
-    assert_eq!(first.robot.unwrap().boot_id, 10);
+    assert_eq!(first.robot.unwrap().boot_id, Hex(10));
     // Kill the robot: its host stops and the listener goes away.
     stop.send_replace(true);
     accept.abort();
@@ -339,7 +342,7 @@ async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
     // The robot comes back on the same port, freshly booted.
     let (_, _stop2, _accept2) = serve(port, 11).await;
     let back = wait("reconnected", |s| {
-        s.link == LinkState::Connected && s.robot.is_some_and(|r| r.boot_id == 11)
+        s.link == LinkState::Connected && s.robot.is_some_and(|r| r.boot_id == Hex(11))
     })
     .await;
     assert!(back.stats.connects >= 2);

@@ -56,7 +56,7 @@ async fn collect(socket: &mut Socket, kind: &str, window: Duration) -> Vec<Value
 
 #[tokio::test]
 async fn streams_hello_then_poses_at_the_telemetry_rate() {
-    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=50")], None);
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=50")], None).await;
     d.connected("emu").await;
     let addr = serve(&d).await;
     let mut socket = connect(addr, "").await;
@@ -83,7 +83,7 @@ async fn streams_hello_then_poses_at_the_telemetry_rate() {
 
 #[tokio::test]
 async fn decimation_sends_fewer_poses_and_counts_the_rest_as_missed() {
-    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=50")], None);
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=50")], None).await;
     d.connected("emu").await;
     let addr = serve(&d).await;
     let mut socket = connect(addr, "?hz=5").await;
@@ -107,7 +107,7 @@ async fn decimation_sends_fewer_poses_and_counts_the_rest_as_missed() {
 
 #[tokio::test]
 async fn events_and_stats_reach_viewers() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     d.connected("emu").await;
     let addr = serve(&d).await;
     let mut socket = connect(addr, "?hz=1").await;
@@ -130,7 +130,7 @@ async fn events_and_stats_reach_viewers() {
 
 #[tokio::test]
 async fn a_foreign_origin_is_refused() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     let addr = serve(&d).await;
     let mut request = format!("ws://{addr}/api/robots/emu/telemetry")
         .into_client_request()
@@ -156,7 +156,7 @@ async fn a_foreign_origin_is_refused() {
 
 #[tokio::test]
 async fn a_client_that_never_reads_does_not_hold_back_the_others() {
-    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None);
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None).await;
     d.connected("emu").await;
     let addr = serve(&d).await;
     let _stalled = connect(addr, "").await;

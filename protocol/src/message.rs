@@ -76,6 +76,27 @@ pub enum MissionState {
     Failsafe,
 }
 
+impl MissionState {
+    /// The state's name in snake case (`empty`, `ready`, `running`, ...), as APIs show it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Empty => "empty",
+            Self::Ready => "ready",
+            Self::Running => "running",
+            Self::Paused => "paused",
+            Self::Completed => "completed",
+            Self::Aborted => "aborted",
+            Self::Failsafe => "failsafe",
+        }
+    }
+}
+
+impl core::fmt::Display for MissionState {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// What a command asks the robot to do. Every command is acknowledged with a [`RobotMessage::Ack`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
@@ -113,6 +134,18 @@ pub enum CommandRefusal {
     /// A parameter was outside its valid range; the value is the index of the first bad field
     /// in declaration order of [`ControllerParams`] (or 0 for a single-valued command).
     OutOfRange(u8),
+}
+
+impl core::fmt::Display for CommandRefusal {
+    /// Why, in words: "no mission is loaded", "not allowed while the mission is running",
+    /// "field 3 is out of range".
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NoMission => f.write_str("no mission is loaded"),
+            Self::WrongState(state) => write!(f, "not allowed while the mission is {state}"),
+            Self::OutOfRange(index) => write!(f, "field {index} is out of range"),
+        }
+    }
 }
 
 /// The robot's answer to a command.

@@ -6,6 +6,7 @@ use axum::response::{IntoResponse, Response};
 use serde_json::Value;
 
 use crate::session::core::Refusal;
+use crate::store::StoreError;
 
 /// An error answer.
 #[derive(Debug)]
@@ -62,6 +63,20 @@ impl From<Refusal> for ApiError {
             _ => Value::Null,
         };
         Self::new(status, refusal.to_string()).with_detail(detail)
+    }
+}
+
+impl From<StoreError> for ApiError {
+    /// 507 when the disk is full, 503 when the store is stalled or closed, 500 otherwise; the
+    /// message says what failed and names no path.
+    fn from(error: StoreError) -> Self {
+        let status = match &error {
+            _ if error.is_disk_full() => StatusCode::INSUFFICIENT_STORAGE,
+            StoreError::Busy | StoreError::Closed => StatusCode::SERVICE_UNAVAILABLE,
+            _ => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        tracing::error!(%error, "store request failed");
+        Self::new(status, error.to_string())
     }
 }
 

@@ -11,7 +11,7 @@ use axum::response::IntoResponse;
 use tokio::sync::broadcast::error::RecvError;
 
 use super::AppState;
-use crate::session::status::{LinkState, LinkStats, SessionEvent};
+use crate::session::status::{LinkState, LinkStats, SessionEvent, UploadState};
 use crate::session::task::SessionHandle;
 
 /// Outcome counters: (metric, robot, outcome) → count.
@@ -37,15 +37,11 @@ pub async fn count_outcomes(session: SessionHandle, counters: std::sync::Arc<Cou
     loop {
         match events.recv().await {
             Ok(event) => match &*event {
-                SessionEvent::Upload(u) if u.state != "uploading" => {
-                    counters.add("waylink_uploads_total", &session.name, u.state)
+                SessionEvent::Upload(u) if u.state != UploadState::Uploading => {
+                    counters.add("waylink_uploads_total", &session.name, u.state.as_str())
                 }
                 SessionEvent::Run { report } => {
-                    let outcome = serde_json::to_value(report.outcome)
-                        .ok()
-                        .and_then(|v| v.as_str().map(str::to_string))
-                        .unwrap_or_default();
-                    counters.add("waylink_runs_total", &session.name, &outcome);
+                    counters.add("waylink_runs_total", &session.name, report.outcome.as_str());
                 }
                 _ => {}
             },
@@ -139,6 +135,17 @@ pub async fn prometheus(State(state): State<AppState>) -> impl IntoResponse {
         out,
         "# HELP waylink_websocket_clients Open WebSocket connections.\n# TYPE waylink_websocket_clients gauge\nwaylink_websocket_clients {}",
         state.ws_clients.load(Ordering::Relaxed)
+    );
+    let stats = state.store.stats();
+    let _ = writeln!(
+        out,
+        "# HELP waylink_store_write_errors_total Store writes that failed or were dropped.\n# TYPE waylink_store_write_errors_total counter\nwaylink_store_write_errors_total {}",
+        stats.write_errors.load(Ordering::Relaxed)
+    );
+    let _ = writeln!(
+        out,
+        "# HELP waylink_recording_samples_dropped_total Recording samples dropped while the store was behind.\n# TYPE waylink_recording_samples_dropped_total counter\nwaylink_recording_samples_dropped_total {}",
+        stats.dropped_records.load(Ordering::Relaxed)
     );
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out)
 }

@@ -4,6 +4,7 @@ pub mod error;
 pub mod metrics;
 pub mod plan;
 pub mod robots;
+pub mod runs;
 pub mod web;
 pub mod ws;
 
@@ -32,7 +33,7 @@ pub struct AppState {
     /// The robot sessions, by name.
     pub sessions: Arc<BTreeMap<String, SessionHandle>>,
     /// The data directory.
-    pub store: Arc<Store>,
+    pub store: Store,
     /// Bearer token every API request must carry, when set.
     pub token: Option<Arc<str>>,
     /// Open WebSocket connections.
@@ -43,7 +44,7 @@ pub struct AppState {
 
 impl AppState {
     /// State for these sessions; starts the tasks that count their outcomes.
-    pub fn new(sessions: Vec<SessionHandle>, store: Arc<Store>, token: Option<String>) -> Self {
+    pub fn new(sessions: Vec<SessionHandle>, store: Store, token: Option<String>) -> Self {
         let counters = Arc::new(metrics::Counters::default());
         for session in &sessions {
             tokio::spawn(metrics::count_outcomes(session.clone(), counters.clone()));
@@ -76,15 +77,12 @@ pub fn router(state: AppState) -> Router {
             "/api/robots/{name}/params",
             get(robots::get_params).put(robots::put_params),
         )
-        .route("/api/robots/{name}/runs", get(robots::runs))
+        .route("/api/robots/{name}/runs", get(runs::of_robot))
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
         .route("/api/plan", post(plan::post))
-        .route("/api/runs", get(robots::all_runs))
-        .route(
-            "/api/runs/{id}",
-            get(robots::run).delete(robots::delete_run),
-        )
-        .route("/api/runs/{id}/recording.mcap", get(robots::recording))
+        .route("/api/runs", get(runs::all))
+        .route("/api/runs/{id}", get(runs::get).delete(runs::delete))
+        .route("/api/runs/{id}/recording.mcap", get(runs::recording))
         .route("/metrics", get(metrics::prometheus))
         .route_layer(middleware::from_fn_with_state(state.clone(), guard));
     Router::new()

@@ -1,4 +1,4 @@
-//! Robot routes: status, mission upload, commands, parameters, runs.
+//! Robot routes: status, mission upload, commands, parameters.
 
 use axum::Json;
 use axum::body::Bytes;
@@ -20,7 +20,8 @@ use crate::session::outcome::{Ending, PARAM_FIELDS, describe};
 use crate::session::status::RobotStatus;
 use crate::session::task::{Request, SessionHandle};
 
-fn session<'a>(state: &'a AppState, name: &str) -> Result<&'a SessionHandle, ApiError> {
+/// The session of robot `name`, or 404.
+pub(crate) fn session<'a>(state: &'a AppState, name: &str) -> Result<&'a SessionHandle, ApiError> {
     state
         .sessions
         .get(name)
@@ -130,7 +131,7 @@ pub async fn put_mission(
         return Err(ApiError::session_gone());
     }
     let mission_id = answer.await.map_err(|_| ApiError::session_gone())??;
-    let body = json!({ "mission_id": format!("{mission_id:08x}"), "waypoints": count, "status": format!("/api/robots/{name}") });
+    let body = json!({ "mission_id": mission_id, "waypoints": count, "status": format!("/api/robots/{name}") });
     Ok((StatusCode::ACCEPTED, Json(body)).into_response())
 }
 
@@ -140,19 +141,15 @@ pub async fn get_mission(
     Path(name): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let session = session(&state, &name)?;
-    let (reply, answer) = oneshot::channel();
-    if !session.request(Request::Mission { reply }).await {
-        return Err(ApiError::session_gone());
-    }
-    let mission = answer.await.map_err(|_| ApiError::session_gone())?;
+    let mission = session.mission();
     let status = session.status();
     Ok(Json(json!({
         "state": status.mission.state,
         "reason": status.mission.reason,
         "upload": status.mission.upload,
-        "mission_id": mission.as_ref().map(|m| format!("{:08x}", m.mission_id)),
-        "crc": mission.as_ref().map(|m| format!("{:08x}", m.crc)),
-        "waypoints": mission.map(|m| m.waypoints),
+        "mission_id": mission.as_ref().map(|m| m.mission_id),
+        "crc": mission.as_ref().map(|m| m.crc),
+        "waypoints": mission.as_ref().map(|m| &m.waypoints),
     })))
 }
 
@@ -308,86 +305,4 @@ pub async fn put_params(
             .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range }))
     })?;
     command(&state, &name, Command::SetParams(merged.controller())).await
-}
-
-/// `GET /api/robots/{name}/runs`
-pub async fn runs(
-    State(state): State<AppState>,
-    Path(name): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    session(&state, &name)?;
-    let runs = state.store.runs(Some(&name));
-    Ok(Json(json!(
-        runs.iter().map(|r| r.summary()).collect::<Vec<_>>()
-    )))
-}
-
-/// `GET /api/runs`
-pub async fn all_runs(State(state): State<AppState>) -> Json<Value> {
-    let runs = state.store.runs(None);
-    Json(json!(runs.iter().map(|r| r.summary()).collect::<Vec<_>>()))
-}
-
-/// `GET /api/runs/{id}`
-pub async fn run(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    state
-        .store
-        .run(&id)
-        .map(|r| Json(json!(r)))
-        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`")))
-}
-
-/// `DELETE /api/runs/{id}`
-pub async fn delete_run(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<StatusCode, ApiError> {
-    match state.store.delete_run(&id) {
-        Ok(true) => Ok(StatusCode::NO_CONTENT),
-        Ok(false) => Err(ApiError::new(
-            StatusCode::NOT_FOUND,
-            format!("no run with id `{id}`"),
-        )),
-        Err(error) => Err(ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            error.to_string(),
-        )),
-    }
-}
-
-/// `GET /api/runs/{id}/recording.mcap`
-pub async fn recording(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let report = state
-        .store
-        .run(&id)
-        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`")))?;
-    let file = report.recording.ok_or_else(|| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            format!("run `{id}` has no recording"),
-        )
-    })?;
-    let bytes = tokio::fs::read(state.store.recordings_dir().join(&file))
-        .await
-        .map_err(|e| {
-            ApiError::new(
-                StatusCode::NOT_FOUND,
-                format!("recording of run `{id}` is missing: {e}"),
-            )
-        })?;
-    let disposition = format!("attachment; filename=\"{file}\"");
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (header::CONTENT_DISPOSITION, disposition),
-        ],
-        bytes,
-    )
-        .into_response())
 }

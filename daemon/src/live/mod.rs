@@ -28,9 +28,9 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::task::JoinHandle;
 
-use crate::session::status::SessionEvent;
+use crate::ids::MissionId;
+use crate::session::status::{MissionEventKind, SessionEvent};
 use crate::session::task::{PoseSample, SessionHandle};
-use crate::store::Store;
 use crate::topics;
 
 /// Why the live server did not start.
@@ -60,12 +60,11 @@ pub struct LiveServer {
 
 impl LiveServer {
     /// Starts the server on `address` for `sessions`; clients must present `token` when it is
-    /// set. Mission waypoints for the reference paths come from `store`.
+    /// set. Mission waypoints for the reference paths come from the sessions.
     pub async fn start(
         address: SocketAddr,
         token: Option<Arc<str>>,
         sessions: &[SessionHandle],
-        store: Arc<Store>,
     ) -> Result<Self, LiveError> {
         let listener = tokio::net::TcpListener::bind(address)
             .await
@@ -84,11 +83,7 @@ impl LiveServer {
         let mut tasks = vec![tokio::spawn(gate::serve(listener, upstream, token))];
         for session in sessions {
             let channels = RobotChannels::new(&context, &session.name)?;
-            tasks.push(tokio::spawn(publish(
-                session.clone(),
-                store.clone(),
-                channels,
-            )));
+            tasks.push(tokio::spawn(publish(session.clone(), channels)));
         }
         Ok(Self {
             address,
@@ -182,7 +177,8 @@ impl Track {
     fn on_event(&mut self, event: &SessionEvent) {
         match event {
             SessionEvent::Mission {
-                event: "started", ..
+                event: MissionEventKind::Started,
+                ..
             } => {
                 self.points.clear();
                 self.driving = true;
@@ -215,12 +211,12 @@ impl Track {
 }
 
 /// Publishes one robot's session until the session ends.
-async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChannels) {
+async fn publish(session: SessionHandle, channels: RobotChannels) {
     let mut poses = session.poses();
     let mut events = session.events();
     let mut every_second = tokio::time::interval(Duration::from_secs(1));
-    // The mission the robot holds, looked up in the store once per mission id.
-    let mut reference_id: Option<u32> = None;
+    // The mission the robot holds, converted once per mission id.
+    let mut reference_id: Option<MissionId> = None;
     let mut reference: Vec<(f64, f64)> = Vec::new();
     let mut track = Track::default();
     loop {
@@ -254,15 +250,11 @@ async fn publish(session: SessionHandle, store: Arc<Store>, channels: RobotChann
                 let status = session.status();
                 let ns = now_ns();
                 channels.log(topics::LINK, ns, &serde_json::to_value(status.stats).unwrap_or_default());
-                let held = status
-                    .mission
-                    .mission_id
-                    .as_deref()
-                    .and_then(|id| u32::from_str_radix(id, 16).ok());
-                if held != reference_id {
-                    reference_id = held;
+                let held = session.mission();
+                let held_id = held.as_ref().map(|m| m.mission_id);
+                if held_id != reference_id {
+                    reference_id = held_id;
                     reference = held
-                        .and_then(|id| store.mission(id))
                         .map(|m| m.waypoints.iter().map(|p| (p.x, p.y)).collect())
                         .unwrap_or_default();
                 }

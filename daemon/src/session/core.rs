@@ -1,23 +1,31 @@
-//! The robot session's logic, sans-IO: bytes and the current time in, bytes, status and
-//! events out. Handshake (with the protocol version check), heartbeats and liveness, mission
-//! upload through [`MissionUploader`], commands through [`CommandClient`], telemetry intake,
-//! link statistics, and live run scoring.
+//! The robot session's decisions, sans-IO: bytes, the time and requests in; bytes to send,
+//! [`Effect`]s for the shell and events for viewers out. Handshake (with the protocol version
+//! check), heartbeats and liveness, commands through [`CommandClient`], and telemetry intake
+//! live here; uploads in [`super::upload`], the run lifecycle in [`super::run`], the status
+//! projection in [`super::projection`].
+//!
+//! The core owns no store, file or random generator: missions it does not hold are asked for
+//! with [`Effect::LoadMission`] and come back through [`SessionCore::on_mission_loaded`]; new
+//! ids come from the injected [`IdSource`].
 
 use std::sync::Arc;
 
 use waylink_protocol::{
     AckResult, Command, CommandClient, CommandOutcome, ControllerParams, FrameDecoder,
-    FrameEncoder, FrameError, HeartbeatSchedule, Liveness, MAX_FRAME_LEN, Millis, MissionEvent,
-    MissionState, MissionSummary, MissionUploader, PROTOCOL_VERSION, RetryPolicy, RobotMessage,
-    Telemetry, UploadConfig, UploadStatus, mission_crc,
+    FrameEncoder, FrameError, GroundMessage, HeartbeatSchedule, Liveness, MAX_FRAME_LEN, Millis,
+    MissionEvent, MissionState, MissionSummary, PROTOCOL_VERSION, RetryPolicy, RobotMessage,
+    Telemetry, UploadConfig,
 };
 use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
 
+use super::effect::{Effect, Outputs, RecordEntry};
+use super::run::{RunLifecycle, Transition};
 use super::status::*;
-use crate::recording::Recorder;
-use crate::runs::{RunOutcome, RunScorer};
-use crate::store::{Store, StoredMission, UploadRecord};
+use super::upload::{Uploads, persist_mission};
+use crate::ids::{Hex, IdSource, MissionId, RunId};
+use crate::mission::{KnownMissions, StoredMission};
+use crate::runs::RunOutcome;
 
 /// Timing of a session.
 #[derive(Debug, Clone, Copy)]
@@ -63,71 +71,70 @@ pub enum Refusal {
     },
 }
 
-/// The session's state machine.
-pub struct SessionCore {
-    name: String,
-    address: String,
-    config: SessionConfig,
-    epoch_unix_ms: u64,
-    store: Arc<Store>,
-    encoder: FrameEncoder,
-    decoder: FrameDecoder<RobotMessage>,
-    heartbeat: HeartbeatSchedule,
-    liveness: Liveness,
-    uploader: MissionUploader,
-    commands: CommandClient,
-    transport_open: bool,
-    incompatible: bool,
-    link: LinkState,
-    reason: Option<String>,
-    robot: Option<RobotInfo>,
-    summary: Option<MissionSummary>,
-    notice: Option<(MissionStateView, String)>,
-    upload: Option<UploadView>,
-    telemetry: Option<Telemetry>,
-    pose_seq: u64,
-    run: Option<RunScorer>,
-    params: ControllerParams,
-    stats: LinkStats,
-    rtt_ms: Option<f64>,
-    out: Vec<u8>,
-    events: Vec<SessionEvent>,
-    outcomes: Vec<(u16, Command, CommandOutcome)>,
-    /// A mission the robot drives that this daemon did not upload (warned about once).
-    unscored: Option<u32>,
-    /// The recording of the run in progress.
-    recording: Option<Recorder>,
-    /// The latest time passed in, ms (for timestamps of frames sent).
-    now: Millis,
+/// Where the store's answer about the mission the robot holds stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Lookup {
+    /// Asked for, no answer yet.
+    Asked(MissionId),
+    /// The store does not have it: a mission this daemon did not upload (warned once).
+    Foreign(MissionId),
 }
 
-/// An `f32` telemetry value as `f64`, rounded to `1/scale` (below the `f32` resolution of
-/// the values the robot sends), so JSON shows 282.29 rather than 282.2900085449219.
-fn hex(id: u32) -> String {
-    format!("{id:08x}")
+/// The session's state machine.
+pub struct SessionCore {
+    pub(super) name: String,
+    pub(super) address: String,
+    config: SessionConfig,
+    ids: Box<dyn IdSource>,
+    encoder: FrameEncoder,
+    pub(super) decoder: FrameDecoder<RobotMessage>,
+    heartbeat: HeartbeatSchedule,
+    liveness: Liveness,
+    pub(super) uploads: Uploads,
+    pub(super) commands: CommandClient,
+    pub(super) transport_open: bool,
+    incompatible: bool,
+    pub(super) link: LinkState,
+    pub(super) reason: Option<String>,
+    pub(super) robot: Option<RobotInfo>,
+    pub(super) summary: Option<MissionSummary>,
+    /// Why the mission state is what it is, where the robot's state does not say.
+    pub(super) notice: Option<(MissionStateView, String)>,
+    pub(super) telemetry: Option<Telemetry>,
+    pose_seq: u64,
+    pub(super) runs: RunLifecycle,
+    known: KnownMissions,
+    lookup: Option<Lookup>,
+    pub(super) params: ControllerParams,
+    pub(super) stats: LinkStats,
+    pub(super) rtt_ms: Option<f64>,
+    bytes_out: Vec<u8>,
+    out: Outputs,
+    outcomes: Vec<(u16, Command, CommandOutcome)>,
 }
 
 impl SessionCore {
-    /// A session for robot `name` at `address`; `epoch_unix_ms` is the wall clock at time 0.
+    /// A session for robot `name` at `address`; `epoch_unix_ms` is the wall clock at time 0
+    /// and `ids` draws mission, run and command ids.
     pub fn new(
         name: &str,
         address: &str,
         config: SessionConfig,
-        store: Arc<Store>,
         epoch_unix_ms: u64,
+        mut ids: Box<dyn IdSource>,
     ) -> Self {
+        let first_command = ids.first_command_id();
         Self {
             name: name.to_string(),
             address: address.to_string(),
             config,
-            epoch_unix_ms,
-            store,
+            ids,
             encoder: FrameEncoder::new(),
             decoder: FrameDecoder::new(),
             heartbeat: HeartbeatSchedule::new(config.heartbeat_ms),
             liveness: Liveness::new(config.link_timeout_ms),
-            uploader: MissionUploader::new(config.upload),
-            commands: CommandClient::new(config.commands, rand::random()),
+            uploads: Uploads::new(config.upload),
+            commands: CommandClient::new(config.commands, first_command),
             transport_open: false,
             incompatible: false,
             link: LinkState::Connecting,
@@ -135,74 +142,68 @@ impl SessionCore {
             robot: None,
             summary: None,
             notice: None,
-            upload: None,
             telemetry: None,
             pose_seq: 0,
-            run: None,
+            runs: RunLifecycle::default(),
+            known: KnownMissions::default(),
+            lookup: None,
             params: RobotParams::default().controller(),
             stats: LinkStats::default(),
             rtt_ms: None,
-            out: Vec::new(),
-            events: Vec::new(),
+            bytes_out: Vec::new(),
+            out: Outputs::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
-            unscored: None,
-            recording: None,
-            now: 0,
         }
+    }
+
+    /// Makes `mission` known (a replay's mission, read from its recording) and keeps it in
+    /// the store.
+    pub fn add_mission(&mut self, mission: StoredMission) {
+        let mission = Arc::new(mission);
+        self.known.insert(mission.clone());
+        persist_mission(&mut self.out, mission);
+    }
+
+    fn set_now(&mut self, now: Millis) {
+        self.out.set_now(now);
     }
 
     fn set_link(&mut self, state: LinkState, reason: Option<String>) {
-        if self.link != state || self.reason != reason {
-            if state == LinkState::Lost && self.link == LinkState::Connected {
-                self.stats.link_losses += 1;
-                if let Some(run) = self.run.as_mut() {
-                    run.on_link_lost();
-                }
-            }
-            match &reason {
-                Some(reason) => tracing::warn!(robot = %self.name, ?state, %reason, "link"),
-                None => tracing::info!(robot = %self.name, ?state, "link"),
-            }
-            self.link = state;
-            self.reason = reason.clone();
-            let name = serde_json::to_value(state)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default();
-            if let Err(error) = self
-                .store
-                .add_link_event(&self.name, &name, reason.as_deref())
-            {
-                tracing::error!(%error, "cannot record the link event");
-            }
-            self.emit(SessionEvent::Link { state, reason });
+        if self.link == state && self.reason == reason {
+            return;
         }
-    }
-
-    fn now_ns(&self) -> u64 {
-        (self.epoch_unix_ms + self.now) * 1_000_000
-    }
-
-    /// Publishes an event to viewers and records it in the run's recording.
-    fn emit(&mut self, event: SessionEvent) {
-        let now_ns = self.now_ns();
-        if let Some(recording) = self.recording.as_mut() {
-            recording.event(now_ns, &serde_json::to_value(&event).unwrap_or_default());
+        if state == LinkState::Lost && self.link == LinkState::Connected {
+            self.stats.link_losses += 1;
+            self.runs.on_link_lost();
         }
-        self.events.push(event);
+        match &reason {
+            Some(reason) => {
+                tracing::warn!(robot = %self.name, state = state.as_str(), %reason, "link")
+            }
+            None => tracing::info!(robot = %self.name, state = state.as_str(), "link"),
+        }
+        self.link = state;
+        self.reason = reason.clone();
+        let at_ms = self.out.unix_ms();
+        self.out.persist(super::effect::Persist::LinkEvent {
+            robot: self.name.clone(),
+            state,
+            reason: reason.clone(),
+            at_ms,
+        });
+        self.out.emit(SessionEvent::Link { state, reason });
     }
 
-    fn send(&mut self, message: &waylink_protocol::GroundMessage) {
+    fn send(&mut self, message: &GroundMessage) {
         let mut buf = [0u8; MAX_FRAME_LEN];
         match self.encoder.encode(message, &mut buf) {
             Ok(frame) => {
                 self.stats.frames_out += 1;
                 self.stats.bytes_out += frame.len() as u64;
-                let now_ns = self.now_ns();
-                if let Some(recording) = self.recording.as_mut() {
-                    recording.tx(now_ns, frame);
+                self.bytes_out.extend_from_slice(frame);
+                if self.out.recording() {
+                    self.out.record(RecordEntry::Tx(frame.to_vec()));
                 }
-                self.out.extend_from_slice(frame);
             }
             Err(error) => tracing::error!(?message, %error, "cannot encode"),
         }
@@ -210,6 +211,7 @@ impl SessionCore {
 
     /// The transport was (re)opened at `now`: start the handshake.
     pub fn on_connected(&mut self, now: Millis) {
+        self.set_now(now);
         self.transport_open = true;
         self.incompatible = false;
         self.decoder.reset();
@@ -220,29 +222,26 @@ impl SessionCore {
         self.poll(now);
     }
 
-    /// The transport failed or closed, for `reason`.
-    pub fn on_disconnected(&mut self, reason: String) {
+    /// The transport failed or closed at `now`, for `reason`.
+    pub fn on_disconnected(&mut self, now: Millis, reason: String) {
+        self.set_now(now);
         if self.transport_open {
             self.stats = self.stats.with_counters(self.decoder.counters());
             self.decoder.reset();
         }
         self.transport_open = false;
-        self.out.clear();
+        self.bytes_out.clear();
         self.commands.abandon_all();
         self.collect_outcomes();
-        if matches!(self.uploader.status(), UploadStatus::Uploading { .. }) {
-            self.uploader.cancel();
-            self.update_upload(Some("link closed during the upload".into()));
-        }
+        self.cancel_upload("link closed during the upload");
         self.set_link(LinkState::Error, Some(reason));
     }
 
     /// Bytes received from the robot at `now`.
     pub fn on_bytes(&mut self, now: Millis, mut bytes: &[u8]) {
-        self.now = now;
-        let now_ns = self.now_ns();
-        if let Some(recording) = self.recording.as_mut() {
-            recording.rx(now_ns, bytes);
+        self.set_now(now);
+        if self.out.recording() {
+            self.out.record(RecordEntry::Rx(bytes.to_vec()));
         }
         while let Some(result) = self.decoder.decode_next(&mut bytes) {
             match result {
@@ -262,12 +261,53 @@ impl SessionCore {
         self.poll(now);
     }
 
+    /// The store's answer to [`Effect::LoadMission`] for `id` at `now`.
+    pub fn on_mission_loaded(
+        &mut self,
+        now: Millis,
+        id: MissionId,
+        mission: Option<StoredMission>,
+    ) {
+        self.set_now(now);
+        if self.lookup != Some(Lookup::Asked(id)) {
+            return;
+        }
+        match mission {
+            Some(mission) => {
+                self.lookup = None;
+                self.known.insert(Arc::new(mission));
+                let driving = self
+                    .telemetry
+                    .is_some_and(|t| t.mission_id == id.get() && t.state == MissionState::Running);
+                if driving {
+                    self.start_run(id);
+                }
+            }
+            None => {
+                self.lookup = Some(Lookup::Foreign(id));
+                tracing::warn!(robot = %self.name, mission = %id, "robot holds a mission this daemon did not upload; its runs are not scored");
+            }
+        }
+    }
+
+    fn cancel_upload(&mut self, reason: &str) {
+        if let Some(notice) = self.uploads.cancel(&mut self.out, reason) {
+            self.notice = Some((MissionStateView::Failed, notice));
+        }
+    }
+
+    fn update_upload(&mut self) {
+        if let Some(notice) = self.uploads.update(&mut self.out, None) {
+            self.notice = Some((MissionStateView::Failed, notice));
+        }
+    }
+
     fn mismatch(&mut self, robot: u8, ours: u8) {
         if !self.incompatible {
             self.incompatible = true;
-            self.uploader.cancel();
-            self.uploader.poll_transmit(0);
-            self.out.clear();
+            self.uploads.uploader().cancel();
+            self.uploads.uploader().poll_transmit(0);
+            self.bytes_out.clear();
             self.set_link(
                 LinkState::Error,
                 Some(format!("protocol version mismatch: robot speaks version {robot}, waylinkd speaks version {ours}; nothing is sent to it")),
@@ -275,8 +315,21 @@ impl SessionCore {
         }
     }
 
+    /// Asks the store for mission `id` if the session does not hold it and has not asked.
+    fn want_mission(&mut self, id: u32) {
+        if id == 0 {
+            return;
+        }
+        let id = MissionId::new(id);
+        let asked = matches!(self.lookup, Some(Lookup::Asked(m) | Lookup::Foreign(m)) if m == id);
+        if self.known.get(id).is_none() && !asked {
+            self.lookup = Some(Lookup::Asked(id));
+            self.out.effect(Effect::LoadMission(id));
+        }
+    }
+
     fn on_message(&mut self, now: Millis, message: RobotMessage) {
-        self.uploader.on_message(now, &message);
+        self.uploads.uploader().on_message(now, &message);
         self.commands.on_message(now, &message);
         match message {
             RobotMessage::Hello {
@@ -291,30 +344,29 @@ impl SessionCore {
                 }
                 let info = RobotInfo {
                     protocol_version,
-                    boot_id,
+                    boot_id: Hex(boot_id),
                     waypoint_capacity,
                 };
-                let rebooted = self.robot.is_some_and(|r| r.boot_id != boot_id);
+                let rebooted = self.robot.is_some_and(|r| r.boot_id != info.boot_id);
                 if rebooted {
-                    let old = self.robot.map_or(0, |r| r.boot_id);
-                    let reason = format!("robot rebooted (boot id {old:08x} → {boot_id:08x})");
-                    if self.run.is_some() {
-                        self.end_run(now, RunOutcome::Interrupted, Some(reason.clone()));
+                    let old = self.robot.map_or(Hex(0), |r| r.boot_id);
+                    let reason = format!("robot rebooted (boot id {old} → {})", info.boot_id);
+                    if self.runs.active().is_some() {
+                        self.runs
+                            .end(&mut self.out, RunOutcome::Interrupted, Some(reason.clone()));
                         self.notice = Some((MissionStateView::Interrupted, reason));
                     }
-                    if matches!(self.uploader.status(), UploadStatus::Uploading { .. }) {
-                        self.uploader.cancel();
-                        self.update_upload(Some("robot rebooted during the upload".into()));
-                    }
+                    self.cancel_upload("robot rebooted during the upload");
                 }
                 if self.robot != Some(info) {
-                    self.emit(SessionEvent::Robot {
+                    self.out.emit(SessionEvent::Robot {
                         robot: info,
                         rebooted,
                     });
                 }
                 self.robot = Some(info);
                 self.summary = Some(mission);
+                self.want_mission(mission.mission_id);
             }
             RobotMessage::Heartbeat {
                 echo_ms, mission, ..
@@ -322,150 +374,77 @@ impl SessionCore {
                 let rtt = (now as u32).wrapping_sub(echo_ms);
                 if rtt < 60_000 {
                     self.rtt_ms = Some(f64::from(rtt));
-                    self.uploader.observe_round_trip(u64::from(rtt));
+                    self.uploads.uploader().observe_round_trip(u64::from(rtt));
                     self.commands.observe_round_trip(u64::from(rtt));
                 }
                 self.summary = Some(mission);
+                self.want_mission(mission.mission_id);
             }
-            RobotMessage::Telemetry(t) => self.on_telemetry(now, t),
-            RobotMessage::Event(event) => self.on_event(now, event),
+            RobotMessage::Telemetry(t) => self.on_telemetry(t),
+            RobotMessage::Event(event) => self.on_event(event),
             _ => {}
         }
         if self.robot.is_some() {
             self.set_link(LinkState::Connected, None);
         }
-        self.update_upload(None);
+        self.update_upload();
         self.collect_outcomes();
     }
 
-    fn mission_points(&self, mission_id: u32) -> Option<Vec<Point>> {
-        self.store.mission(mission_id).map(|m| m.waypoints)
+    /// The robot's hello as a wire frame, for a recording to start with.
+    fn hello_frame(&self, mission: &StoredMission) -> Option<Vec<u8>> {
+        let robot = self.robot?;
+        let message = RobotMessage::Hello {
+            protocol_version: robot.protocol_version,
+            boot_id: robot.boot_id.0,
+            waypoint_capacity: robot.waypoint_capacity,
+            mission: self.summary.unwrap_or(MissionSummary {
+                mission_id: mission.mission_id.get(),
+                count: 0,
+                crc: mission.crc.0,
+                state: MissionState::Running,
+            }),
+        };
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        FrameEncoder::new()
+            .encode(&message, &mut buf)
+            .ok()
+            .map(<[u8]>::to_vec)
     }
 
-    fn start_run(&mut self, now: Millis, mission_id: u32) {
-        if self
-            .run
-            .as_ref()
-            .is_some_and(|r| r.mission_id() == mission_id)
-        {
+    fn start_run(&mut self, id: MissionId) {
+        if self.runs.is_running(id) {
             return;
         }
-        let Some(path) = self.mission_points(mission_id) else {
-            if self.unscored != Some(mission_id) {
-                self.unscored = Some(mission_id);
-                tracing::warn!(robot = %self.name, mission = %hex(mission_id), "robot drives a mission this daemon did not upload; not scored");
-            }
+        let Some(mission) = self.known.get(id).cloned() else {
+            self.want_mission(id.get());
             return;
         };
         self.notice = None;
-        let run = RunScorer::new(
-            &self.name,
-            mission_id,
-            path.clone(),
-            f64::from(self.params.v_r),
-            self.epoch_unix_ms + now,
-        );
-        self.now = now;
-        let file = self
-            .store
-            .recordings_dir()
-            .join(format!("{}.mcap", run.id()));
-        let crc = self.store.mission(mission_id).map_or(0, |m| m.crc);
-        let stored = StoredMission {
-            mission_id,
-            crc,
-            waypoints: path,
-        };
-        let hello = self.robot.map(|robot| {
-            let message = RobotMessage::Hello {
-                protocol_version: robot.protocol_version,
-                boot_id: robot.boot_id,
-                waypoint_capacity: robot.waypoint_capacity,
-                mission: self.summary.unwrap_or(MissionSummary {
-                    mission_id,
-                    count: 0,
-                    crc,
-                    state: MissionState::Running,
-                }),
-            };
-            let mut buf = [0u8; MAX_FRAME_LEN];
-            FrameEncoder::new()
-                .encode(&message, &mut buf)
-                .map(<[u8]>::to_vec)
-                .unwrap_or_default()
-        });
-        self.recording =
-            match Recorder::create(&file, &self.name, &stored, hello.as_deref(), self.now_ns()) {
-                Ok(recording) => Some(recording),
-                Err(error) => {
-                    tracing::error!(%error, "run not recorded");
-                    None
-                }
-            };
-        tracing::info!(robot = %self.name, run = run.id(), mission = %hex(mission_id), "run started");
-        self.run = Some(run);
+        let run_id = RunId::new(self.out.unix_ms(), self.ids.run_tag());
+        let hello = self.hello_frame(&mission);
+        let v_r = f64::from(self.params.v_r);
+        self.runs.begin(&mut self.out, run_id, mission, v_r, hello);
     }
 
-    fn end_run(&mut self, now: Millis, outcome: RunOutcome, reason: Option<String>) {
-        let Some(run) = self.run.take() else { return };
-        self.now = now;
-        let mut report = run.finish(outcome, reason, self.epoch_unix_ms + now);
-        if let Some(recording) = self.recording.take() {
-            match recording.finish(self.now_ns()) {
-                Ok(path) => {
-                    report.recording = path.file_name().map(|f| f.to_string_lossy().into_owned())
-                }
-                Err(error) => tracing::error!(%error, "cannot finish the recording"),
-            }
-        }
-        tracing::info!(robot = %self.name, run = %report.id, ?outcome, cte = report.metrics.avg_cross_track_error_mm, "run ended");
-        if let Err(error) = self.store.add_run(&report) {
-            tracing::error!(%error, "cannot store the run report");
-        }
-        self.emit(SessionEvent::Run {
-            report: Box::new(report),
-        });
-    }
-
-    fn on_telemetry(&mut self, now: Millis, t: Telemetry) {
+    fn on_telemetry(&mut self, t: Telemetry) {
         self.pose_seq += 1;
         if let Some(summary) = self.summary.as_mut() {
             summary.state = t.state;
         }
-        match t.state {
-            MissionState::Running if self.run.is_none() => self.start_run(now, t.mission_id),
-            MissionState::Completed => self.end_run(now, RunOutcome::Completed, None),
-            MissionState::Aborted => self.end_run(now, RunOutcome::Aborted, Some("stopped".into())),
-            MissionState::Failsafe => self.end_run(
-                now,
-                RunOutcome::Failsafe,
-                Some("the robot's failsafe stopped it: the ground station was silent for longer than its timeout".into()),
-            ),
-            MissionState::Empty | MissionState::Ready => self.end_run(
-                now,
-                RunOutcome::Interrupted,
-                Some("the robot no longer runs the mission".into()),
-            ),
-            _ => {}
-        }
-        if let Some(run) = self
-            .run
-            .as_mut()
-            .filter(|r| r.mission_id() == t.mission_id && t.state == MissionState::Running)
-        {
-            run.on_telemetry(&t);
-            let (x, y) = (f64::from(t.pose.x), f64::from(t.pose.y));
-            let cte = run.cross_track(x, y, usize::from(t.target_index));
-            self.now = now;
-            let now_ns = self.now_ns();
-            if let Some(recording) = self.recording.as_mut() {
-                recording.pose(now_ns, &PoseView::from_telemetry(&t, cte));
+        match self.runs.transition(t.state, MissionId::new(t.mission_id)) {
+            Transition::Start(id) => {
+                self.telemetry = Some(t);
+                self.start_run(id);
             }
+            Transition::End(outcome, reason) => self.runs.end(&mut self.out, outcome, reason),
+            Transition::None => {}
         }
+        self.runs.on_telemetry(&mut self.out, &t);
         self.telemetry = Some(t);
     }
 
-    fn on_event(&mut self, now: Millis, event: MissionEvent) {
+    fn on_event(&mut self, event: MissionEvent) {
         let state = match event {
             MissionEvent::Started { .. } => Some(MissionState::Running),
             MissionEvent::Completed { .. } => Some(MissionState::Completed),
@@ -476,7 +455,7 @@ impl SessionCore {
         if let (Some(state), Some(summary)) = (state, self.summary.as_mut()) {
             summary.state = state;
         }
-        let (name, mission_id, index, detail) = match event {
+        let (kind, mission_id, index, detail) = match event {
             MissionEvent::Accepted {
                 mission_id,
                 count,
@@ -488,30 +467,30 @@ impl SessionCore {
                     crc,
                     state: MissionState::Ready,
                 });
-                (
-                    "accepted",
-                    mission_id,
-                    None,
-                    Some(format!("{count} waypoints, CRC {crc:08x}")),
-                )
+                let detail = format!("{count} waypoints, CRC {}", Hex(crc));
+                (MissionEventKind::Accepted, mission_id, None, Some(detail))
             }
             MissionEvent::Started { mission_id } => {
-                self.start_run(now, mission_id);
-                ("started", mission_id, None, None)
+                self.start_run(MissionId::new(mission_id));
+                (MissionEventKind::Started, mission_id, None, None)
             }
             MissionEvent::WaypointReached { mission_id, index } => {
-                if let Some(run) = self.run.as_mut() {
-                    run.on_waypoint_reached(usize::from(index));
-                }
-                ("waypoint_reached", mission_id, Some(index), None)
+                self.runs.on_waypoint_reached(usize::from(index));
+                (
+                    MissionEventKind::WaypointReached,
+                    mission_id,
+                    Some(index),
+                    None,
+                )
             }
             MissionEvent::Completed { mission_id } => {
-                self.end_run(now, RunOutcome::Completed, None);
-                ("completed", mission_id, None, None)
+                self.runs.end(&mut self.out, RunOutcome::Completed, None);
+                (MissionEventKind::Completed, mission_id, None, None)
             }
             MissionEvent::Aborted { mission_id } => {
-                self.end_run(now, RunOutcome::Aborted, Some("stopped".into()));
-                ("aborted", mission_id, None, None)
+                self.runs
+                    .end(&mut self.out, RunOutcome::Aborted, Some("stopped".into()));
+                (MissionEventKind::Aborted, mission_id, None, None)
             }
             MissionEvent::Failsafe {
                 mission_id,
@@ -524,89 +503,20 @@ impl SessionCore {
                     if stopped { "stopped" } else { "carried on" }
                 );
                 if stopped {
-                    self.end_run(now, RunOutcome::Failsafe, Some(detail.clone()));
+                    self.runs
+                        .end(&mut self.out, RunOutcome::Failsafe, Some(detail.clone()));
                     self.notice = Some((MissionStateView::Aborted, format!("failsafe: {detail}")));
                 }
-                ("failsafe", mission_id, None, Some(detail))
+                (MissionEventKind::Failsafe, mission_id, None, Some(detail))
             }
             _ => return,
         };
-        self.emit(SessionEvent::Mission {
-            event: name,
-            mission_id: hex(mission_id),
+        self.out.emit(SessionEvent::Mission {
+            event: kind,
+            mission_id: MissionId::new(mission_id),
             index,
             detail,
         });
-    }
-
-    fn update_upload(&mut self, error_override: Option<String>) {
-        let view = match self.uploader.status() {
-            UploadStatus::Idle => return,
-            UploadStatus::Uploading {
-                mission_id,
-                acked,
-                total,
-            } => UploadView {
-                mission_id,
-                state: "uploading",
-                acked,
-                total,
-                elapsed_ms: None,
-                error: None,
-            },
-            UploadStatus::Completed {
-                mission_id,
-                elapsed_ms,
-            } => {
-                let total = self.uploader.points().len();
-                UploadView {
-                    mission_id,
-                    state: "completed",
-                    acked: total,
-                    total,
-                    elapsed_ms: Some(elapsed_ms),
-                    error: None,
-                }
-            }
-            UploadStatus::Failed { mission_id, error } => UploadView {
-                mission_id,
-                state: "failed",
-                acked: self.upload.as_ref().map_or(0, |u| u.acked),
-                total: self.uploader.points().len(),
-                elapsed_ms: None,
-                error: Some(error_override.unwrap_or_else(|| error.to_string())),
-            },
-        };
-        if self.upload.as_ref() == Some(&view) {
-            return;
-        }
-        match view.state {
-            "completed" => {
-                tracing::info!(robot = %self.name, mission = %hex(view.mission_id), elapsed_ms = view.elapsed_ms, "upload completed")
-            }
-            "failed" => {
-                tracing::warn!(robot = %self.name, mission = %hex(view.mission_id), error = view.error.as_deref(), "upload failed");
-                self.notice = Some((
-                    MissionStateView::Failed,
-                    format!("upload failed: {}", view.error.as_deref().unwrap_or("")),
-                ));
-            }
-            _ => {}
-        }
-        if view.state != "uploading" {
-            let record = UploadRecord {
-                robot: self.name.clone(),
-                mission_id: view.mission_id,
-                outcome: view.state.to_string(),
-                error: view.error.clone(),
-                elapsed_ms: view.elapsed_ms,
-            };
-            if let Err(error) = self.store.add_upload(&record) {
-                tracing::error!(%error, "cannot record the upload");
-            }
-        }
-        self.upload = Some(view.clone());
-        self.emit(SessionEvent::Upload(view));
     }
 
     fn collect_outcomes(&mut self) {
@@ -619,10 +529,10 @@ impl SessionCore {
                 }
             }
             let (ending, detail) = super::outcome::describe(&command, outcome);
-            self.emit(SessionEvent::Command {
+            self.out.emit(SessionEvent::Command {
                 id,
                 command: super::outcome::command_name(&command),
-                result: ending.as_str(),
+                result: ending.result(),
                 detail,
             });
             self.outcomes.push((id, command, outcome));
@@ -631,25 +541,20 @@ impl SessionCore {
 
     /// Runs the timers at `now`: heartbeats (or handshake retries), liveness, retransmissions.
     pub fn poll(&mut self, now: Millis) {
-        self.now = now;
+        self.set_now(now);
         if !self.transport_open || self.incompatible {
             return;
         }
         if self.heartbeat.poll(now) {
-            if self.recording.is_some() {
-                let stats = serde_json::to_value(self.status().stats).unwrap_or_default();
-                let now_ns = self.now_ns();
-                if let Some(recording) = self.recording.as_mut() {
-                    recording.link_stats(now_ns, &stats);
-                }
+            if self.out.recording() {
+                let stats = self.status().stats;
+                self.out.record(RecordEntry::LinkStats(Box::new(stats)));
             }
             let message = match self.robot {
-                Some(_) if self.link != LinkState::Connecting => {
-                    waylink_protocol::GroundMessage::Heartbeat {
-                        time_ms: now as u32,
-                    }
-                }
-                _ => waylink_protocol::GroundMessage::Hello {
+                Some(_) if self.link != LinkState::Connecting => GroundMessage::Heartbeat {
+                    time_ms: now as u32,
+                },
+                _ => GroundMessage::Hello {
                     protocol_version: PROTOCOL_VERSION,
                 },
             };
@@ -665,13 +570,13 @@ impl SessionCore {
         if self.link == LinkState::Connecting {
             return;
         }
-        while let Some(message) = self.uploader.poll_transmit(now) {
+        while let Some(message) = self.uploads.uploader().poll_transmit(now) {
             self.send(&message);
         }
         while let Some(message) = self.commands.poll_transmit(now) {
             self.send(&message);
         }
-        self.update_upload(None);
+        self.update_upload();
         self.collect_outcomes();
     }
 
@@ -686,7 +591,7 @@ impl SessionCore {
         [
             Some(self.heartbeat.next_due()),
             liveness,
-            self.uploader.poll_timeout(),
+            self.uploads.poll_timeout(),
             self.commands.poll_timeout(),
         ]
         .into_iter()
@@ -696,12 +601,17 @@ impl SessionCore {
 
     /// Bytes to write to the transport.
     pub fn take_output(&mut self) -> Vec<u8> {
-        std::mem::take(&mut self.out)
+        std::mem::take(&mut self.bytes_out)
+    }
+
+    /// Effects since the last call, in the order they were decided.
+    pub fn take_effects(&mut self) -> Vec<Effect> {
+        self.out.take_effects()
     }
 
     /// Events since the last call.
-    pub fn take_events(&mut self) -> Vec<SessionEvent> {
-        std::mem::take(&mut self.events)
+    pub fn take_events(&mut self) -> Vec<Arc<SessionEvent>> {
+        self.out.take_events()
     }
 
     /// Finished commands since the last call: id, command, outcome.
@@ -715,13 +625,14 @@ impl SessionCore {
             (state, _) => Err(Refusal::NotConnected(
                 self.reason
                     .clone()
-                    .unwrap_or_else(|| format!("{state:?}").to_lowercase()),
+                    .unwrap_or_else(|| state.as_str().to_string()),
             )),
         }
     }
 
     /// Starts uploading `points` (already validated as a path) and returns the mission id.
-    pub fn upload(&mut self, now: Millis, points: &[Point]) -> Result<u32, Refusal> {
+    pub fn upload(&mut self, now: Millis, points: &[Point]) -> Result<MissionId, Refusal> {
+        self.set_now(now);
         let robot = self.require_connected()?;
         if points.len() > usize::from(robot.waypoint_capacity) {
             return Err(Refusal::OverCapacity {
@@ -733,47 +644,25 @@ impl SessionCore {
             self.summary.map(|s| s.state)
         {
             return Err(Refusal::Conflict(format!(
-                "the robot is {}: stop it before uploading",
-                format!("{state:?}").to_lowercase()
+                "the robot is {state}: stop it before uploading"
             )));
         }
-        if matches!(self.uploader.status(), UploadStatus::Uploading { .. }) {
+        if self.uploads.in_progress() {
             return Err(Refusal::Conflict("an upload is already in progress".into()));
         }
-        let wire: Vec<waylink_protocol::Point> = points
-            .iter()
-            .map(|p| waylink_protocol::Point {
-                x: p.x as f32,
-                y: p.y as f32,
-            })
-            .collect();
-        let held: Vec<Point> = wire
-            .iter()
-            .map(|p| Point {
-                x: f64::from(p.x),
-                y: f64::from(p.y),
-            })
-            .collect();
         let mission_id = loop {
-            let id: u32 = rand::random();
-            if id != 0 && self.store.mission(id).is_none() {
+            let id = MissionId::new(self.ids.mission_id());
+            let held = self.summary.is_some_and(|s| s.mission_id == id.get());
+            if id.get() != 0 && !held && self.known.get(id).is_none() {
                 break id;
             }
         };
-        let stored = StoredMission {
-            mission_id,
-            crc: mission_crc(&wire),
-            waypoints: held,
-        };
-        if let Err(error) = self.store.add_mission(stored) {
-            return Err(Refusal::Conflict(format!(
-                "cannot store the mission: {error}"
-            )));
-        }
+        let mission = Arc::new(StoredMission::new(mission_id, points));
+        self.known.insert(mission.clone());
+        persist_mission(&mut self.out, mission.clone());
         self.notice = None;
-        self.uploader
-            .start(now, mission_id, wire, robot.waypoint_capacity);
-        self.update_upload(None);
+        self.uploads.start(now, &mission, robot.waypoint_capacity);
+        self.update_upload();
         self.poll(now);
         Ok(mission_id)
     }
@@ -781,89 +670,22 @@ impl SessionCore {
     /// Queues `command` for the robot and returns its id; the outcome comes from
     /// [`take_outcomes`](Self::take_outcomes).
     pub fn command(&mut self, now: Millis, command: Command) -> Result<u16, Refusal> {
+        self.set_now(now);
         self.require_connected()?;
         let id = self.commands.submit(command);
         self.poll(now);
         Ok(id)
     }
 
-    /// The mission the robot holds (as uploaded by this daemon), if known.
-    pub fn mission(&self) -> Option<StoredMission> {
+    /// The mission the robot holds, if this daemon uploaded it and the session has it at hand.
+    pub fn mission(&self) -> Option<Arc<StoredMission>> {
         let id = self.summary.filter(|s| s.mission_id != 0)?.mission_id;
-        self.store.mission(id)
+        self.known.get(MissionId::new(id)).cloned()
     }
 
     /// Sequence number of the latest telemetry sample (for viewers: newest wins).
     pub fn pose_seq(&self) -> u64 {
         self.pose_seq
-    }
-
-    /// The status snapshot.
-    pub fn status(&self) -> RobotStatus {
-        let counters = if self.transport_open {
-            *self.decoder.counters()
-        } else {
-            Default::default()
-        };
-        let mut stats = self.stats.with_counters(&counters);
-        stats.retransmissions = self.uploader.retransmissions() + self.commands.retransmissions();
-        stats.rtt_ms = self.rtt_ms;
-        stats.srtt_ms = self
-            .commands
-            .srtt_ms()
-            .or(self.uploader.srtt_ms())
-            .map(f64::from);
-        let pose = self.telemetry.map(|t| {
-            let cte = self.run.as_ref().and_then(|r| {
-                r.cross_track(
-                    f64::from(t.pose.x),
-                    f64::from(t.pose.y),
-                    usize::from(t.target_index),
-                )
-            });
-            PoseView::from_telemetry(&t, cte).rounded()
-        });
-        let uploading = matches!(self.uploader.status(), UploadStatus::Uploading { .. });
-        let summary = self.summary;
-        let (state, reason) = if uploading {
-            (MissionStateView::Uploading, None)
-        } else if let Some((state, reason)) = &self.notice {
-            (*state, Some(reason.clone()))
-        } else {
-            let state = match summary.map(|s| s.state) {
-                None | Some(MissionState::Empty) => MissionStateView::None,
-                Some(MissionState::Ready) => MissionStateView::Ready,
-                Some(MissionState::Running) => MissionStateView::Running,
-                Some(MissionState::Paused) => MissionStateView::Paused,
-                Some(MissionState::Completed) => MissionStateView::Completed,
-                Some(_) => MissionStateView::Aborted,
-            };
-            (state, None)
-        };
-        let running = summary
-            .is_some_and(|s| matches!(s.state, MissionState::Running | MissionState::Paused));
-        RobotStatus {
-            name: self.name.clone(),
-            address: self.address.clone(),
-            link: self.link,
-            reason: self.reason.clone(),
-            robot: self.robot,
-            pose,
-            mission: MissionView {
-                state,
-                reason,
-                mission_id: summary
-                    .filter(|s| s.mission_id != 0)
-                    .map(|s| hex(s.mission_id)),
-                count: summary.map_or(0, |s| s.count),
-                crc: summary.filter(|s| s.mission_id != 0).map(|s| hex(s.crc)),
-                target: self.telemetry.filter(|_| running).map(|t| t.target_index),
-                upload: self.upload.clone(),
-            },
-            run_id: self.run.as_ref().map(|r| r.id().to_string()),
-            params: self.params,
-            stats,
-        }
     }
 
     /// The latest telemetry sample.

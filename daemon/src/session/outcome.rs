@@ -30,13 +30,25 @@ pub enum Ending {
     TimedOut,
 }
 
+/// How a command ended, as viewers see it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CommandResult {
+    /// Carried out.
+    Done,
+    /// Refused by the robot.
+    Refused,
+    /// Never acknowledged.
+    TimedOut,
+}
+
 impl Ending {
-    /// `done`, `refused` or `timed_out`.
-    pub fn as_str(self) -> &'static str {
+    /// The result viewers see.
+    pub fn result(self) -> CommandResult {
         match self {
-            Ending::Done => "done",
-            Ending::Refused | Ending::OutOfRange => "refused",
-            Ending::TimedOut => "timed_out",
+            Ending::Done => CommandResult::Done,
+            Ending::Refused | Ending::OutOfRange => CommandResult::Refused,
+            Ending::TimedOut => CommandResult::TimedOut,
         }
     }
 }
@@ -65,13 +77,7 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
                 Ending::Refused,
                 Some("the robot has no mission: upload one first".into()),
             ),
-            CommandRefusal::WrongState(state) => (
-                Ending::Refused,
-                Some(format!(
-                    "not allowed while the mission is {}",
-                    format!("{state:?}").to_lowercase()
-                )),
-            ),
+            CommandRefusal::WrongState(_) => (Ending::Refused, Some(refusal.to_string())),
             CommandRefusal::OutOfRange(index) => {
                 let field = match command {
                     Command::SetParams(_) => {
@@ -86,7 +92,7 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
             }
             _ => (
                 Ending::Refused,
-                Some(format!("the robot refused: {refusal:?}")),
+                Some(format!("the robot refused: {refusal}")),
             ),
         },
         CommandOutcome::TimedOut { attempts } => (

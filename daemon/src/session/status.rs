@@ -4,6 +4,8 @@
 use serde::Serialize;
 use waylink_protocol::{LinkCounters, Telemetry};
 
+use super::outcome::CommandResult;
+use crate::ids::{Hex, MissionId, RunId};
 use crate::runs::RunReport;
 
 /// State of the link to the robot.
@@ -20,21 +22,27 @@ pub enum LinkState {
     Error,
 }
 
+impl LinkState {
+    /// The state's name, as the API and the store spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Connecting => "connecting",
+            Self::Connected => "connected",
+            Self::Lost => "lost",
+            Self::Error => "error",
+        }
+    }
+}
+
 /// The robot's identity, from its hello.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct RobotInfo {
     /// Protocol version the robot speaks.
     pub protocol_version: u8,
-    /// Boot id, as 8 hex digits.
-    #[serde(serialize_with = "hex32")]
-    pub boot_id: u32,
+    /// Boot id.
+    pub boot_id: Hex,
     /// Waypoints a mission may hold.
     pub waypoint_capacity: u16,
-}
-
-/// Serialises a u32 as 8 lowercase hex digits.
-pub fn hex32<S: serde::Serializer>(value: &u32, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(&format!("{value:08x}"))
 }
 
 /// The last pose the robot reported.
@@ -121,14 +129,36 @@ pub enum MissionStateView {
     Interrupted,
 }
 
+/// Where an upload stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UploadState {
+    /// Chunks are being sent.
+    Uploading,
+    /// The robot switched to the new mission.
+    Completed,
+    /// The upload failed; the robot keeps its previous mission.
+    Failed,
+}
+
+impl UploadState {
+    /// The state's name, as the API and the store spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Uploading => "uploading",
+            Self::Completed => "completed",
+            Self::Failed => "failed",
+        }
+    }
+}
+
 /// Progress of the latest upload.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct UploadView {
     /// Mission id being (or last) uploaded.
-    #[serde(serialize_with = "hex32")]
-    pub mission_id: u32,
-    /// `uploading`, `completed` or `failed`.
-    pub state: &'static str,
+    pub mission_id: MissionId,
+    /// Where it stands.
+    pub state: UploadState,
     /// Waypoints acknowledged.
     pub acked: usize,
     /// Waypoints in the mission.
@@ -146,12 +176,12 @@ pub struct MissionView {
     pub state: MissionStateView,
     /// Why the mission is in this state, where there is more to say.
     pub reason: Option<String>,
-    /// Id of the mission the robot holds (hex), if any.
-    pub mission_id: Option<String>,
+    /// Id of the mission the robot holds, if any.
+    pub mission_id: Option<MissionId>,
     /// Waypoints the robot holds.
     pub count: u16,
-    /// CRC-32 of the waypoints the robot holds, as the robot reports it (hex).
-    pub crc: Option<String>,
+    /// CRC-32 of the waypoints the robot holds, as the robot reports it.
+    pub crc: Option<Hex>,
     /// Current target waypoint while running.
     pub target: Option<u16>,
     /// The latest upload.
@@ -226,11 +256,29 @@ pub struct RobotStatus {
     /// Mission.
     pub mission: MissionView,
     /// Id of the run in progress.
-    pub run_id: Option<String>,
+    pub run_id: Option<RunId>,
     /// Controller parameters last set on the robot (the paper's defaults until then).
     pub params: waylink_protocol::ControllerParams,
     /// Link statistics since the daemon started.
     pub stats: LinkStats,
+}
+
+/// A mission event's kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionEventKind {
+    /// The robot switched to an uploaded mission.
+    Accepted,
+    /// The robot started driving it.
+    Started,
+    /// A target waypoint was reached.
+    WaypointReached,
+    /// The last waypoint was reached.
+    Completed,
+    /// Stopped by a command.
+    Aborted,
+    /// The robot's failsafe acted: the ground station was silent.
+    Failsafe,
 }
 
 /// Something that happened, for WebSocket clients.
@@ -253,10 +301,10 @@ pub enum SessionEvent {
     },
     /// A mission event reported by the robot.
     Mission {
-        /// `accepted`, `started`, `waypoint_reached`, `completed`, `aborted`, `failsafe`.
-        event: &'static str,
-        /// Mission id (hex).
-        mission_id: String,
+        /// What happened.
+        event: MissionEventKind,
+        /// Mission id.
+        mission_id: MissionId,
         /// Waypoint index, for `waypoint_reached`.
         index: Option<u16>,
         /// Details (failsafe: how long the ground was silent, whether the robot stopped).
@@ -271,8 +319,8 @@ pub enum SessionEvent {
         /// `start`, `stop`, `pause`, `resume`, `set_pose`, `set_params`,
         /// `set_telemetry_rate` or `clear_mission`.
         command: &'static str,
-        /// `done`, `refused` or `timed_out`.
-        result: &'static str,
+        /// How it ended.
+        result: CommandResult,
         /// Why, unless done (the sentence of the HTTP answer).
         detail: Option<String>,
     },

@@ -1,6 +1,7 @@
 //! The async shell of a robot session: opens the transport, reconnects with capped
 //! exponential backoff, moves bytes between the transport and [`SessionCore`], answers the
-//! API's requests, and publishes status, poses and events.
+//! API's requests, carries out the core's effects (store writes through the [`Outbox`],
+//! mission look-ups as tasks of their own), and publishes status, poses and events.
 
 use std::collections::HashMap;
 use std::io;
@@ -17,10 +18,15 @@ use waylink_robot::firmware::Firmware;
 use waylink_robot::link::{RobotHandle, Stream, spawn_robot};
 
 use super::core::{Refusal, SessionConfig, SessionCore};
+use super::effect::Effect;
+use super::outbox::Outbox;
 use super::status::{PoseView, RobotStatus, SessionEvent};
 use crate::address::Address;
 use crate::clock::unix_time;
-use crate::store::{Store, StoredMission};
+use crate::ids::{MissionId, RandomIds};
+use crate::mission::StoredMission;
+use crate::recording::RecordingError;
+use crate::store::Store;
 
 /// First reconnect delay.
 pub const BACKOFF_START: Duration = Duration::from_millis(250);
@@ -31,6 +37,17 @@ const IO_TIMEOUT: Duration = Duration::from_secs(5);
 /// Events kept for slow WebSocket clients before they are told they missed some.
 const EVENT_BACKLOG: usize = 1024;
 
+/// Why a session could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The emulator's options do not hold.
+    #[error("emulator: {0}")]
+    Emulator(String),
+    /// The recording to replay could not be read.
+    #[error(transparent)]
+    Replay(#[from] RecordingError),
+}
+
 /// A request from the API to a session.
 pub enum Request {
     /// Upload a validated path.
@@ -38,7 +55,7 @@ pub enum Request {
         /// Waypoints, mm.
         points: Vec<Point>,
         /// The mission id, or why not.
-        reply: oneshot::Sender<Result<u32, Refusal>>,
+        reply: oneshot::Sender<Result<MissionId, Refusal>>,
     },
     /// Send a command and wait for its acknowledgement.
     Command {
@@ -46,11 +63,6 @@ pub enum Request {
         command: Command,
         /// How it ended, or why it was not sent.
         reply: oneshot::Sender<Result<CommandOutcome, Refusal>>,
-    },
-    /// The mission the robot holds.
-    Mission {
-        /// The mission, if known.
-        reply: oneshot::Sender<Option<StoredMission>>,
     },
 }
 
@@ -77,10 +89,16 @@ pub struct SessionHandle {
     requests: mpsc::Sender<Request>,
     status: watch::Receiver<RobotStatus>,
     poses: watch::Receiver<Option<PoseSample>>,
+    mission: watch::Receiver<Option<Arc<StoredMission>>>,
     events: broadcast::Sender<Arc<SessionEvent>>,
 }
 
 impl SessionHandle {
+    /// The mission the robot holds, if this daemon uploaded it.
+    pub fn mission(&self) -> Option<Arc<StoredMission>> {
+        self.mission.borrow().clone()
+    }
+
     /// The current status.
     pub fn status(&self) -> RobotStatus {
         self.status.borrow().clone()
@@ -126,12 +144,13 @@ enum Connector {
 }
 
 impl Connector {
+    /// The connector for `address`, and the mission a replayed recording drove.
     fn new(
         address: &Address,
-        store: &Store,
         shutdown: &watch::Receiver<bool>,
-    ) -> Result<Self, String> {
-        Ok(match address {
+    ) -> Result<(Self, Option<StoredMission>), SessionError> {
+        let mut mission = None;
+        let connector = match address {
             Address::Serial { path, baud } => Self::Serial {
                 path: path.clone(),
                 baud: *baud,
@@ -140,21 +159,20 @@ impl Connector {
                 target: target.clone(),
             },
             Address::Emulator(options) => {
-                let (firmware, link) = options.configs()?;
+                let (firmware, link) = options.configs().map_err(SessionError::Emulator)?;
                 let (robot, _task) = spawn_robot(Firmware::new(firmware), link, shutdown.clone());
                 Self::Emulator { robot }
             }
             Address::Replay { file, speed } => {
-                let replay = crate::recording::read_replay(file).map_err(|e| e.to_string())?;
-                if let Some(mission) = replay.mission {
-                    store.add_mission(mission).map_err(|e| e.to_string())?;
-                }
+                let replay = crate::recording::read_replay(file)?;
+                mission = replay.mission;
                 Self::Replay {
                     rx: Arc::new(replay.rx),
                     speed: *speed,
                 }
             }
-        })
+        };
+        Ok((connector, mission))
     }
 
     async fn open(&self) -> io::Result<Box<dyn Stream>> {
@@ -212,26 +230,32 @@ pub fn spawn_session(
     name: &str,
     address: &Address,
     config: SessionConfig,
-    store: Arc<Store>,
+    store: Store,
     shutdown: watch::Receiver<bool>,
-) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), String> {
-    let connector = Connector::new(address, &store, &shutdown)?;
-    let core = SessionCore::new(
+) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), SessionError> {
+    let (connector, replayed) = Connector::new(address, &shutdown)?;
+    let mut core = SessionCore::new(
         name,
         &address.to_string(),
         config,
-        store,
         unix_time().as_millis() as u64,
+        Box::new(RandomIds::from_os()),
     );
+    if let Some(mission) = replayed {
+        core.add_mission(mission);
+    }
     let (requests_tx, requests_rx) = mpsc::channel(64);
     let (status_tx, status_rx) = watch::channel(core.status());
     let (poses_tx, poses_rx) = watch::channel(None);
+    let (mission_tx, mission_rx) = watch::channel(None);
     let (events_tx, _) = broadcast::channel(EVENT_BACKLOG);
+    let (loaded_tx, loaded_rx) = mpsc::channel(4);
     let handle = SessionHandle {
         name: name.to_string(),
         requests: requests_tx,
         status: status_rx,
         poses: poses_rx,
+        mission: mission_rx,
         events: events_tx.clone(),
     };
     let shell = Shell {
@@ -241,7 +265,11 @@ pub fn spawn_session(
         requests: requests_rx,
         status: status_tx,
         poses: poses_tx,
+        mission: mission_tx,
         events: events_tx,
+        outbox: Outbox::new(store),
+        loaded_tx,
+        loaded: loaded_rx,
         pending: HashMap::new(),
         published_seq: 0,
         shutdown,
@@ -257,7 +285,11 @@ struct Shell {
     requests: mpsc::Receiver<Request>,
     status: watch::Sender<RobotStatus>,
     poses: watch::Sender<Option<PoseSample>>,
+    mission: watch::Sender<Option<Arc<StoredMission>>>,
     events: broadcast::Sender<Arc<SessionEvent>>,
+    outbox: Outbox,
+    loaded_tx: mpsc::Sender<(MissionId, Option<StoredMission>)>,
+    loaded: mpsc::Receiver<(MissionId, Option<StoredMission>)>,
     pending: HashMap<u16, oneshot::Sender<Result<CommandOutcome, Refusal>>>,
     published_seq: u64,
     shutdown: watch::Receiver<bool>,
@@ -273,9 +305,35 @@ impl Shell {
         self.start.elapsed().as_millis() as Millis
     }
 
+    /// Carries out the core's effects, then publishes what it shows: effects first, so a
+    /// client that reads the store after an event finds what the event announced.
     fn publish(&mut self) {
+        for effect in self.core.take_effects() {
+            match effect {
+                Effect::Persist(write) => self.outbox.push(write),
+                Effect::LoadMission(id) => {
+                    let store = self.outbox.store().clone();
+                    let loaded = self.loaded_tx.clone();
+                    tokio::spawn(async move {
+                        let mission = store.mission(id).await.unwrap_or_else(|error| {
+                            tracing::error!(mission = %id, %error, "cannot look the mission up");
+                            None
+                        });
+                        let _ = loaded.send((id, mission)).await;
+                    });
+                }
+            }
+        }
         for event in self.core.take_events() {
-            let _ = self.events.send(Arc::new(event));
+            let _ = self.events.send(event);
+        }
+        let mission = self.core.mission();
+        let changed = match (&*self.mission.borrow(), &mission) {
+            (Some(a), Some(b)) => !Arc::ptr_eq(a, b),
+            (a, b) => a.is_some() != b.is_some(),
+        };
+        if changed {
+            self.mission.send_replace(mission);
         }
         for (id, _, outcome) in self.core.take_outcomes() {
             if let Some(reply) = self.pending.remove(&id) {
@@ -314,9 +372,6 @@ impl Shell {
                     let _ = reply.send(Err(refusal));
                 }
             },
-            Request::Mission { reply } => {
-                let _ = reply.send(self.core.mission());
-            }
         }
     }
 
@@ -342,22 +397,29 @@ impl Shell {
                 Ok(Err(error)) => format!("cannot open {}: {error}", self.address),
                 Err(_) => format!("cannot open {}: timed out", self.address),
             };
-            self.core.on_disconnected(format!(
-                "{reason}; retrying in {:.2} s",
-                backoff.as_secs_f64()
-            ));
+            let now = self.now();
+            self.core.on_disconnected(
+                now,
+                format!("{reason}; retrying in {:.2} s", backoff.as_secs_f64()),
+            );
             self.publish();
             let retry_at = Instant::now() + backoff;
             backoff = (backoff * 2).min(BACKOFF_CAP);
             loop {
+                let store = self.outbox.store().clone();
                 tokio::select! {
                     _ = tokio::time::sleep_until(retry_at) => break,
-                    Some(request) = self.requests.recv() => {
-                        self.handle(request);
-                        self.publish();
+                    Some(request) = self.requests.recv() => self.handle(request),
+                    Some((id, mission)) = self.loaded.recv() => {
+                        let now = self.now();
+                        self.core.on_mission_loaded(now, id, mission);
+                    }
+                    Some(permit) = store.reserve(), if self.outbox.is_waiting() => {
+                        self.outbox.send_waiting(permit);
                     }
                     _ = self.shutdown.changed() => return,
                 }
+                self.publish();
             }
         }
     }
@@ -384,6 +446,7 @@ impl Shell {
                 .core
                 .next_deadline()
                 .map(|at| self.start + Duration::from_millis(at));
+            let store = self.outbox.store().clone();
             tokio::select! {
                 // A shutdown also stops in-process emulators: see it before their closed link.
                 biased;
@@ -397,6 +460,13 @@ impl Shell {
                     Err(error) => return Ended::Link(format!("read failed: {error}")),
                 },
                 Some(request) = self.requests.recv() => self.handle(request),
+                Some((id, mission)) = self.loaded.recv() => {
+                    let now = self.now();
+                    self.core.on_mission_loaded(now, id, mission);
+                }
+                Some(permit) = store.reserve(), if self.outbox.is_waiting() => {
+                    self.outbox.send_waiting(permit);
+                }
                 _ = async {
                     match deadline {
                         Some(at) => tokio::time::sleep_until(at).await,

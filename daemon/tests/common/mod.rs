@@ -6,7 +6,6 @@
 pub mod foxglove;
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Duration;
 
 use axum::Router;
@@ -14,29 +13,39 @@ use axum::body::Body;
 use axum::http::{Method, Request, StatusCode};
 use http_body_util::BodyExt;
 use serde_json::Value;
-use tokio::sync::watch;
 use tower::ServiceExt;
-use waylinkd::address::Address;
-use waylinkd::api::{AppState, router};
-use waylinkd::session::core::SessionConfig;
+use waylinkd::api::AppState;
+use waylinkd::config::{FileConfig, Overrides, Settings};
+use waylinkd::server::Daemon;
 use waylinkd::session::status::RobotStatus;
-use waylinkd::session::task::{SessionHandle, spawn_session};
+use waylinkd::session::task::SessionHandle;
 use waylinkd::store::Store;
 
 pub struct TestDaemon {
     pub router: Router,
     pub state: AppState,
     pub sessions: Vec<SessionHandle>,
-    pub store: Arc<Store>,
+    pub store: Store,
     pub dir: PathBuf,
-    pub stop: watch::Sender<bool>,
+    pub daemon: Daemon,
 }
 
 impl Drop for TestDaemon {
     fn drop(&mut self) {
-        self.stop.send_replace(true);
+        self.daemon.signal_stop();
         let _ = std::fs::remove_dir_all(&self.dir);
     }
+}
+
+/// The settings of a daemon with these robots, data in `dir`, and `token`.
+pub fn settings(robots: &[(&str, &str)], dir: &std::path::Path, token: Option<&str>) -> Settings {
+    let flags = Overrides {
+        data_dir: Some(dir.to_path_buf()),
+        token: token.map(str::to_string),
+        robots: robots.iter().map(|(n, a)| format!("{n}={a}")).collect(),
+        ..Overrides::default()
+    };
+    Settings::resolve(FileConfig::default(), flags, None).unwrap()
 }
 
 pub fn temp_dir(tag: &str) -> PathBuf {
@@ -49,39 +58,27 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 
 impl TestDaemon {
     /// One robot per `(name, address)`; `token` protects the API when set.
-    pub fn start(robots: &[(&str, &str)], token: Option<&str>) -> Self {
+    pub async fn start(robots: &[(&str, &str)], token: Option<&str>) -> Self {
         let dir = temp_dir("test");
-        let store = Arc::new(Store::open(&dir).unwrap());
-        let (stop, stop_rx) = watch::channel(false);
-        let sessions: Vec<_> = robots
+        let daemon = Daemon::start(&settings(robots, &dir, token)).await.unwrap();
+        let state = daemon.state().clone();
+        let sessions = robots
             .iter()
-            .map(|(name, address)| {
-                let address = Address::parse(address).unwrap();
-                spawn_session(
-                    name,
-                    &address,
-                    SessionConfig::default(),
-                    store.clone(),
-                    stop_rx.clone(),
-                )
-                .unwrap()
-                .0
-            })
+            .map(|(name, _)| daemon.session(name).unwrap().clone())
             .collect();
-        let state = AppState::new(sessions.clone(), store.clone(), token.map(str::to_string));
         Self {
-            router: router(state.clone()),
+            router: daemon.router(),
+            store: daemon.store().clone(),
             state,
             sessions,
-            store,
             dir,
-            stop,
+            daemon,
         }
     }
 
     /// An emulated robot `emu` running 20× faster than real time with 200 Hz telemetry.
-    pub fn emulated() -> Self {
-        Self::start(&[("emu", "emulator:speed=20,telemetry_hz=200")], None)
+    pub async fn emulated() -> Self {
+        Self::start(&[("emu", "emulator:speed=20,telemetry_hz=200")], None).await
     }
 
     pub fn session(&self, name: &str) -> &SessionHandle {
@@ -199,7 +196,7 @@ impl TestDaemon {
         })
         .await;
         match running.run_id {
-            Some(id) => id,
+            Some(id) => id.to_string(),
             None => self
                 .get(&format!("/api/robots/{robot}/runs"))
                 .await

@@ -1,0 +1,95 @@
+//! Run history routes: the reports of finished runs, their deletion and their recordings.
+//! Every read goes through the store's writer, so a run announced by a `run` event is there.
+
+use axum::Json;
+use axum::extract::{Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde_json::{Value, json};
+
+use super::AppState;
+use super::error::ApiError;
+use super::robots::session;
+use crate::runs::RunReport;
+
+fn summaries(runs: &[RunReport]) -> Json<Value> {
+    Json(json!(
+        runs.iter().map(RunReport::summary).collect::<Vec<_>>()
+    ))
+}
+
+fn no_run(id: &str) -> ApiError {
+    ApiError::new(StatusCode::NOT_FOUND, format!("no run with id `{id}`"))
+}
+
+/// `GET /api/robots/{name}/runs`
+pub async fn of_robot(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    session(&state, &name)?;
+    Ok(summaries(&state.store.runs(Some(name)).await?))
+}
+
+/// `GET /api/runs`
+pub async fn all(State(state): State<AppState>) -> Result<Json<Value>, ApiError> {
+    Ok(summaries(&state.store.runs(None).await?))
+}
+
+/// `GET /api/runs/{id}`
+pub async fn get(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<RunReport>, ApiError> {
+    match state.store.run(id.clone()).await? {
+        Some(report) => Ok(Json(report)),
+        None => Err(no_run(&id)),
+    }
+}
+
+/// `DELETE /api/runs/{id}`
+pub async fn delete(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    if state.store.delete_run(id.clone()).await? {
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        Err(no_run(&id))
+    }
+}
+
+/// `GET /api/runs/{id}/recording.mcap`
+pub async fn recording(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let report = state
+        .store
+        .run(id.clone())
+        .await?
+        .ok_or_else(|| no_run(&id))?;
+    let file = report.recording.ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("run `{id}` has no recording"),
+        )
+    })?;
+    let bytes = tokio::fs::read(state.store.recordings_dir().join(&file))
+        .await
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("recording of run `{id}` is missing: {}", e.kind()),
+            )
+        })?;
+    let disposition = format!("attachment; filename=\"{file}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        bytes,
+    )
+        .into_response())
+}

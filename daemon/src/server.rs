@@ -1,0 +1,192 @@
+//! The daemon assembled: the store, one session per robot, the API and (feature `foxglove`)
+//! the live Foxglove server. [`run`] serves it on a listener until a shutdown future
+//! resolves; `main.rs` and the tests both start it this way, and tests that call the router
+//! directly use [`Daemon`].
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+
+use crate::api::{AppState, router};
+use crate::config::Settings;
+use crate::session::core::SessionConfig;
+use crate::session::task::{SessionError, SessionHandle, spawn_session};
+use crate::store::{Store, StoreError};
+
+/// Longest wait at shutdown for each session to finish.
+const SESSION_STOP: Duration = Duration::from_secs(2);
+/// Longest wait at shutdown for the store to write what was queued.
+const STORE_DRAIN: Duration = Duration::from_secs(5);
+
+/// Why the daemon could not start or serve.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    /// The data directory could not be opened.
+    #[error("cannot open the data directory {}: {source}", dir.display())]
+    Store {
+        /// The directory.
+        dir: PathBuf,
+        /// Cause.
+        source: StoreError,
+    },
+    /// A robot's session could not be set up.
+    #[error("robot `{name}`: {source}")]
+    Session {
+        /// Robot name.
+        name: String,
+        /// Cause.
+        source: SessionError,
+    },
+    /// The live Foxglove server could not start.
+    #[cfg(feature = "foxglove")]
+    #[error(transparent)]
+    Live(#[from] crate::live::LiveError),
+    /// The HTTP server failed.
+    #[error("HTTP server failed: {0}")]
+    Serve(std::io::Error),
+}
+
+/// A running daemon without its HTTP listener.
+pub struct Daemon {
+    state: AppState,
+    tasks: Vec<JoinHandle<()>>,
+    stop: Arc<watch::Sender<bool>>,
+    #[cfg(feature = "foxglove")]
+    live: Option<crate::live::LiveServer>,
+}
+
+impl Daemon {
+    /// Opens the store and starts every robot's session (and the live Foxglove server if
+    /// `settings` ask for it).
+    pub async fn start(settings: &Settings) -> Result<Self, ServerError> {
+        let store = Store::open(&settings.data_dir).map_err(|source| ServerError::Store {
+            dir: settings.data_dir.clone(),
+            source,
+        })?;
+        match store.run_count().await {
+            Ok(runs) => tracing::info!(runs, "run history open"),
+            Err(error) => tracing::error!(%error, "run history open, but unreadable"),
+        }
+        let (stop, stop_rx) = watch::channel(false);
+        let config = SessionConfig {
+            link_timeout_ms: settings.link_timeout_ms,
+            ..SessionConfig::default()
+        };
+        let mut sessions = Vec::new();
+        let mut tasks = Vec::new();
+        for (name, address) in &settings.robots {
+            let (session, task) =
+                spawn_session(name, address, config, store.clone(), stop_rx.clone()).map_err(
+                    |source| ServerError::Session {
+                        name: name.clone(),
+                        source,
+                    },
+                )?;
+            tracing::info!(robot = %name, %address, "robot");
+            sessions.push(session);
+            tasks.push(task);
+        }
+        #[cfg(feature = "foxglove")]
+        let live = match settings.foxglove {
+            Some(address) => Some(
+                crate::live::LiveServer::start(
+                    address,
+                    settings.token.as_deref().map(Arc::from),
+                    &sessions,
+                )
+                .await?,
+            ),
+            None => None,
+        };
+        Ok(Self {
+            state: AppState::new(sessions, store, settings.token.clone()),
+            tasks,
+            stop: Arc::new(stop),
+            #[cfg(feature = "foxglove")]
+            live,
+        })
+    }
+
+    /// What the handlers reach.
+    pub fn state(&self) -> &AppState {
+        &self.state
+    }
+
+    /// The HTTP router.
+    pub fn router(&self) -> Router {
+        router(self.state.clone())
+    }
+
+    /// The session of robot `name`.
+    pub fn session(&self, name: &str) -> Option<&SessionHandle> {
+        self.state.sessions.get(name)
+    }
+
+    /// The store.
+    pub fn store(&self) -> &Store {
+        &self.state.store
+    }
+
+    /// The live Foxglove server's address, if it runs.
+    #[cfg(feature = "foxglove")]
+    pub fn foxglove_addr(&self) -> Option<std::net::SocketAddr> {
+        self.live.as_ref().map(|live| live.local_addr())
+    }
+
+    /// Tells every session to stop (what a shutdown does first, so WebSockets close).
+    pub fn signal_stop(&self) {
+        self.stop.send_replace(true);
+    }
+
+    /// Stops the sessions and the live server, and waits for the store to write what was
+    /// queued.
+    pub async fn stop(self) {
+        self.signal_stop();
+        #[cfg(feature = "foxglove")]
+        if let Some(live) = self.live {
+            live.stop().await;
+        }
+        for task in self.tasks {
+            let _ = tokio::time::timeout(SESSION_STOP, task).await;
+        }
+        let store = self.state.store.clone();
+        drop(self.state);
+        store.close(STORE_DRAIN).await;
+    }
+}
+
+/// Serves `settings` on `listener` until `shutdown` resolves, then stops cleanly.
+pub async fn run(
+    listener: TcpListener,
+    settings: Settings,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    let daemon = Daemon::start(&settings).await?;
+    let local = listener.local_addr().map_err(ServerError::Serve)?;
+    tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
+    #[cfg(feature = "foxglove")]
+    if let Some(address) = daemon.foxglove_addr() {
+        let url = match settings.token {
+            Some(_) => format!("ws://{address}/?token=TOKEN"),
+            None => format!("ws://{address}"),
+        };
+        tracing::info!("Foxglove live server ready: open {url} in Foxglove");
+    }
+    let stop = daemon.stop.clone();
+    let served = axum::serve(listener, daemon.router())
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            tracing::info!("shutting down");
+            stop.send_replace(true);
+        })
+        .await;
+    daemon.stop().await;
+    tracing::info!("stopped");
+    served.map_err(ServerError::Serve)
+}

@@ -1,0 +1,399 @@
+//! The run history database: SQLite (`waylink.db` in the data directory) holding the missions
+//! the daemon uploaded (exact waypoint lists with ids and CRCs), the run reports, upload
+//! outcomes and link events. Synchronous: only the store's writer thread calls it.
+//!
+//! Every write is one transaction; the database runs in WAL mode with full synchronisation, so
+//! a kill -9 at any moment loses nothing committed and leaves no corruption. The schema is
+//! versioned (`PRAGMA user_version`) and migrated forward at open; the integrity is checked at
+//! open too.
+
+use std::path::Path;
+
+use rusqlite::{Connection, OptionalExtension, params};
+
+use super::StoreError;
+use crate::ids::{Hex, MissionId};
+use crate::mission::StoredMission;
+use crate::runs::RunReport;
+use crate::session::effect::UploadRecord;
+use crate::session::status::{LinkState, UploadState};
+
+/// Schema migrations, in order; migration `i` takes the schema from version `i` to `i + 1`.
+const MIGRATIONS: &[&str] = &["
+    CREATE TABLE missions (
+        mission_id INTEGER PRIMARY KEY,
+        crc INTEGER NOT NULL,
+        waypoints TEXT NOT NULL,
+        created_at_ms INTEGER NOT NULL
+    );
+    CREATE TABLE runs (
+        id TEXT PRIMARY KEY,
+        robot TEXT NOT NULL,
+        mission_id INTEGER NOT NULL,
+        outcome TEXT NOT NULL,
+        started_at_ms INTEGER NOT NULL,
+        ended_at_ms INTEGER NOT NULL,
+        report TEXT NOT NULL
+    );
+    CREATE INDEX runs_by_robot ON runs (robot, started_at_ms);
+    CREATE TABLE uploads (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        robot TEXT NOT NULL,
+        mission_id INTEGER NOT NULL,
+        outcome TEXT NOT NULL,
+        error TEXT,
+        elapsed_ms INTEGER,
+        at_ms INTEGER NOT NULL
+    );
+    CREATE TABLE link_events (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        robot TEXT NOT NULL,
+        state TEXT NOT NULL,
+        reason TEXT,
+        at_ms INTEGER NOT NULL
+    );
+"];
+
+/// Schema version this build writes.
+pub const SCHEMA_VERSION: usize = MIGRATIONS.len();
+
+/// The database file's name in the data directory.
+pub const DATABASE_FILE: &str = "waylink.db";
+
+/// The open database.
+pub struct Database {
+    db: Connection,
+}
+
+fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
+    StoreError::Corrupt(format!("{what}: {error}"))
+}
+
+impl Database {
+    /// Opens (creating if needed) [`DATABASE_FILE`] in the data directory `root`, migrates it
+    /// and checks its integrity.
+    pub fn open(root: &Path) -> Result<Self, StoreError> {
+        let path = root.join(DATABASE_FILE);
+        let mut db = Connection::open(&path)?;
+        db.pragma_update(None, "journal_mode", "WAL")?;
+        db.pragma_update(None, "synchronous", "FULL")?;
+        db.busy_timeout(std::time::Duration::from_secs(5))?;
+        let report: String = db.query_row("PRAGMA integrity_check", [], |row| row.get(0))?;
+        if report != "ok" {
+            return Err(StoreError::Corrupt(format!(
+                "the integrity check reported {report}"
+            )));
+        }
+        let version: usize = db.query_row("PRAGMA user_version", [], |row| row.get(0))?;
+        for (index, migration) in MIGRATIONS.iter().enumerate().skip(version) {
+            let tx = db.transaction()?;
+            tx.execute_batch(migration)?;
+            tx.pragma_update(None, "user_version", index + 1)?;
+            tx.commit()?;
+            tracing::info!(version = index + 1, "database migrated");
+        }
+        Ok(Self { db })
+    }
+
+    /// Stores a finished run.
+    pub fn add_run(&mut self, report: &RunReport) -> Result<(), StoreError> {
+        let json = serde_json::to_string(&report).map_err(|e| corrupt("run report", e))?;
+        let tx = self.db.transaction()?;
+        tx.execute(
+            "INSERT OR REPLACE INTO runs (id, robot, mission_id, outcome, started_at_ms, ended_at_ms, report) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+            params![
+                report.id.as_str(),
+                report.robot,
+                i64::from(report.mission_id.get()),
+                report.outcome.as_str(),
+                report.started_at_ms as i64,
+                report.ended_at_ms as i64,
+                json
+            ],
+        )?;
+        tx.commit()?;
+        Ok(())
+    }
+
+    fn reports(
+        &self,
+        sql: &str,
+        args: &[&dyn rusqlite::ToSql],
+    ) -> Result<Vec<RunReport>, StoreError> {
+        let mut statement = self.db.prepare(sql)?;
+        let rows = statement.query_map(args, |row| {
+            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
+        })?;
+        rows.map(|row| {
+            let (id, json) = row?;
+            serde_json::from_str(&json).map_err(|e| corrupt(&format!("run {id}"), e))
+        })
+        .collect()
+    }
+
+    /// Every run, oldest first, optionally of one robot.
+    pub fn runs(&self, robot: Option<&str>) -> Result<Vec<RunReport>, StoreError> {
+        match robot {
+            Some(name) => self.reports(
+                "SELECT id, report FROM runs WHERE robot = ?1 ORDER BY started_at_ms, id",
+                &[&name],
+            ),
+            None => self.reports(
+                "SELECT id, report FROM runs ORDER BY started_at_ms, id",
+                &[],
+            ),
+        }
+    }
+
+    /// One run.
+    pub fn run(&self, id: &str) -> Result<Option<RunReport>, StoreError> {
+        Ok(self
+            .reports("SELECT id, report FROM runs WHERE id = ?1", &[&id])?
+            .pop())
+    }
+
+    /// Deletes a run; the deleted report, if there was one.
+    pub fn delete_run(&mut self, id: &str) -> Result<Option<RunReport>, StoreError> {
+        let Some(report) = self.run(id)? else {
+            return Ok(None);
+        };
+        self.db.execute("DELETE FROM runs WHERE id = ?1", [id])?;
+        Ok(Some(report))
+    }
+
+    /// Number of stored runs.
+    pub fn run_count(&self) -> Result<usize, StoreError> {
+        let count: i64 = self
+            .db
+            .query_row("SELECT COUNT(*) FROM runs", [], |row| row.get(0))?;
+        Ok(count as usize)
+    }
+
+    /// Stores an uploaded mission, created at `at_ms` (Unix ms).
+    pub fn add_mission(&mut self, mission: &StoredMission, at_ms: u64) -> Result<(), StoreError> {
+        let waypoints =
+            serde_json::to_string(&mission.waypoints).map_err(|e| corrupt("waypoints", e))?;
+        self.db.execute(
+            "INSERT OR REPLACE INTO missions (mission_id, crc, waypoints, created_at_ms) VALUES (?1, ?2, ?3, ?4)",
+            params![
+                i64::from(mission.mission_id.get()),
+                i64::from(mission.crc.0),
+                waypoints,
+                at_ms as i64
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// A mission uploaded earlier, by id.
+    pub fn mission(&self, mission_id: MissionId) -> Result<Option<StoredMission>, StoreError> {
+        let row = self
+            .db
+            .query_row(
+                "SELECT crc, waypoints FROM missions WHERE mission_id = ?1",
+                [i64::from(mission_id.get())],
+                |row| Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?)),
+            )
+            .optional()?;
+        let Some((crc, waypoints)) = row else {
+            return Ok(None);
+        };
+        Ok(Some(StoredMission {
+            mission_id,
+            crc: Hex(crc as u32),
+            waypoints: serde_json::from_str(&waypoints)
+                .map_err(|e| corrupt(&format!("mission {mission_id}"), e))?,
+        }))
+    }
+
+    /// Records an upload outcome at `at_ms` (Unix ms).
+    pub fn add_upload(&mut self, record: &UploadRecord, at_ms: u64) -> Result<(), StoreError> {
+        self.db.execute(
+            "INSERT INTO uploads (robot, mission_id, outcome, error, elapsed_ms, at_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![
+                record.robot,
+                i64::from(record.mission_id.get()),
+                record.outcome.as_str(),
+                record.error,
+                record.elapsed_ms.map(|v| v as i64),
+                at_ms as i64
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// The upload outcomes of a robot, oldest first.
+    pub fn uploads(&self, robot: &str) -> Result<Vec<UploadRecord>, StoreError> {
+        let mut statement = self.db.prepare(
+            "SELECT mission_id, outcome, error, elapsed_ms FROM uploads WHERE robot = ?1 ORDER BY id",
+        )?;
+        let rows = statement.query_map([robot], |row| {
+            Ok((
+                row.get::<_, i64>(0)?,
+                row.get::<_, String>(1)?,
+                row.get::<_, Option<String>>(2)?,
+                row.get::<_, Option<i64>>(3)?,
+            ))
+        })?;
+        rows.map(|row| {
+            let (mission_id, outcome, error, elapsed_ms) = row?;
+            let outcome = match outcome.as_str() {
+                "completed" => UploadState::Completed,
+                "failed" => UploadState::Failed,
+                other => return Err(corrupt("upload outcome", other)),
+            };
+            Ok(UploadRecord {
+                robot: robot.to_string(),
+                mission_id: MissionId::new(mission_id as u32),
+                outcome,
+                error,
+                elapsed_ms: elapsed_ms.map(|v| v as u64),
+            })
+        })
+        .collect()
+    }
+
+    /// Records a link state change at `at_ms` (Unix ms).
+    pub fn add_link_event(
+        &mut self,
+        robot: &str,
+        state: LinkState,
+        reason: Option<&str>,
+        at_ms: u64,
+    ) -> Result<(), StoreError> {
+        self.db.execute(
+            "INSERT INTO link_events (robot, state, reason, at_ms) VALUES (?1, ?2, ?3, ?4)",
+            params![robot, state.as_str(), reason, at_ms as i64],
+        )?;
+        Ok(())
+    }
+
+    /// Link state changes of a robot, oldest first: (state, reason).
+    pub fn link_events(&self, robot: &str) -> Result<Vec<(String, Option<String>)>, StoreError> {
+        let mut statement = self
+            .db
+            .prepare("SELECT state, reason FROM link_events WHERE robot = ?1 ORDER BY id")?;
+        let rows = statement.query_map([robot], |row| Ok((row.get(0)?, row.get(1)?)))?;
+        Ok(rows.collect::<rusqlite::Result<_>>()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ids::RunId;
+    use crate::runs::{RunOutcome, RunScorer};
+    use waylink_robot::control::Point;
+
+    fn temp() -> std::path::PathBuf {
+        std::env::temp_dir().join(format!(
+            "waylink-db-{}-{}",
+            std::process::id(),
+            rand::random::<u64>()
+        ))
+    }
+
+    #[test]
+    fn runs_missions_uploads_and_link_events_survive_a_reopen() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
+        let mission = StoredMission::new(MissionId::new(0xdead_beef), &path);
+        let id = {
+            let mut db = Database::open(&dir).unwrap();
+            db.add_mission(&mission, 1).unwrap();
+            let report = RunScorer::new(
+                RunId::new(5, 1),
+                "emu",
+                mission.mission_id,
+                path.clone(),
+                40.0,
+                5,
+            )
+            .finish(RunOutcome::Completed, None, 6);
+            db.add_run(&report).unwrap();
+            db.add_upload(
+                &UploadRecord {
+                    robot: "emu".into(),
+                    mission_id: MissionId::new(7),
+                    outcome: UploadState::Failed,
+                    error: Some("timeout".into()),
+                    elapsed_ms: None,
+                },
+                2,
+            )
+            .unwrap();
+            db.add_link_event("emu", LinkState::Lost, Some("silent"), 3)
+                .unwrap();
+            report.id
+        };
+        let mut db = Database::open(&dir).unwrap();
+        assert_eq!(db.runs(Some("emu")).unwrap().len(), 1);
+        assert!(db.runs(Some("other")).unwrap().is_empty());
+        assert_eq!(
+            db.run(id.as_str()).unwrap().unwrap().mission_id,
+            mission.mission_id
+        );
+        assert_eq!(db.mission(mission.mission_id).unwrap(), Some(mission));
+        assert_eq!(db.mission(MissionId::new(1)).unwrap(), None);
+        assert_eq!(
+            db.uploads("emu").unwrap()[0].error.as_deref(),
+            Some("timeout")
+        );
+        assert_eq!(
+            db.link_events("emu").unwrap(),
+            vec![("lost".to_string(), Some("silent".to_string()))]
+        );
+        assert!(db.delete_run(id.as_str()).unwrap().is_some());
+        assert!(db.delete_run(id.as_str()).unwrap().is_none());
+        assert_eq!(db.run_count().unwrap(), 0);
+        drop(db);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_schema_is_versioned_and_migrated_once() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        drop(Database::open(&dir).unwrap());
+        let db = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+        let version: usize = db
+            .query_row("PRAGMA user_version", [], |row| row.get(0))
+            .unwrap();
+        assert_eq!(version, SCHEMA_VERSION);
+        drop(db);
+        drop(Database::open(&dir).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_database_is_refused_with_a_reason_that_names_no_path() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join(DATABASE_FILE),
+            b"this is not a database, just sixteen+ bytes of junk",
+        )
+        .unwrap();
+        let error = Database::open(&dir).err().expect("refused").to_string();
+        assert!(error.contains("not a database"), "{error}");
+        assert!(!error.contains(&*dir.to_string_lossy()), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_report_is_an_error_not_a_missing_run() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        let db = Database::open(&dir).unwrap();
+        db.db
+            .execute(
+                "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 0, 0, '{broken')",
+                [],
+            )
+            .unwrap();
+        let error = db.runs(None).unwrap_err().to_string();
+        assert!(error.contains("run r1"), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,355 @@
+//! The data directory: the run history database ([`db`]) and the runs' MCAP recordings,
+//! behind one writer thread.
+//!
+//! ```text
+//! sessions ──try_send(Persist)──▶ ┌──────────────── bounded queue ───────────────┐
+//! API ──call(closure).await─────▶ │ writer thread: SQLite, recordings, in order  │
+//!                                 └──────────────────────────────────────────────┘
+//! ```
+//!
+//! Nothing else touches the disk's history: no SQLite call or recording write runs on the
+//! async runtime, so a slow fsync delays no heartbeat and no HTTP answer that does not read
+//! the history. Sessions never wait for the writer: a write that finds the queue full is kept
+//! by the session ([`crate::session::outbox`]) or, for recording samples, dropped and counted.
+//! Reads queue behind the writes sent before them, so an answer reflects every event a client
+//! has already seen (a run's report is there once its `run` event was published).
+
+pub mod db;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use tokio::sync::{mpsc, oneshot, watch};
+
+use crate::ids::{MissionId, RunId};
+use crate::mission::StoredMission;
+use crate::recording::{Recorder, RecordingError};
+use crate::runs::RunReport;
+use crate::session::effect::{Persist, RecordEntry, UploadRecord};
+use db::Database;
+
+/// Why the store failed. The messages name no path: they reach API clients.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// A file or directory could not be read or written.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// SQLite failed.
+    #[error("the run history database failed: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    /// Stored data did not read back.
+    #[error("the run history is damaged: {0}")]
+    Corrupt(String),
+    /// A recording failed.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// The writer did not answer in time (the disk is stalled).
+    #[error("the run history did not answer within {} s (the disk is busy)", STORE_TIMEOUT.as_secs())]
+    Busy,
+    /// The writer has stopped (the daemon is shutting down).
+    #[error("the run history is closed")]
+    Closed,
+}
+
+impl StoreError {
+    /// True if the disk (or the database) is full.
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            StoreError::Sqlite(rusqlite::Error::SqliteFailure(e, _)) => {
+                e.code == rusqlite::ErrorCode::DiskFull
+            }
+            StoreError::Io { source, .. } => source.kind() == std::io::ErrorKind::StorageFull,
+            _ => false,
+        }
+    }
+}
+
+/// Longest wait for the writer to take or answer a read, before [`StoreError::Busy`].
+pub const STORE_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Operations queued for the writer at most; past that, sessions hold their writes.
+pub const QUEUE_CAPACITY: usize = 4096;
+
+/// Name of the recordings folder in the data directory.
+pub const RECORDINGS_DIR: &str = "recordings";
+
+type Call = Box<dyn FnOnce(&mut Database) + Send>;
+
+enum Op {
+    Persist(Persist),
+    Call(Call),
+}
+
+/// Counters of the writer, for `/metrics`.
+#[derive(Debug, Default)]
+pub struct StoreStats {
+    /// Writes that failed (logged with their reason).
+    pub write_errors: AtomicU64,
+    /// Recording samples dropped because the writer was behind.
+    pub dropped_records: AtomicU64,
+}
+
+/// The store: a handle to the writer thread. Cheap to clone.
+#[derive(Clone)]
+pub struct Store {
+    queue: mpsc::Sender<Op>,
+    recordings: Arc<PathBuf>,
+    stats: Arc<StoreStats>,
+    stopped: watch::Receiver<bool>,
+}
+
+/// Room for one write in the writer's queue.
+pub struct WritePermit<'a>(mpsc::Permit<'a, Op>);
+
+impl WritePermit<'_> {
+    /// Queues `write`.
+    pub fn send(self, write: Persist) {
+        self.0.send(Op::Persist(write));
+    }
+}
+
+impl Store {
+    /// Opens the data directory `root` (creating it and its recordings folder if needed),
+    /// opens and checks the database, and starts the writer thread.
+    pub fn open(root: &Path) -> Result<Self, StoreError> {
+        let recordings = root.join(RECORDINGS_DIR);
+        std::fs::create_dir_all(&recordings).map_err(|source| StoreError::Io {
+            what: "cannot create the data directory",
+            source,
+        })?;
+        let db = Database::open(root)?;
+        let (queue, ops) = mpsc::channel(QUEUE_CAPACITY);
+        let (stopped_tx, stopped) = watch::channel(false);
+        let stats = Arc::new(StoreStats::default());
+        let writer = Writer {
+            db,
+            recordings: recordings.clone(),
+            open: HashMap::new(),
+            stats: stats.clone(),
+        };
+        std::thread::Builder::new()
+            .name("waylink-store".into())
+            .spawn(move || {
+                writer.run(ops);
+                stopped_tx.send_replace(true);
+            })
+            .map_err(|source| StoreError::Io {
+                what: "cannot start the store's writer thread",
+                source,
+            })?;
+        Ok(Self {
+            queue,
+            recordings: Arc::new(recordings),
+            stats,
+            stopped,
+        })
+    }
+
+    /// The folder of the runs' MCAP recordings.
+    pub fn recordings_dir(&self) -> &Path {
+        &self.recordings
+    }
+
+    /// The writer's counters.
+    pub fn stats(&self) -> &StoreStats {
+        &self.stats
+    }
+
+    /// Queues `write` if there is room; gives it back if the queue is full.
+    pub fn try_persist(&self, write: Persist) -> Result<(), Persist> {
+        self.queue
+            .try_send(Op::Persist(write))
+            .map_err(|error| match error.into_inner() {
+                Op::Persist(write) => write,
+                Op::Call(_) => unreachable!("a persist was sent"),
+            })
+    }
+
+    /// Waits for room in the queue (`None` once the writer has stopped).
+    pub async fn reserve(&self) -> Option<WritePermit<'_>> {
+        self.queue.reserve().await.ok().map(WritePermit)
+    }
+
+    /// Counts a recording sample dropped because the writer was behind.
+    pub fn count_dropped_record(&self) {
+        self.stats.dropped_records.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Counts a write the session could not keep (the writer stalled far too long).
+    pub fn count_lost_write(&self) {
+        self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Runs `f` on the writer thread, after every write queued before it, and returns its
+    /// answer; [`StoreError::Busy`] if the writer does not get to it within [`STORE_TIMEOUT`].
+    pub async fn call<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut Database) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, StoreError> {
+        let (reply, answer) = oneshot::channel();
+        let call: Call = Box::new(move |db| {
+            let _ = reply.send(f(db));
+        });
+        let asked = async {
+            self.queue
+                .send(Op::Call(call))
+                .await
+                .map_err(|_| StoreError::Closed)?;
+            answer.await.map_err(|_| StoreError::Closed)?
+        };
+        tokio::time::timeout(STORE_TIMEOUT, asked)
+            .await
+            .map_err(|_| StoreError::Busy)?
+    }
+
+    /// Every run, oldest first, optionally of one robot.
+    pub async fn runs(&self, robot: Option<String>) -> Result<Vec<RunReport>, StoreError> {
+        self.call(move |db| db.runs(robot.as_deref())).await
+    }
+
+    /// One run.
+    pub async fn run(&self, id: String) -> Result<Option<RunReport>, StoreError> {
+        self.call(move |db| db.run(&id)).await
+    }
+
+    /// Deletes a run and its recording; false if there was none.
+    pub async fn delete_run(&self, id: String) -> Result<bool, StoreError> {
+        let Some(report) = self.call(move |db| db.delete_run(&id)).await? else {
+            return Ok(false);
+        };
+        if let Some(file) = report.recording {
+            match tokio::fs::remove_file(self.recordings.join(&file)).await {
+                Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
+                    tracing::warn!(%file, %error, "cannot delete the recording of a deleted run");
+                }
+                _ => {}
+            }
+        }
+        Ok(true)
+    }
+
+    /// A mission uploaded earlier, by id.
+    pub async fn mission(&self, id: MissionId) -> Result<Option<StoredMission>, StoreError> {
+        self.call(move |db| db.mission(id)).await
+    }
+
+    /// Number of stored runs.
+    pub async fn run_count(&self) -> Result<usize, StoreError> {
+        self.call(|db| db.run_count()).await
+    }
+
+    /// The upload outcomes of a robot, oldest first.
+    pub async fn uploads(&self, robot: String) -> Result<Vec<UploadRecord>, StoreError> {
+        self.call(move |db| db.uploads(&robot)).await
+    }
+
+    /// Link state changes of a robot, oldest first: (state, reason).
+    pub async fn link_events(
+        &self,
+        robot: String,
+    ) -> Result<Vec<(String, Option<String>)>, StoreError> {
+        self.call(move |db| db.link_events(&robot)).await
+    }
+
+    /// Closes this handle and waits (at most `limit`) for the writer to finish what was queued,
+    /// once every other handle is gone too.
+    pub async fn close(self, limit: Duration) {
+        let mut stopped = self.stopped.clone();
+        drop(self);
+        let _ = tokio::time::timeout(limit, stopped.wait_for(|s| *s)).await;
+    }
+}
+
+/// The writer thread's state.
+struct Writer {
+    db: Database,
+    recordings: PathBuf,
+    open: HashMap<RunId, Recorder>,
+    stats: Arc<StoreStats>,
+}
+
+impl Writer {
+    fn run(mut self, mut ops: mpsc::Receiver<Op>) {
+        while let Some(op) = ops.blocking_recv() {
+            match op {
+                Op::Persist(write) => {
+                    if let Err(error) = self.persist(write) {
+                        self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
+                        tracing::error!(%error, "store write failed");
+                    }
+                }
+                Op::Call(call) => call(&mut self.db),
+            }
+        }
+    }
+
+    fn persist(&mut self, write: Persist) -> Result<(), StoreError> {
+        match write {
+            Persist::Mission { mission, at_ms } => self.db.add_mission(&mission, at_ms),
+            Persist::Upload { record, at_ms } => self.db.add_upload(&record, at_ms),
+            Persist::LinkEvent {
+                robot,
+                state,
+                reason,
+                at_ms,
+            } => self
+                .db
+                .add_link_event(&robot, state, reason.as_deref(), at_ms),
+            Persist::OpenRecording {
+                run,
+                robot,
+                mission,
+                hello,
+                at_ns,
+            } => {
+                let file = self.recordings.join(format!("{run}.mcap"));
+                let recorder = Recorder::create(&file, &robot, &mission, hello.as_deref(), at_ns)?;
+                self.open.insert(run, recorder);
+                Ok(())
+            }
+            Persist::Record { run, at_ns, entry } => {
+                if let Some(recorder) = self.open.get_mut(&run) {
+                    record(recorder, at_ns, entry);
+                }
+                Ok(())
+            }
+            Persist::FinishRun { mut report, at_ns } => {
+                if let Some(recorder) = self.open.remove(&report.id) {
+                    match recorder.finish(at_ns) {
+                        Ok(path) => {
+                            report.recording =
+                                path.file_name().map(|f| f.to_string_lossy().into_owned())
+                        }
+                        Err(error) => {
+                            self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
+                            tracing::error!(%error, "cannot finish the recording");
+                        }
+                    }
+                }
+                self.db.add_run(&report)
+            }
+        }
+    }
+}
+
+fn record(recorder: &mut Recorder, at_ns: u64, entry: RecordEntry) {
+    match entry {
+        RecordEntry::Rx(bytes) => recorder.rx(at_ns, &bytes),
+        RecordEntry::Tx(bytes) => recorder.tx(at_ns, &bytes),
+        RecordEntry::Pose(pose) => recorder.pose(at_ns, &pose),
+        RecordEntry::Event(event) => {
+            recorder.event(at_ns, &serde_json::to_value(&*event).unwrap_or_default())
+        }
+        RecordEntry::LinkStats(stats) => {
+            recorder.link_stats(at_ns, &serde_json::to_value(*stats).unwrap_or_default())
+        }
+    }
+}
