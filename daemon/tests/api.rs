@@ -3,14 +3,12 @@
 
 mod common;
 
-use waylinkd::session::status::UploadState;
-
 use axum::body::Body;
 use axum::http::{Method, StatusCode};
 use common::*;
 use serde_json::{Value, json};
 use waylink_robot::sim::{SimConfig, simulate};
-use waylinkd::session::status::MissionStateView;
+use waylinkd::session::status::{MissionStateView, UploadState};
 
 async fn upload_rectangle(d: &TestDaemon) -> String {
     let (status, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;

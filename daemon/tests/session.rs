@@ -14,9 +14,10 @@ use waylink_robot::firmware::{Firmware, FirmwareConfig};
 use waylink_robot::link::{LinkConfig, spawn_robot};
 use waylink_robot::paths;
 use waylinkd::address::Address;
-use waylinkd::ids::{Hex, RandomIds};
+use waylinkd::ids::{Hex, MissionId, RandomIds};
 use waylinkd::runs::RunOutcome;
 use waylinkd::session::core::{Refusal, SessionConfig, SessionCore};
+use waylinkd::session::effect::{Effect, Persist, RecordEntry};
 use waylinkd::session::status::{LinkState, MissionStateView, SessionEvent};
 use waylinkd::session::task::spawn_session;
 use waylinkd::store::Store;
@@ -27,6 +28,7 @@ struct Bench {
     now: u64,
     cut: bool,
     sent: Vec<GroundMessage>,
+    effects: Vec<Effect>,
 }
 
 impl Bench {
@@ -45,6 +47,7 @@ impl Bench {
             now: 0,
             cut: false,
             sent: Vec::new(),
+            effects: Vec::new(),
         }
     }
 
@@ -66,6 +69,7 @@ impl Bench {
             }
         }
         self.core.poll(now);
+        self.effects.extend(self.core.take_effects());
         self.now += 1;
     }
 
@@ -84,6 +88,19 @@ impl Bench {
     fn events(&mut self) -> Vec<Arc<SessionEvent>> {
         self.core.take_events()
     }
+}
+
+/// Uploads the rectangle, starts it and runs it to completion; the mission id.
+fn complete_rectangle(b: &mut Bench) -> MissionId {
+    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(60_000, |b| {
+        b.core.status().mission.state == MissionStateView::Completed
+    });
+    id
 }
 
 fn connected(b: &mut Bench) -> bool {
@@ -347,4 +364,118 @@ async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
     .await;
     assert!(back.stats.connects >= 2);
     status.borrow_and_update();
+}
+
+#[test]
+fn an_upload_and_a_run_are_decided_as_effects_in_order() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    let id = complete_rectangle(&mut b);
+    let writes: Vec<&Persist> = b
+        .effects
+        .iter()
+        .filter_map(|e| match e {
+            Effect::Persist(write) => Some(write),
+            Effect::LoadMission(_) => None,
+        })
+        .collect();
+    let position = |f: &dyn Fn(&Persist) -> bool| writes.iter().position(|w| f(w)).unwrap();
+    let mission =
+        position(&|w| matches!(w, Persist::Mission { mission, .. } if mission.mission_id == id));
+    let uploaded =
+        position(&|w| matches!(w, Persist::Upload { record, .. } if record.mission_id == id));
+    let opened = position(
+        &|w| matches!(w, Persist::OpenRecording { mission, .. } if mission.mission_id == id),
+    );
+    let finished = position(&|w| matches!(w, Persist::FinishRun { .. }));
+    assert!(mission < uploaded && uploaded < opened && opened < finished);
+    let Persist::FinishRun { report, .. } = writes[finished] else {
+        unreachable!()
+    };
+    assert_eq!(
+        (report.outcome, report.mission_id),
+        (RunOutcome::Completed, id)
+    );
+    let poses = writes[opened..finished]
+        .iter()
+        .filter(|w| {
+            matches!(
+                w,
+                Persist::Record {
+                    entry: RecordEntry::Pose(_),
+                    ..
+                }
+            )
+        })
+        .count();
+    assert_eq!(poses as u64, report.metrics.samples as u64);
+    assert!(
+        writes[finished..]
+            .iter()
+            .all(|w| !matches!(w, Persist::Record { .. })),
+        "nothing is recorded after the run ended"
+    );
+}
+
+#[test]
+fn ids_come_from_the_injected_source() {
+    let ids = || {
+        let mut b = Bench::new(FirmwareConfig::default());
+        b.run_until(100, connected);
+        let mission = complete_rectangle(&mut b);
+        let run = b.effects.iter().find_map(|e| match e {
+            Effect::Persist(Persist::FinishRun { report, .. }) => Some(report.id.clone()),
+            _ => None,
+        });
+        (mission, run.unwrap())
+    };
+    let (first, second) = (ids(), ids());
+    assert_eq!(first.0, second.0, "the same seed gives the same mission id");
+    assert_eq!(
+        first.1.as_str()[13..],
+        second.1.as_str()[13..],
+        "and the same run tag"
+    );
+}
+
+#[test]
+fn a_mission_the_robot_holds_is_looked_up_and_its_run_scored() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(2000, |b| b.core.status().run_id.is_some());
+    let mission = b.core.mission().unwrap();
+    // A new session (a restarted daemon) meets the robot mid-run.
+    for found in [None, Some((*mission).clone())] {
+        b.core = SessionCore::new(
+            "r1",
+            "test",
+            SessionConfig::default(),
+            0,
+            Box::new(RandomIds::seeded(2)),
+        );
+        b.core.on_connected(b.now);
+        b.effects.clear();
+        b.run_until(2000, connected);
+        let asked: Vec<_> = b
+            .effects
+            .iter()
+            .filter_map(|e| match e {
+                Effect::LoadMission(asked) => Some(*asked),
+                Effect::Persist(_) => None,
+            })
+            .collect();
+        assert_eq!(asked, [id], "asked once for the held mission");
+        b.run_until(500, |b| b.core.status().pose.is_some());
+        assert!(b.core.status().run_id.is_none(), "no run before the answer");
+        let known = found.is_some();
+        b.core.on_mission_loaded(b.now, id, found);
+        b.step();
+        assert_eq!(b.core.status().run_id.is_some(), known);
+        assert_eq!(b.core.mission().is_some(), known);
+    }
 }

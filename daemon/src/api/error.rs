@@ -89,3 +89,37 @@ impl IntoResponse for ApiError {
             .into_response()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn store_failures_map_to_their_status() {
+        let full = rusqlite::Error::SqliteFailure(
+            rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_FULL),
+            None,
+        );
+        let cases = [
+            (StoreError::Sqlite(full), StatusCode::INSUFFICIENT_STORAGE),
+            (
+                StoreError::Io {
+                    what: "cannot write",
+                    source: std::io::ErrorKind::StorageFull.into(),
+                },
+                StatusCode::INSUFFICIENT_STORAGE,
+            ),
+            (StoreError::Busy, StatusCode::SERVICE_UNAVAILABLE),
+            (StoreError::Closed, StatusCode::SERVICE_UNAVAILABLE),
+            (
+                StoreError::Corrupt("run r1: bad".into()),
+                StatusCode::INTERNAL_SERVER_ERROR,
+            ),
+        ];
+        for (error, status) in cases {
+            let text = error.to_string();
+            let answer = ApiError::from(error);
+            assert_eq!((answer.status, answer.error), (status, text));
+        }
+    }
+}

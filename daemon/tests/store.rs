@@ -1,0 +1,161 @@
+//! The store's writer stalled: a robot's writes wait behind a locked database, and no other
+//! robot's heartbeats or HTTP answers wait with them. Store failures answer with an error,
+//! never with missing data.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use axum::http::StatusCode;
+use common::*;
+use serde_json::json;
+use waylinkd::session::status::{LinkState, MissionStateView};
+
+/// How long the test holds the database locked.
+const STALL: Duration = Duration::from_secs(2);
+/// The most any heartbeat or HTTP answer of another robot may be delayed by it.
+const SLACK: Duration = Duration::from_millis(50);
+
+/// Times when robot `name`'s session sent a frame, from its status, until `until`.
+async fn sends(d: &TestDaemon, name: &str, until: Instant) -> Vec<Instant> {
+    let mut status = d.session(name).status_watch();
+    let mut last = status.borrow().stats.frames_out;
+    let mut times = Vec::new();
+    while let Ok(Ok(())) = tokio::time::timeout_at(until.into(), status.changed()).await {
+        let frames = status.borrow_and_update().stats.frames_out;
+        if frames != last {
+            last = frames;
+            times.push(Instant::now());
+        }
+    }
+    times
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_store_delays_no_other_robots_heartbeat_or_answer() {
+    let d = TestDaemon::start(
+        &[
+            ("a", "emulator:speed=20,telemetry_hz=200"),
+            ("b", "emulator:"),
+            ("c", "emulator:"),
+        ],
+        None,
+    )
+    .await;
+    for name in ["a", "b", "c"] {
+        d.connected(name).await;
+    }
+    // Another process holds the database's write lock, as a backup or a slow disk would.
+    let db = rusqlite::Connection::open(d.dir.join("waylink.db")).unwrap();
+    db.execute_batch("BEGIN EXCLUSIVE").unwrap();
+    let stalled_at = Instant::now();
+    let heartbeats = {
+        let until = stalled_at + STALL + Duration::from_millis(1500);
+        sends(&d, "b", until)
+    };
+    let work = async {
+        // Robot a's upload needs a store write: the writer blocks on the lock.
+        let (code, body) = d.put_json("/api/robots/a/mission", &rectangle()).await;
+        assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+        d.wait_for("a", 10, "ready", |s| {
+            s.mission.state == MissionStateView::Ready
+        })
+        .await;
+        assert_eq!(d.post("/api/robots/a/start").await.0, StatusCode::OK);
+        let run = d
+            .wait_for("a", 10, "running", |s| s.run_id.is_some())
+            .await
+            .run_id
+            .unwrap();
+        // A history read waits behind a's writes, so it shows the stall is real.
+        let read = tokio::spawn({
+            let store = d.store.clone();
+            async move {
+                let asked = Instant::now();
+                store.runs(None).await.unwrap();
+                asked.elapsed()
+            }
+        });
+        let mut answers = Vec::new();
+        while stalled_at.elapsed() < STALL - Duration::from_millis(300) {
+            let asked = Instant::now();
+            assert_eq!(d.get("/api/robots/c").await.0, StatusCode::OK);
+            answers.push(("GET /api/robots/c", asked.elapsed()));
+            let asked = Instant::now();
+            assert_eq!(d.post("/api/robots/c/pause").await.0, StatusCode::CONFLICT);
+            answers.push(("POST /api/robots/c/pause", asked.elapsed()));
+        }
+        let asked = Instant::now();
+        let (code, body) = d
+            .put_json(
+                "/api/robots/c/mission",
+                &json!({"waypoints": [{"x": 0, "y": 0}, {"x": 100, "y": 0}]}),
+            )
+            .await;
+        assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+        answers.push(("PUT /api/robots/c/mission", asked.elapsed()));
+        // The stall itself: the lock is held for STALL, then released.
+        tokio::time::sleep_until((stalled_at + STALL).into()).await;
+        db.execute_batch("COMMIT").unwrap();
+        (answers, read.await.unwrap(), run)
+    };
+    let (heartbeats, (answers, read, run)) = tokio::join!(heartbeats, work);
+    assert!(
+        read >= STALL - Duration::from_millis(500),
+        "the history read took {read:?}: the store was not stalled"
+    );
+    for (what, took) in &answers {
+        assert!(
+            *took <= SLACK,
+            "{what} took {took:?} while the store was stalled"
+        );
+    }
+    assert!(
+        heartbeats.len() >= 3,
+        "{} heartbeats of b",
+        heartbeats.len()
+    );
+    for pair in heartbeats.windows(2) {
+        let gap = pair[1] - pair[0];
+        assert!(
+            gap.abs_diff(Duration::from_secs(1)) <= SLACK,
+            "robot b's heartbeats {gap:?} apart during the stall"
+        );
+    }
+    assert_eq!(d.session("b").status().link, LinkState::Connected);
+    // Nothing robot a decided during the stall was lost: its run is recorded and stored.
+    d.wait_for("a", 30, "completed", |s| {
+        s.mission.state == MissionStateView::Completed
+    })
+    .await;
+    let report = d
+        .store
+        .run(run.to_string())
+        .await
+        .unwrap()
+        .expect("the run is stored");
+    assert!(report.recording.is_some(), "the run was recorded");
+    let mission = d.session("a").mission().unwrap();
+    assert_eq!(
+        d.store.mission(mission.mission_id).await.unwrap(),
+        Some((*mission).clone())
+    );
+}
+
+#[tokio::test]
+async fn a_damaged_history_is_an_error_not_an_empty_list() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
+    let db = rusqlite::Connection::open(d.dir.join("waylink.db")).unwrap();
+    db.execute(
+        "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 0, 0, '{broken')",
+        [],
+    )
+    .unwrap();
+    for uri in ["/api/runs", "/api/robots/emu/runs", "/api/runs/r1"] {
+        let (code, body) = d.get(uri).await;
+        assert_eq!(code, StatusCode::INTERNAL_SERVER_ERROR, "{uri}: {body}");
+        let error = body["error"].as_str().unwrap();
+        assert!(error.contains("run r1"), "{uri}: {error}");
+        assert!(!error.contains(&*d.dir.to_string_lossy()), "{uri}: {error}");
+    }
+}
