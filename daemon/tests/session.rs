@@ -408,7 +408,7 @@ fn an_upload_and_a_run_are_decided_as_effects_in_order() {
             )
         })
         .count();
-    assert_eq!(poses as u64, report.metrics.samples as u64);
+    assert_eq!(poses as u64, report.metrics.samples);
     assert!(
         writes[finished..]
             .iter()
