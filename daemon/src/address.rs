@@ -91,7 +91,7 @@ impl Address {
             },
             "emulator" => EmulatorOptions::from_key_values(rest)
                 .map(|o| Self::Emulator(Box::new(o)))
-                .map_err(fail),
+                .map_err(|e| fail(e.to_string())),
             "replay" => {
                 let (file, speed) = match rest.rsplit_once(":speed=") {
                     Some((file, speed)) => (

@@ -146,7 +146,7 @@ fn main() -> ExitCode {
 }
 
 fn serve(args: ServeArgs) -> Result<()> {
-    let (firmware_config, link) = args.options.configs().map_err(anyhow::Error::msg)?;
+    let (firmware_config, link) = args.options.configs()?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -194,7 +194,7 @@ fn serve(args: ServeArgs) -> Result<()> {
 
 fn sim(args: SimArgs) -> Result<()> {
     let path = paths::load(&args.path)?;
-    let params = apply_params(RobotParams::default(), &args.params).map_err(anyhow::Error::msg)?;
+    let params = apply_params(RobotParams::default(), &args.params)?;
     for (name, slip) in [
         ("slip-right", args.slip_right),
         ("slip-left", args.slip_left),

@@ -8,7 +8,35 @@ use waylink_protocol::sim::LinkModel;
 use crate::control::Pose;
 use crate::firmware::{FailsafeAction, FirmwareConfig, MAX_CAPACITY};
 use crate::link::LinkConfig;
-use crate::params::RobotParams;
+use crate::params::{ParamError, RobotParams};
+
+/// Why emulator options or parameter overrides do not hold; each names the item at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptionsError {
+    /// An item of a `key=value` list has no `=`.
+    #[error("`{0}` is not key=value")]
+    NotKeyValue(String),
+    /// A key or value was refused (the flag parser's own sentence).
+    #[error("{0}")]
+    Flag(String),
+    /// A parameter override has no `=`.
+    #[error("parameter `{0}` is not NAME=VALUE")]
+    ParamSyntax(String),
+    /// A parameter override names no parameter.
+    #[error("unknown parameter `{name}` (known: {known})")]
+    UnknownParam {
+        /// The name given.
+        name: String,
+        /// The known names, comma separated.
+        known: String,
+    },
+    /// A parameter override's value is not of the parameter's type.
+    #[error("bad parameter value: {0}")]
+    ParamValue(String),
+    /// The parameters with the overrides break a rule.
+    #[error(transparent)]
+    Params(#[from] ParamError),
+}
 
 /// How the emulated robot and its link behave.
 #[derive(Debug, Clone, Args)]
@@ -82,7 +110,7 @@ impl Default for EmulatorOptions {
 impl EmulatorOptions {
     /// Parses `key=value` pairs separated by commas or colons, with the flag names as keys
     /// (`speed=20,loss=0.1,outage=5000-10000,param=k1=0.03`).
-    pub fn from_key_values(text: &str) -> Result<Self, String> {
+    pub fn from_key_values(text: &str) -> Result<Self, OptionsError> {
         let mut args = Vec::new();
         for pair in text
             .split([',', ';'])
@@ -91,7 +119,7 @@ impl EmulatorOptions {
         {
             let (key, value) = pair
                 .split_once('=')
-                .ok_or_else(|| format!("`{pair}` is not key=value"))?;
+                .ok_or_else(|| OptionsError::NotKeyValue(pair.to_string()))?;
             args.push(format!("--{}", key.trim().replace('_', "-")));
             args.push(value.trim().to_string());
         }
@@ -99,16 +127,18 @@ impl EmulatorOptions {
             .map(|o| o.options)
             .map_err(|e| {
                 let text = e.render().to_string();
-                text.lines()
-                    .next()
-                    .unwrap_or("invalid emulator options")
-                    .trim_start_matches("error: ")
-                    .to_string()
+                OptionsError::Flag(
+                    text.lines()
+                        .next()
+                        .unwrap_or("invalid emulator options")
+                        .trim_start_matches("error: ")
+                        .to_string(),
+                )
             })
     }
 
     /// The firmware and link settings these options describe.
-    pub fn configs(&self) -> Result<(FirmwareConfig, LinkConfig), String> {
+    pub fn configs(&self) -> Result<(FirmwareConfig, LinkConfig), OptionsError> {
         let params = apply_params(RobotParams::default(), &self.params)?;
         let firmware = FirmwareConfig {
             params,
@@ -140,25 +170,29 @@ impl EmulatorOptions {
 }
 
 /// Applies `NAME=VALUE` overrides to `params` and validates the result.
-pub fn apply_params(params: RobotParams, overrides: &[String]) -> Result<RobotParams, String> {
-    let mut value = serde_json::to_value(params).map_err(|e| e.to_string())?;
+pub fn apply_params(
+    params: RobotParams,
+    overrides: &[String],
+) -> Result<RobotParams, OptionsError> {
+    let mut value =
+        serde_json::to_value(params).map_err(|e| OptionsError::ParamValue(e.to_string()))?;
     for item in overrides {
         let (name, raw) = item
             .split_once('=')
-            .ok_or_else(|| format!("parameter `{item}` is not NAME=VALUE"))?;
-        let slot = value.get_mut(name.trim()).ok_or_else(|| {
-            format!(
-                "unknown parameter `{name}` (known: {})",
-                RobotParams::names().join(", ")
-            )
-        })?;
+            .ok_or_else(|| OptionsError::ParamSyntax(item.clone()))?;
+        let slot = value
+            .get_mut(name.trim())
+            .ok_or_else(|| OptionsError::UnknownParam {
+                name: name.to_string(),
+                known: RobotParams::names().join(", "),
+            })?;
         let raw = raw.trim();
         *slot = serde_json::from_str(raw)
             .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
     }
     let params: RobotParams =
-        serde_json::from_value(value).map_err(|e| format!("bad parameter value: {e}"))?;
-    params.validate().map_err(|e| e.to_string())?;
+        serde_json::from_value(value).map_err(|e| OptionsError::ParamValue(e.to_string()))?;
+    params.validate()?;
     Ok(params)
 }
 
@@ -232,22 +266,26 @@ mod tests {
         assert!(
             EmulatorOptions::from_key_values("loss=2")
                 .unwrap_err()
+                .to_string()
                 .contains("probability")
         );
         assert!(
             EmulatorOptions::from_key_values("nonsense=1")
                 .unwrap_err()
+                .to_string()
                 .contains("nonsense")
         );
         assert!(
             EmulatorOptions::from_key_values("speed")
                 .unwrap_err()
+                .to_string()
                 .contains("key=value")
         );
         let bad = EmulatorOptions::from_key_values("param=k9=1").unwrap();
         assert!(
             bad.configs()
                 .unwrap_err()
+                .to_string()
                 .contains("unknown parameter `k9`")
         );
     }
@@ -263,11 +301,13 @@ mod tests {
         assert!(
             apply_params(RobotParams::default(), &["v_max=-1".into()])
                 .unwrap_err()
+                .to_string()
                 .contains("v_max")
         );
         assert!(
             apply_params(RobotParams::default(), &["k1=abc".into()])
                 .unwrap_err()
+                .to_string()
                 .contains("bad parameter value")
         );
     }

@@ -124,12 +124,12 @@ pub enum PathFileError {
         source: std::io::Error,
     },
     /// The content is not the expected format.
-    #[error("{path}: {message}")]
+    #[error("{path}: {source}")]
     Format {
         /// File name.
         path: String,
         /// What is wrong, with the line where it applies.
-        message: String,
+        source: FormatError,
     },
     /// The waypoints are not a valid path.
     #[error("{path}")]
@@ -141,6 +141,43 @@ pub enum PathFileError {
     },
 }
 
+/// Why a CSV or JSON path does not parse; CSV errors name the line (1-based).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FormatError {
+    /// There is no header line.
+    #[error("empty file: expected the header `x,y`")]
+    Empty,
+    /// The first line is not the `x,y` header.
+    #[error("line {line}: expected the header `x,y`, found `{found}`")]
+    Header {
+        /// Line number.
+        line: usize,
+        /// What the line holds.
+        found: String,
+    },
+    /// A line has another number of fields than two.
+    #[error("line {line}: expected 2 fields `x,y`, found {count}")]
+    Fields {
+        /// Line number.
+        line: usize,
+        /// Fields found.
+        count: usize,
+    },
+    /// A field is not a number.
+    #[error("line {line}: {field} `{text}` is not a number")]
+    NotANumber {
+        /// Line number.
+        line: usize,
+        /// `x` or `y`.
+        field: &'static str,
+        /// The field's text.
+        text: String,
+    },
+    /// The JSON is malformed or not `{"waypoints":[..]}`.
+    #[error("{0}")]
+    Json(String),
+}
+
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct JsonPath {
@@ -148,7 +185,7 @@ struct JsonPath {
 }
 
 /// Parses CSV with an `x,y` header (millimetres), one waypoint per line.
-pub fn parse_csv(text: &str) -> Result<Vec<Point>, String> {
+pub fn parse_csv(text: &str) -> Result<Vec<Point>, FormatError> {
     let mut lines = text
         .lines()
         .enumerate()
@@ -156,27 +193,28 @@ pub fn parse_csv(text: &str) -> Result<Vec<Point>, String> {
     match lines.next() {
         Some((_, header)) if header.split(',').map(str::trim).eq(["x", "y"]) => {}
         Some((n, header)) => {
-            return Err(format!(
-                "line {}: expected the header `x,y`, found `{header}`",
-                n + 1
-            ));
+            return Err(FormatError::Header {
+                line: n + 1,
+                found: header.to_string(),
+            });
         }
-        None => return Err("empty file: expected the header `x,y`".into()),
+        None => return Err(FormatError::Empty),
     }
     lines
         .map(|(n, line)| {
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
             let [x, y] = fields[..] else {
-                return Err(format!(
-                    "line {}: expected 2 fields `x,y`, found {}",
-                    n + 1,
-                    fields.len()
-                ));
+                return Err(FormatError::Fields {
+                    line: n + 1,
+                    count: fields.len(),
+                });
             };
-            let parse = |field: &str, name: &str| {
-                field
-                    .parse::<f64>()
-                    .map_err(|_| format!("line {}: {name} `{field}` is not a number", n + 1))
+            let parse = |text: &str, field: &'static str| {
+                text.parse::<f64>().map_err(|_| FormatError::NotANumber {
+                    line: n + 1,
+                    field,
+                    text: text.to_string(),
+                })
             };
             Ok(Point {
                 x: parse(x, "x")?,
@@ -187,10 +225,10 @@ pub fn parse_csv(text: &str) -> Result<Vec<Point>, String> {
 }
 
 /// Parses `{"waypoints":[{"x":..,"y":..},..]}`.
-pub fn parse_json(text: &str) -> Result<Vec<Point>, String> {
+pub fn parse_json(text: &str) -> Result<Vec<Point>, FormatError> {
     serde_json::from_str::<JsonPath>(text)
         .map(|p| p.waypoints)
-        .map_err(|e| e.to_string())
+        .map_err(|e| FormatError::Json(e.to_string()))
 }
 
 /// Reads a path: `rectangle`, `trapezoid`, or a CSV or JSON file (JSON if it starts with `{`).
@@ -208,9 +246,9 @@ pub fn load(spec: &str) -> Result<Vec<Point>, PathFileError> {
             } else {
                 parse_csv(&text)
             };
-            parsed.map_err(|message| PathFileError::Format {
+            parsed.map_err(|source| PathFileError::Format {
                 path: path.into(),
-                message,
+                source,
             })?
         }
     };
@@ -260,11 +298,18 @@ mod tests {
             vec![Point { x: 1.0, y: 2.0 }, Point { x: 3.5, y: 4.0 }]
         );
         assert_eq!(
-            parse_csv("x,y\n1,2\n3,abc\n").unwrap_err(),
+            parse_csv("x,y\n1,2\n3,abc\n").unwrap_err().to_string(),
             "line 3: y `abc` is not a number"
         );
-        assert!(parse_csv("a,b\n").unwrap_err().contains("header"));
-        assert!(parse_csv("x,y\n1,2,3\n").unwrap_err().contains("line 2"));
+        assert!(matches!(
+            parse_csv("a,b\n"),
+            Err(FormatError::Header { line: 1, .. })
+        ));
+        assert_eq!(parse_csv(""), Err(FormatError::Empty));
+        assert_eq!(
+            parse_csv("x,y\n1,2,3\n"),
+            Err(FormatError::Fields { line: 2, count: 3 })
+        );
         assert_eq!(
             parse_json(r#"{"waypoints":[{"x":1,"y":2}]}"#).unwrap(),
             vec![Point { x: 1.0, y: 2.0 }]

@@ -42,7 +42,7 @@ const EVENT_BACKLOG: usize = 1024;
 pub enum SessionError {
     /// The emulator's options do not hold.
     #[error("emulator: {0}")]
-    Emulator(String),
+    Emulator(#[from] waylink_robot::options::OptionsError),
     /// The recording to replay could not be read.
     #[error(transparent)]
     Replay(#[from] RecordingError),
@@ -159,7 +159,7 @@ impl Connector {
                 target: target.clone(),
             },
             Address::Emulator(options) => {
-                let (firmware, link) = options.configs().map_err(SessionError::Emulator)?;
+                let (firmware, link) = options.configs()?;
                 let (robot, _task) = spawn_robot(Firmware::new(firmware), link, shutdown.clone());
                 Self::Emulator { robot }
             }
