@@ -1,5 +1,7 @@
 //! The robot's parameters (CONTROL.md, Table 1), with the paper's values as defaults, and
-//! their validation.
+//! their validation. The nine the ground station may set ([`ControllerParams`]) are described
+//! once, in [`CONTROLLER_PARAMS`] and [`CONTROLLER_ORDERS`]: names, units, defaults and ranges,
+//! which the validation reads and the daemon's API serves.
 
 use waylink_protocol::ControllerParams;
 
@@ -66,16 +68,16 @@ impl Default for RobotParams {
             max_motor_speed: 3.25,
             tick: 0.001,
             ticks_per_period: 5,
-            v_r: 40.0,
+            v_r: controller_default("v_r"),
             omega_r: 0.0,
-            v_min: 0.0,
-            v_max: 41.0,
-            omega_min: 0.0,
-            omega_max: 0.747,
-            k1: 0.0247,
-            k2: 2.9671,
-            k3: 0.552,
-            d_t: 27.0,
+            v_min: controller_default("v_min"),
+            v_max: controller_default("v_max"),
+            omega_min: controller_default("omega_min"),
+            omega_max: controller_default("omega_max"),
+            k1: controller_default("k1"),
+            k2: controller_default("k2"),
+            k3: controller_default("k3"),
+            d_t: controller_default("d_t"),
             command_delay: 1,
             increment: IncrementMode::PerPeriod,
         }
@@ -85,6 +87,270 @@ impl Default for RobotParams {
 /// Longest command delay supported, in control periods.
 pub const MAX_COMMAND_DELAY: u32 = 8;
 
+/// One controller parameter: an entry of [`CONTROLLER_PARAMS`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Param {
+    /// Field name in [`ControllerParams`] and [`RobotParams`], in overrides and in the API.
+    pub name: &'static str,
+    /// Name as the UI shows it (k₁, ω_max).
+    pub label: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// What it does, in a few words.
+    pub description: &'static str,
+    /// The paper's value (Pareto point A).
+    pub default: f64,
+    /// Lower bound.
+    pub min: f64,
+    /// Whether the lower bound itself is refused (d_T > 0).
+    pub min_exclusive: bool,
+    /// Upper bound, always allowed itself.
+    pub max: f64,
+}
+
+impl Param {
+    /// Whether `value` is within this parameter's own bounds (the [`CONTROLLER_ORDERS`] aside).
+    pub fn admits(&self, value: f64) -> bool {
+        let above_min = if self.min_exclusive {
+            value > self.min
+        } else {
+            value >= self.min
+        };
+        above_min && value <= self.max
+    }
+}
+
+/// A rule between two controller parameters: the value of `lower` must not exceed that of
+/// `upper`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Order {
+    /// Name of the parameter that must be the smaller (or equal).
+    pub lower: &'static str,
+    /// Name of the parameter that must be the larger (or equal).
+    pub upper: &'static str,
+}
+
+/// The controller parameters, in the order of [`ControllerParams`]' fields: a refusal's
+/// `OutOfRange` index is an index into this table.
+pub const CONTROLLER_PARAMS: [Param; 9] = [
+    Param {
+        name: "k1",
+        label: "k₁",
+        unit: "1/s",
+        description: "Kanayama gain on the longitudinal error x_e",
+        default: 0.0247,
+        min: 0.0,
+        min_exclusive: false,
+        max: 5.0,
+    },
+    Param {
+        name: "k2",
+        label: "k₂",
+        unit: "rad/mm²",
+        description: "Kanayama gain on the lateral error y_e",
+        default: 2.9671,
+        min: 0.0,
+        min_exclusive: false,
+        max: 5.0,
+    },
+    Param {
+        name: "k3",
+        label: "k₃",
+        unit: "rad/mm",
+        description: "Kanayama gain on the heading error θ_e",
+        default: 0.552,
+        min: 0.0,
+        min_exclusive: false,
+        max: 5.0,
+    },
+    Param {
+        name: "v_r",
+        label: "v_r",
+        unit: "mm/s",
+        description: "Reference linear velocity",
+        default: 40.0,
+        min: 0.0,
+        min_exclusive: false,
+        max: 200.0,
+    },
+    Param {
+        name: "v_min",
+        label: "v_min",
+        unit: "mm/s",
+        description: "Lower limit of the commanded linear velocity",
+        default: 0.0,
+        min: 0.0,
+        min_exclusive: false,
+        max: 200.0,
+    },
+    Param {
+        name: "v_max",
+        label: "v_max",
+        unit: "mm/s",
+        description: "Upper limit of the commanded linear velocity",
+        default: 41.0,
+        min: 0.0,
+        min_exclusive: false,
+        max: 200.0,
+    },
+    Param {
+        name: "omega_min",
+        label: "ω_min",
+        unit: "rad/s",
+        description: "Lower limit of the commanded angular velocity",
+        default: 0.0,
+        min: 0.0,
+        min_exclusive: false,
+        max: 10.0,
+    },
+    Param {
+        name: "omega_max",
+        label: "ω_max",
+        unit: "rad/s",
+        description: "Upper limit of the commanded angular velocity",
+        default: 0.747,
+        min: 0.0,
+        min_exclusive: false,
+        max: 10.0,
+    },
+    Param {
+        name: "d_t",
+        label: "d_T",
+        unit: "mm",
+        description: "Waypoint transition distance: this close to its target, the robot heads for the next waypoint",
+        default: 27.0,
+        min: 0.0,
+        min_exclusive: true,
+        max: 500.0,
+    },
+];
+
+/// The rules between controller parameters.
+pub const CONTROLLER_ORDERS: [Order; 2] = [
+    Order {
+        lower: "v_min",
+        upper: "v_max",
+    },
+    Order {
+        lower: "omega_min",
+        upper: "omega_max",
+    },
+];
+
+/// The values of the controller parameters, in [`CONTROLLER_PARAMS`] order.
+pub type ControllerValues = [f64; CONTROLLER_PARAMS.len()];
+
+/// The index in [`CONTROLLER_PARAMS`] (and among [`ControllerParams`]' fields) of the
+/// controller parameter named `name`.
+pub fn controller_index(name: &str) -> Option<usize> {
+    CONTROLLER_PARAMS.iter().position(|p| p.name == name)
+}
+
+/// The table's default of the controller parameter named `name` (NaN, which never validates,
+/// for a name the table lacks).
+fn controller_default(name: &str) -> f64 {
+    controller_index(name).map_or(f64::NAN, |i| CONTROLLER_PARAMS[i].default)
+}
+
+/// The field of `params` that is entry `index` of [`CONTROLLER_PARAMS`].
+///
+/// # Panics
+///
+/// If `index` is not an index of the table.
+pub fn controller_field(params: &ControllerParams, index: usize) -> f32 {
+    let mut copy = *params;
+    *controller_field_mut(&mut copy, index)
+}
+
+/// The field of `params` that is entry `index` of [`CONTROLLER_PARAMS`], to set it.
+///
+/// # Panics
+///
+/// If `index` is not an index of the table.
+pub fn controller_field_mut(params: &mut ControllerParams, index: usize) -> &mut f32 {
+    match index {
+        0 => &mut params.k1,
+        1 => &mut params.k2,
+        2 => &mut params.k3,
+        3 => &mut params.v_r,
+        4 => &mut params.v_min,
+        5 => &mut params.v_max,
+        6 => &mut params.omega_min,
+        7 => &mut params.omega_max,
+        8 => &mut params.d_t,
+        _ => panic!("no controller parameter {index}"),
+    }
+}
+
+/// Whether `value`, the value of `param`, keeps every [`CONTROLLER_ORDERS`] rule with another
+/// parameter whose own value is within its bounds (one that is not is refused by itself).
+fn ordered(param: &Param, value: f64, values: &ControllerValues) -> bool {
+    let admitted = |name| {
+        controller_index(name)
+            .filter(|&j| CONTROLLER_PARAMS[j].admits(values[j]))
+            .map(|j| values[j])
+    };
+    CONTROLLER_ORDERS.iter().all(|order| {
+        if order.lower == param.name {
+            admitted(order.upper).is_none_or(|upper| value <= upper)
+        } else if order.upper == param.name {
+            admitted(order.lower).is_none_or(|lower| value >= lower)
+        } else {
+            true
+        }
+    })
+}
+
+/// Checks controller parameter values against [`CONTROLLER_PARAMS`] and
+/// [`CONTROLLER_ORDERS`]; the error names the first refused, in table order.
+pub fn check_controller(values: &ControllerValues) -> Result<(), ParamError> {
+    for (index, (param, &value)) in CONTROLLER_PARAMS.iter().zip(values).enumerate() {
+        if !(param.admits(value) && ordered(param, value, values)) {
+            let index = index as u8;
+            return Err(ParamError {
+                name: param.name,
+                value,
+                range: Range::Controller(index),
+                index,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A parameter's valid range, as an error message states it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Range {
+    /// The range of the controller parameter at this index of [`CONTROLLER_PARAMS`]: its
+    /// bounds, or the parameter a [`CONTROLLER_ORDERS`] rule bounds it by (`[0, v_max] mm/s`).
+    Controller(u8),
+    /// Another parameter's range, in words.
+    Words(&'static str),
+}
+
+impl std::fmt::Display for Range {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let index = match *self {
+            Range::Controller(index) => usize::from(index),
+            Range::Words(words) => return f.write_str(words),
+        };
+        let param = &CONTROLLER_PARAMS[index];
+        let lower = CONTROLLER_ORDERS.iter().find(|o| o.upper == param.name);
+        let upper = CONTROLLER_ORDERS.iter().find(|o| o.lower == param.name);
+        f.write_str(if param.min_exclusive { "(" } else { "[" })?;
+        match lower {
+            Some(order) => f.write_str(order.lower)?,
+            None => write!(f, "{}", param.min)?,
+        }
+        f.write_str(", ")?;
+        match upper {
+            Some(order) => f.write_str(order.upper)?,
+            None => write!(f, "{}", param.max)?,
+        }
+        write!(f, "] {}", param.unit)
+    }
+}
+
 /// A parameter outside its valid range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("parameter {name} = {value} is out of range: {range}")]
@@ -93,28 +359,22 @@ pub struct ParamError {
     pub name: &'static str,
     /// Offending value.
     pub value: f64,
-    /// The valid range, in words.
-    pub range: &'static str,
-    /// Index in [`ControllerParams`] field order, for the protocol's refusal code (0 for the
-    /// fields ControllerParams does not carry).
+    /// The valid range.
+    pub range: Range,
+    /// Index in [`CONTROLLER_PARAMS`] (and [`ControllerParams`] field order), for the
+    /// protocol's refusal code (0 for the fields ControllerParams does not carry).
     pub index: u8,
 }
 
-fn check(
-    name: &'static str,
-    index: u8,
-    value: f64,
-    ok: bool,
-    range: &'static str,
-) -> Result<(), ParamError> {
+fn check(name: &'static str, value: f64, ok: bool, range: &'static str) -> Result<(), ParamError> {
     if ok && value.is_finite() {
         Ok(())
     } else {
         Err(ParamError {
             name,
             value,
-            range,
-            index,
+            range: Range::Words(range),
+            index: 0,
         })
     }
 }
@@ -148,109 +408,63 @@ impl RobotParams {
         self.validate_controller()?;
         check(
             "track_width",
-            0,
             self.track_width,
             self.track_width > 0.0,
             "> 0 mm",
         )?;
         check(
             "wheel_diameter",
-            0,
             self.wheel_diameter,
             self.wheel_diameter > 0.0,
             "> 0 mm",
         )?;
-        check(
-            "step_size",
-            0,
-            self.step_size,
-            self.step_size > 0.0,
-            "> 0 mm",
-        )?;
+        check("step_size", self.step_size, self.step_size > 0.0, "> 0 mm")?;
         check(
             "max_motor_speed",
-            0,
             self.max_motor_speed,
             self.max_motor_speed > 0.0,
             "> 0 rad/s",
         )?;
         check(
             "tick",
-            0,
             self.tick,
             self.tick > 0.0 && self.tick <= 1.0,
             "(0, 1] s",
         )?;
         check(
             "ticks_per_period",
-            0,
             f64::from(self.ticks_per_period),
             (1..=1000).contains(&self.ticks_per_period),
             "1 to 1000",
         )?;
         check(
             "omega_r",
-            0,
             self.omega_r,
             self.omega_r.abs() <= 10.0,
             "[-10, 10] rad/s",
         )?;
         check(
             "command_delay",
-            0,
             f64::from(self.command_delay),
             self.command_delay <= MAX_COMMAND_DELAY,
             "0 to 8 periods",
         )
     }
 
-    /// Checks the fields the ground station may set ([`ControllerParams`]).
+    /// Checks the fields the ground station may set ([`ControllerParams`]) against
+    /// [`CONTROLLER_PARAMS`].
     pub fn validate_controller(&self) -> Result<(), ParamError> {
-        check("k1", 0, self.k1, (0.0..=5.0).contains(&self.k1), "[0, 5]")?;
-        check("k2", 1, self.k2, (0.0..=5.0).contains(&self.k2), "[0, 5]")?;
-        check("k3", 2, self.k3, (0.0..=5.0).contains(&self.k3), "[0, 5]")?;
-        check(
-            "v_r",
-            3,
+        check_controller(&[
+            self.k1,
+            self.k2,
+            self.k3,
             self.v_r,
-            (0.0..=200.0).contains(&self.v_r),
-            "[0, 200] mm/s",
-        )?;
-        check(
-            "v_min",
-            4,
             self.v_min,
-            (0.0..=self.v_max).contains(&self.v_min),
-            "[0, v_max] mm/s",
-        )?;
-        check(
-            "v_max",
-            5,
             self.v_max,
-            (self.v_min..=200.0).contains(&self.v_max),
-            "[v_min, 200] mm/s",
-        )?;
-        check(
-            "omega_min",
-            6,
             self.omega_min,
-            (0.0..=self.omega_max).contains(&self.omega_min),
-            "[0, omega_max] rad/s",
-        )?;
-        check(
-            "omega_max",
-            7,
             self.omega_max,
-            (self.omega_min..=10.0).contains(&self.omega_max),
-            "[omega_min, 10] rad/s",
-        )?;
-        check(
-            "d_t",
-            8,
             self.d_t,
-            self.d_t > 0.0 && self.d_t <= 500.0,
-            "(0, 500] mm",
-        )
+        ])
     }
 
     /// These parameters with the controller fields replaced by `c`, validated.
@@ -300,6 +514,130 @@ mod tests {
         assert!((p.period() - 0.005).abs() < 1e-12);
     }
 
+    /// The table's defaults, as values in table order.
+    fn defaults() -> ControllerValues {
+        CONTROLLER_PARAMS.map(|p| p.default)
+    }
+
+    #[test]
+    fn the_tables_defaults_validate_and_are_the_robots() {
+        check_controller(&defaults()).unwrap();
+        let robot = RobotParams::default().controller();
+        for (index, param) in CONTROLLER_PARAMS.iter().enumerate() {
+            assert_eq!(
+                controller_field(&robot, index),
+                param.default as f32,
+                "{}",
+                param.name
+            );
+            assert_eq!(controller_index(param.name), Some(index));
+        }
+        assert_eq!(controller_index("gain"), None);
+        for order in CONTROLLER_ORDERS {
+            let (lower, upper) = (
+                controller_index(order.lower).unwrap(),
+                controller_index(order.upper).unwrap(),
+            );
+            assert!(lower < upper, "{order:?}");
+        }
+    }
+
+    /// The indices of the parameters an order ties entry `index` to.
+    fn partners(index: usize) -> Vec<usize> {
+        let name = CONTROLLER_PARAMS[index].name;
+        CONTROLLER_ORDERS
+            .iter()
+            .filter_map(|order| {
+                if name == order.lower {
+                    Some(order.upper)
+                } else if name == order.upper {
+                    Some(order.lower)
+                } else {
+                    None
+                }
+            })
+            .map(|other| controller_index(other).unwrap())
+            .collect()
+    }
+
+    /// Each bound of `param` with a value just inside and one just outside it, in the steps of
+    /// the type `from` converts to (`up` and `down` give its next value either way).
+    fn edges<T: Copy>(
+        param: &Param,
+        from: fn(f64) -> T,
+        up: fn(T) -> T,
+        down: fn(T) -> T,
+    ) -> [(T, T, T); 2] {
+        let (min, max) = (from(param.min), from(param.max));
+        let lower = if param.min_exclusive {
+            (min, up(min), min)
+        } else {
+            (min, min, down(min))
+        };
+        [lower, (max, max, up(max))]
+    }
+
+    #[test]
+    fn every_bound_is_enforced_and_a_refusal_names_its_entry() {
+        for (index, param) in CONTROLLER_PARAMS.iter().enumerate() {
+            // An order partner sits on the same bound, so that the order holds just inside.
+            for (bound, inside, outside) in edges(param, |v| v, f64::next_up, f64::next_down) {
+                let mut values = defaults();
+                for partner in partners(index) {
+                    values[partner] = bound;
+                }
+                values[index] = inside;
+                check_controller(&values)
+                    .unwrap_or_else(|e| panic!("{} = {inside}: {e}", param.name));
+                values[index] = outside;
+                let error = check_controller(&values).unwrap_err();
+                assert_eq!(
+                    (error.name, usize::from(error.index), error.value),
+                    (param.name, index, outside)
+                );
+                assert!(error.to_string().contains(param.unit), "{error}");
+            }
+            // The robot's own check (SetParams), on the f32 values the protocol carries.
+            let robot = RobotParams::default();
+            for (bound, inside, outside) in edges(param, |v| v as f32, f32::next_up, f32::next_down)
+            {
+                let mut sent = robot.controller();
+                for partner in partners(index) {
+                    *controller_field_mut(&mut sent, partner) = bound;
+                }
+                *controller_field_mut(&mut sent, index) = inside;
+                robot
+                    .with_controller(&sent)
+                    .unwrap_or_else(|e| panic!("{} = {inside}: {e}", param.name));
+                *controller_field_mut(&mut sent, index) = outside;
+                let error = robot.with_controller(&sent).unwrap_err();
+                assert_eq!((error.name, usize::from(error.index)), (param.name, index));
+            }
+        }
+    }
+
+    #[test]
+    fn a_crossed_order_refuses_its_lower_parameter() {
+        for order in CONTROLLER_ORDERS {
+            let (lower, upper) = (
+                controller_index(order.lower).unwrap(),
+                controller_index(order.upper).unwrap(),
+            );
+            let mut values = defaults();
+            values[lower] = 1.0;
+            values[upper] = 1.0;
+            check_controller(&values).unwrap();
+            values[lower] = 1.0_f64.next_up();
+            let error = check_controller(&values).unwrap_err();
+            assert_eq!(error.name, order.lower);
+            assert!(
+                error.range.to_string().contains(order.upper),
+                "{}",
+                error.range
+            );
+        }
+    }
+
     #[test]
     fn out_of_range_names_the_field_and_its_protocol_index() {
         let p = RobotParams {
@@ -334,5 +672,26 @@ mod tests {
         let mut bad = p.controller();
         bad.d_t = 0.0;
         assert_eq!(p.with_controller(&bad).unwrap_err().index, 8);
+    }
+
+    #[test]
+    fn a_range_reads_as_the_table_says_it() {
+        let error = |index: usize, value: f64| {
+            let mut values = defaults();
+            values[index] = value;
+            check_controller(&values).unwrap_err().to_string()
+        };
+        assert_eq!(
+            error(5, 500.0),
+            "parameter v_max = 500 is out of range: [v_min, 200] mm/s"
+        );
+        assert_eq!(
+            error(8, 0.0),
+            "parameter d_t = 0 is out of range: (0, 500] mm"
+        );
+        assert_eq!(
+            error(0, -1.0),
+            "parameter k1 = -1 is out of range: [0, 5] 1/s"
+        );
     }
 }

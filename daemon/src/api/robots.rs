@@ -305,7 +305,7 @@ pub async fn put_params(
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e.to_string()))?;
     merged.validate_controller().map_err(|e| {
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string())
-            .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range }))
+            .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range.to_string() }))
     })?;
     command(&state, &name, Command::SetParams(merged.controller())).await
 }
