@@ -7,6 +7,7 @@ use axum::body::Body;
 use axum::http::{Method, StatusCode};
 use common::*;
 use serde_json::{Value, json};
+use waylink_robot::params::{CONTROLLER_ORDERS, CONTROLLER_PARAMS};
 use waylink_robot::sim::{SimConfig, simulate};
 use waylinkd::session::status::MissionStateView;
 
@@ -245,7 +246,11 @@ async fn params_are_validated_merged_and_applied() {
         ),
         (Some(60.0), Some(0.03), Some(2.9671))
     );
-    assert_eq!(params["ranges"]["k1"], json!([0, 5]));
+    let (_, table) = d.get("/api/params").await;
+    assert_eq!(
+        (&params["table"], &params["orders"]),
+        (&table["table"], &table["orders"])
+    );
     let (code, body) = d
         .put_json("/api/robots/emu/params", &json!({"v_max": 500}))
         .await;
@@ -267,6 +272,55 @@ async fn params_are_validated_merged_and_applied() {
         Some(60.0),
         "a refused change changes nothing"
     );
+}
+
+#[tokio::test]
+async fn the_parameter_table_is_served_and_every_bound_answers_422() {
+    let d = TestDaemon::emulated();
+    let (code, body) = d.get("/api/params").await;
+    assert_eq!(code, StatusCode::OK, "{body}");
+    let table: Vec<Value> = CONTROLLER_PARAMS
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name, "label": p.label, "unit": p.unit, "description": p.description,
+                "default": p.default, "min": p.min, "min_exclusive": p.min_exclusive, "max": p.max,
+            })
+        })
+        .collect();
+    let orders: Vec<Value> = CONTROLLER_ORDERS
+        .iter()
+        .map(|o| json!({ "lower": o.lower, "upper": o.upper }))
+        .collect();
+    assert_eq!(body, json!({ "table": table, "orders": orders }));
+    assert_eq!(body["table"][0]["label"], "k₁");
+    assert_eq!(body["table"][8]["min_exclusive"], true);
+
+    d.connected("emu").await;
+    for p in CONTROLLER_PARAMS {
+        let below = if p.min_exclusive { p.min } else { p.min - 1.0 };
+        for value in [below, p.max + 1.0] {
+            let change = [(p.name.to_string(), json!(value))].into_iter().collect();
+            let (code, answer) = d
+                .put_json("/api/robots/emu/params", &Value::Object(change))
+                .await;
+            assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+            assert_eq!(
+                (
+                    &answer["detail"]["field"],
+                    answer["detail"]["value"].as_f64()
+                ),
+                (&json!(p.name), Some(value)),
+                "{answer}"
+            );
+            let error = answer["error"].as_str().unwrap();
+            assert!(error.contains(p.unit), "{error}");
+        }
+    }
+    let (_, params) = d.get("/api/robots/emu/params").await;
+    for p in CONTROLLER_PARAMS {
+        assert_eq!(params[p.name].as_f64(), Some(p.default), "{}", p.name);
+    }
 }
 
 #[tokio::test]

@@ -2,6 +2,7 @@
 
 pub mod error;
 pub mod metrics;
+pub mod params;
 pub mod plan;
 pub mod robots;
 pub mod web;
@@ -78,6 +79,7 @@ pub fn router(state: AppState) -> Router {
         )
         .route("/api/robots/{name}/runs", get(robots::runs))
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
+        .route("/api/params", get(params::get))
         .route("/api/plan", post(plan::post))
         .route("/api/runs", get(robots::all_runs))
         .route(

@@ -11,12 +11,14 @@ use serde_json::{Value, json};
 use tokio::sync::oneshot;
 use waylink_protocol::{Command, ControllerParams, Pose};
 use waylink_robot::control::Point;
-use waylink_robot::params::RobotParams;
+use waylink_robot::params::{
+    CONTROLLER_PARAMS, check_controller, controller_field, controller_field_mut, controller_index,
+};
 use waylink_robot::paths::{PathError, parse_csv, validate_path};
 
 use super::AppState;
 use super::error::ApiError;
-use crate::session::outcome::{Ending, PARAM_FIELDS, describe};
+use crate::session::outcome::{Ending, describe};
 use crate::session::status::RobotStatus;
 use crate::session::task::{Request, SessionHandle};
 
@@ -246,7 +248,7 @@ pub async fn set_pose(
     .await
 }
 
-/// `GET /api/robots/{name}/params`: the controller parameters, with their valid ranges.
+/// `GET /api/robots/{name}/params`: the controller parameters, with the parameter table.
 pub async fn get_params(
     State(state): State<AppState>,
     Path(name): Path<String>,
@@ -260,14 +262,11 @@ fn tidy(value: f32) -> f64 {
 }
 
 fn params_json(p: &ControllerParams) -> Value {
-    json!({
-        "k1": tidy(p.k1), "k2": tidy(p.k2), "k3": tidy(p.k3), "v_r": tidy(p.v_r), "v_min": tidy(p.v_min),
-        "v_max": tidy(p.v_max), "omega_min": tidy(p.omega_min), "omega_max": tidy(p.omega_max), "d_t": tidy(p.d_t),
-        "ranges": {
-            "k1": [0, 5], "k2": [0, 5], "k3": [0, 5], "v_r": [0, 200], "v_min": [0, "v_max"], "v_max": ["v_min", 200],
-            "omega_min": [0, "omega_max"], "omega_max": ["omega_min", 10], "d_t": ["> 0", 500]
-        }
-    })
+    let mut body = super::params::table_json();
+    for (index, param) in CONTROLLER_PARAMS.iter().enumerate() {
+        body[param.name] = json!(tidy(controller_field(p, index)));
+    }
+    body
 }
 
 /// `PUT /api/robots/{name}/params`: any subset of the controller parameters.
@@ -279,35 +278,31 @@ pub async fn put_params(
 ) -> Result<Json<Value>, ApiError> {
     let current = session(&state, &name)?.status().params;
     let changes: serde_json::Map<String, Value> = json_body(&headers, &body(raw)?)?;
-    let mut merged = RobotParams::default()
-        .with_controller(&current)
-        .unwrap_or_default();
-    let mut value = serde_json::to_value(merged).expect("params serialise");
+    let mut values = std::array::from_fn(|index| tidy(controller_field(&current, index)));
     for (key, v) in changes {
-        if !PARAM_FIELDS.contains(&key.as_str()) {
-            return Err(ApiError::new(
+        let index = controller_index(&key).ok_or_else(|| {
+            let known: Vec<_> = CONTROLLER_PARAMS.iter().map(|p| p.name).collect();
+            ApiError::new(
                 StatusCode::UNPROCESSABLE_ENTITY,
-                format!(
-                    "unknown parameter `{key}` (known: {})",
-                    PARAM_FIELDS.join(", ")
-                ),
-            ));
-        }
-        if !v.is_number() {
-            return Err(ApiError::new(
+                format!("unknown parameter `{key}` (known: {})", known.join(", ")),
+            )
+        })?;
+        values[index] = v.as_f64().ok_or_else(|| {
+            ApiError::new(
                 StatusCode::BAD_REQUEST,
                 format!("parameter `{key}` must be a number"),
-            ));
-        }
-        value[key] = v;
+            )
+        })?;
     }
-    merged = serde_json::from_value(value)
-        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e.to_string()))?;
-    merged.validate_controller().map_err(|e| {
+    check_controller(&values).map_err(|e| {
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string())
             .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range.to_string() }))
     })?;
-    command(&state, &name, Command::SetParams(merged.controller())).await
+    let mut next = current;
+    for (index, value) in values.into_iter().enumerate() {
+        *controller_field_mut(&mut next, index) = value as f32;
+    }
+    command(&state, &name, Command::SetParams(next)).await
 }
 
 /// `GET /api/robots/{name}/runs`

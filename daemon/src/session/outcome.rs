@@ -2,20 +2,7 @@
 //! command route and the `command` event every viewer (and every recording) gets.
 
 use waylink_protocol::{AckResult, Command, CommandOutcome, CommandRefusal};
-
-/// The controller parameters, in the order of the protocol's `ControllerParams` (a refusal's
-/// `OutOfRange` index counts in this order).
-pub const PARAM_FIELDS: [&str; 9] = [
-    "k1",
-    "k2",
-    "k3",
-    "v_r",
-    "v_min",
-    "v_max",
-    "omega_min",
-    "omega_max",
-    "d_t",
-];
+use waylink_robot::params::CONTROLLER_PARAMS;
 
 /// The kind of ending, which the API maps to an HTTP status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,9 +61,9 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
             ),
             CommandRefusal::OutOfRange(index) => {
                 let field = match command {
-                    Command::SetParams(_) => {
-                        PARAM_FIELDS.get(usize::from(index)).copied().unwrap_or("?")
-                    }
+                    Command::SetParams(_) => CONTROLLER_PARAMS
+                        .get(usize::from(index))
+                        .map_or("?", |param| param.name),
                     _ => "value",
                 };
                 (
