@@ -1,8 +1,9 @@
 //! The browser UI in headless Chromium (Debian's `chromium` and `chromium-driver`), driven
 //! through WebDriver against a real `waylinkd`: load the page, add waypoints by clicking the
 //! arena, upload, start, watch the robot move and the run appear in the table; import a CSV;
-//! see the error for an invalid path; plan around obstacles; see the lost-link warning when a
-//! robot's link goes away.
+//! see the error for an invalid path; plan around obstacles; see the parameters form built from
+//! the daemon's parameter table refuse, apply and reset values; see the lost-link warning when
+//! a robot's link goes away.
 //! Screenshots of each step go to `target/browser-screenshots/`. Without Chromium the test
 //! says so and passes, except in CI (`CI=true`), where a missing browser is a failure.
 
@@ -73,6 +74,54 @@ async fn wait_text(
 async fn js(client: &Client, script: &str) -> serde_json::Value {
     client.execute(script, vec![]).await.unwrap()
 }
+
+/// Polls `script`'s result until `pred` holds, within `secs`.
+async fn wait_js(
+    client: &Client,
+    script: &str,
+    secs: u64,
+    what: &str,
+    pred: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(secs);
+    loop {
+        let value = js(client, script).await;
+        if pred(&value) {
+            return value;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "{what}: `{script}` still gives {value} after {secs} s"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The numbers in a JSON array (integers and floats alike).
+fn numbers(value: &serde_json::Value) -> Vec<Option<f64>> {
+    value
+        .as_array()
+        .map_or_else(Vec::new, |a| a.iter().map(|v| v.as_f64()).collect())
+}
+
+async fn click(client: &Client, css: &str) {
+    client
+        .find(Locator::Css(css))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+}
+
+async fn type_into(client: &Client, css: &str, text: &str) {
+    let input = client.find(Locator::Css(css)).await.unwrap();
+    input.clear().await.unwrap();
+    input.send_keys(text).await.unwrap();
+}
+
+const FORM_VALUES: &str =
+    "return [...document.querySelectorAll('#params-form input')].map((i) => Number(i.value))";
 
 async fn click_canvas(client: &Client, x: f64, y: f64) {
     let canvas = client.find(Locator::Css("#arena")).await.unwrap();
@@ -166,6 +215,31 @@ async fn the_ground_station_page_flies_a_robot() {
     })
     .await;
     shot(&client, "01-loaded").await;
+
+    // The parameters form: the entries of the daemon's table, with the robot's values.
+    let (_, table) = daemon.get("/api/params").unwrap();
+    let table = table["table"].as_array().unwrap().clone();
+    assert_eq!(table.len(), 9);
+    let name = |p: &serde_json::Value| p["name"].as_str().unwrap().to_string();
+    let labels: Vec<_> = table
+        .iter()
+        .map(|p| serde_json::json!([p["label"], format!("param-{}", name(p))]))
+        .collect();
+    wait_js(
+        &client,
+        "return [...document.querySelectorAll('#params-form label')].map((l) => [l.textContent, l.htmlFor])",
+        10,
+        "the form's labels",
+        |v| *v == serde_json::json!(labels),
+    )
+    .await;
+    let (_, current) = daemon.get("/api/robots/emu/params").unwrap();
+    let values: Vec<_> = table.iter().map(|p| current[name(p)].as_f64()).collect();
+    assert!(values.iter().all(Option::is_some), "{current}");
+    wait_js(&client, FORM_VALUES, 10, "the robot's values", |v| {
+        numbers(v) == values
+    })
+    .await;
 
     // 2. Waypoints by clicking the arena.
     for (x, y) in [
@@ -334,6 +408,36 @@ async fn the_ground_station_page_flies_a_robot() {
     let obstacles = js(&client, "return window.waylink.state.obstacles.length").await;
     assert_eq!(obstacles, serde_json::json!(4));
     shot(&client, "07-planned").await;
+
+    // 7b. Parameters: the form refuses a value outside the table's range, applies values
+    // inside it, and "Paper defaults" shows the table's defaults.
+    click(&client, "#params-panel summary").await;
+    type_into(&client, "#param-d_t", "0").await;
+    click(&client, "#apply-params").await;
+    wait_text(&client, "#api-error", 5, "the form's refusal", |t| {
+        t.contains("d_t must be in (0, 500] mm")
+    })
+    .await;
+    type_into(&client, "#param-d_t", "30").await;
+    type_into(&client, "#param-v_max", "45").await;
+    click(&client, "#apply-params").await;
+    wait_text(&client, "#params-result", 10, "parameters applied", |t| {
+        t == "applied"
+    })
+    .await;
+    let (_, current) = daemon.get("/api/robots/emu/params").unwrap();
+    assert_eq!(
+        (current["d_t"].as_f64(), current["v_max"].as_f64()),
+        (Some(30.0), Some(45.0)),
+        "{current}"
+    );
+    shot(&client, "07b-params-applied").await;
+    click(&client, "#default-params").await;
+    let defaults: Vec<_> = table.iter().map(|p| p["default"].as_f64()).collect();
+    wait_js(&client, FORM_VALUES, 5, "the table's defaults", |v| {
+        numbers(v) == defaults
+    })
+    .await;
 
     // 8. The lost-link warning: switch to the TCP robot and kill its emulator.
     client.execute("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));", vec![]).await.unwrap();

@@ -5,14 +5,10 @@ import { api, Telemetry } from './api.js';
 import { ArenaView } from './arena.js';
 import { TimeChart } from './chart.js';
 import { PathEditor } from './editor.js';
+import { ParamsForm } from './params.js';
 import { parseCsv, parseJson, rectangle, simplify, toCsv, toJson, validatePath } from './path.js';
 
 const $ = (id) => document.getElementById(id);
-const PARAMS = [
-  ['k1', 'k₁', '1/s', 0, 5, 0.0247], ['k2', 'k₂', 'rad/mm²', 0, 5, 2.9671], ['k3', 'k₃', 'rad/mm', 0, 5, 0.552],
-  ['v_r', 'v_r', 'mm/s', 0, 200, 40], ['v_min', 'v_min', 'mm/s', 0, 200, 0], ['v_max', 'v_max', 'mm/s', 0, 200, 41],
-  ['omega_min', 'ω_min', 'rad/s', 0, 10, 0], ['omega_max', 'ω_max', 'rad/s', 0, 10, 0.747], ['d_t', 'd_T', 'mm', 0.001, 500, 27],
-];
 const MAX_TRAIL = 20000;
 const MAX_COMMAND_LOG = 5;
 
@@ -305,40 +301,32 @@ $('set-pose').onclick = () => run(() => api('POST', `/api/robots/${state.robot}/
 
 // ----- parameters -----
 
-function buildParamsForm() {
-  const form = $('params-form');
-  for (const [key, label, unit, min, max, value] of PARAMS) {
-    const l = document.createElement('label'); l.textContent = label; l.htmlFor = `param-${key}`;
-    const input = document.createElement('input');
-    Object.assign(input, { id: `param-${key}`, type: 'number', min, max, step: 'any', value, required: true });
-    input.title = `${min} to ${max} ${unit}`;
-    const u = document.createElement('span'); u.className = 'muted'; u.textContent = `${unit} [${min}, ${max}]`;
-    form.append(l, input, u);
+let paramsForm = null;
+
+/** The parameters form, once the daemon's parameter table has arrived (asked again after a failure). */
+function params() {
+  if (!paramsForm) {
+    paramsForm = api('GET', '/api/params').then(({ table, orders }) => new ParamsForm($('params-form'), table, orders));
+    paramsForm.catch(() => { paramsForm = null; });
   }
+  return paramsForm;
 }
 
 async function loadParams() {
   try {
-    const p = await api('GET', `/api/robots/${state.robot}/params`);
-    for (const [key] of PARAMS) $(`param-${key}`).value = p[key];
+    const [form, values] = await Promise.all([params(), api('GET', `/api/robots/${state.robot}/params`)]);
+    form.show(values);
   } catch (error) {
     showError('api-error', error);
   }
 }
 
 $('apply-params').onclick = () => run(async () => {
-  const body = {};
-  for (const [key, , , min, max] of PARAMS) {
-    const value = Number($(`param-${key}`).value);
-    if (!Number.isFinite(value) || value < min || value > max) throw new Error(`${key} must be between ${min} and ${max}`);
-    body[key] = value;
-  }
-  if (body.v_min > body.v_max) throw new Error('v_min must not exceed v_max');
-  if (body.omega_min > body.omega_max) throw new Error('omega_min must not exceed omega_max');
-  await api('PUT', `/api/robots/${state.robot}/params`, body);
+  const form = await params();
+  await api('PUT', `/api/robots/${state.robot}/params`, form.values());
   $('params-result').textContent = 'applied';
 });
-$('default-params').onclick = () => { for (const [key, , , , , value] of PARAMS) $(`param-${key}`).value = value; };
+$('default-params').onclick = () => run(async () => (await params()).showDefaults());
 
 // ----- path editing on the arena -----
 
@@ -537,7 +525,7 @@ function frame() {
       selected: editor.selected,
       stroke: state.stroke,
       target: state.status?.mission?.target ?? null,
-      dT: state.status?.params?.d_t ?? 27,
+      dT: state.status?.params?.d_t,
       trail: state.trail,
       pose: state.pose,
       stale: state.stale,
@@ -556,7 +544,7 @@ function resize() {
 }
 
 window.addEventListener('resize', resize);
-buildParamsForm();
+params().catch((error) => showError('api-error', error));
 resize();
 loadRobots();
 requestAnimationFrame(frame);
