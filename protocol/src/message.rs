@@ -34,25 +34,27 @@ pub struct Pose {
 }
 
 /// Controller parameters the ground station may change at run time (CONTROL.md, Table 1).
+/// Their defaults and valid ranges are the robot's: the parameter table in `waylink-robot`
+/// (`params::CONTROLLER_PARAMS`, in this field order), served by `GET /api/params`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerParams {
-    /// Kanayama gain on the longitudinal error x_e, 1/s. Valid range [0, 5].
+    /// Kanayama gain on the longitudinal error x_e, 1/s.
     pub k1: f32,
-    /// Kanayama gain on the lateral error y_e, rad/mm². Valid range [0, 5].
+    /// Kanayama gain on the lateral error y_e, rad/mm².
     pub k2: f32,
-    /// Kanayama gain on the heading error, rad/mm. Valid range [0, 5].
+    /// Kanayama gain on the heading error, rad/mm.
     pub k3: f32,
-    /// Reference linear velocity v_r, mm/s. Valid range [0, 200].
+    /// Reference linear velocity v_r, mm/s.
     pub v_r: f32,
-    /// Lower linear velocity limit v_min, mm/s. Valid range [0, v_max].
+    /// Lower linear velocity limit v_min, mm/s.
     pub v_min: f32,
-    /// Upper linear velocity limit v_max, mm/s. Valid range [v_min, 200].
+    /// Upper linear velocity limit v_max, mm/s.
     pub v_max: f32,
-    /// Lower angular velocity limit ω_min, rad/s. Valid range [0, ω_max].
+    /// Lower angular velocity limit ω_min, rad/s.
     pub omega_min: f32,
-    /// Upper angular velocity limit ω_max, rad/s. Valid range [ω_min, 10].
+    /// Upper angular velocity limit ω_max, rad/s.
     pub omega_max: f32,
-    /// Waypoint transition distance d_T, mm. Valid range (0, 500].
+    /// Waypoint transition distance d_T, mm.
     pub d_t: f32,
 }
 
