@@ -2,6 +2,7 @@
 
 pub mod error;
 pub mod metrics;
+pub mod params;
 pub mod plan;
 pub mod robots;
 pub mod runs;
@@ -79,6 +80,7 @@ pub fn router(state: AppState) -> Router {
         )
         .route("/api/robots/{name}/runs", get(runs::of_robot))
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
+        .route("/api/params", get(params::get))
         .route("/api/plan", post(plan::post))
         .route("/api/runs", get(runs::all))
         .route("/api/runs/{id}", get(runs::get).delete(runs::delete))
