@@ -33,7 +33,8 @@ pub struct Pose {
     pub theta: f32,
 }
 
-/// Controller parameters the ground station may change at run time (CONTROL.md, Table 1).
+/// Controller parameters the ground station may change at run time (docs/CONTROL.md,
+/// "Parameters").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerParams {
     /// Kanayama gain on the longitudinal error x_e, 1/s. Valid range [0, 5].

@@ -1,4 +1,4 @@
-//! The control loop of CONTROL.md, equation by equation: pure, deterministic, no IO, no
+//! The control loop of docs/CONTROL.md, equation by equation: pure, deterministic, no IO, no
 //! clock and no allocation. Only `core` arithmetic and the float functions `sqrt`,
 //! `sin_cos` and `atan2` are used, so it ports to a microcontroller with `libm`.
 //!

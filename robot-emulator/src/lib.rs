@@ -6,7 +6,7 @@
 //! ```text
 //! transport (PTY | serial | TCP | in-memory) ─▶ link::LinkShaper (baud pacing, faults)
 //!   ─▶ firmware::Firmware (protocol, mission state, failsafe, telemetry)
-//!   ─▶ control::Drive (CONTROL.md: eqs 3–31, 200 Hz control, 1 kHz steppers)
+//!   ─▶ control::Drive (docs/CONTROL.md: eqs 3–31, 200 Hz control, 1 kHz steppers)
 //! ```
 //!
 //! - [`params`]: every parameter of the robot and controller, the paper's values as default.

@@ -1,5 +1,5 @@
-//! The paper's tracking metrics (CONTROL.md, "Metrics"), accumulated one sample per control
-//! period. The simulator and the daemon's live run scoring both use this module.
+//! The paper's tracking metrics (docs/CONTROL.md, "Metrics"), accumulated one sample per
+//! control period. The simulator and the daemon's live run scoring both use this module.
 
 use crate::control::Point;
 

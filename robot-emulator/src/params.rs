@@ -1,10 +1,10 @@
-//! The robot's parameters (CONTROL.md, Table 1), with the paper's values as defaults, and
-//! their validation.
+//! The robot's parameters (docs/CONTROL.md, "Parameters"), with the paper's values as
+//! defaults, and their validation.
 
 use waylink_protocol::ControllerParams;
 
-/// How a period's wheel-angle increment reaches the stepper accumulators (CONTROL.md, "Every
-/// stepper tick", item 1).
+/// How a period's wheel-angle increment reaches the stepper accumulators (docs/CONTROL.md,
+/// "Every stepper tick", eq 27).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IncrementMode {
