@@ -9,6 +9,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Parser;
 use tokio::sync::watch;
+use waylink_robot::logging::{self, LogFormat};
 use waylink_robot::signal::shutdown_signal;
 use waylinkd::api::{AppState, router};
 use waylinkd::config::{FileConfig, Overrides, Settings, TOKEN_ENV};
@@ -49,6 +50,10 @@ struct Cli {
     /// needs the `foxglove` feature; off by default).
     #[arg(long, value_name = "ADDR")]
     foxglove: Option<std::net::SocketAddr>,
+    /// Log to standard error as text (coloured only on a terminal) or as one JSON object a
+    /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
 }
 
 #[derive(clap::Subcommand)]
@@ -75,13 +80,11 @@ fn plan_command(request: &std::path::Path) -> Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let cli = Cli::parse();
+    if let Err(error) = logging::init(cli.log_format) {
+        eprintln!("error: {error}");
+        return std::process::ExitCode::FAILURE;
+    }
     if let Some(Commands::Plan { request }) = &cli.command {
         return match plan_command(request) {
             Ok(()) => std::process::ExitCode::SUCCESS,

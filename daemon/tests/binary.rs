@@ -1,13 +1,18 @@
-//! The `waylinkd` binary: starts, serves, logs its URL, and exits 0 on SIGTERM and SIGINT.
+//! The `waylinkd` binary: starts, serves, logs its URL (as text without colours on a pipe, or
+//! as JSON lines), and exits 0 on SIGTERM and SIGINT.
 
+use std::cell::RefCell;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
 
-/// What `waylinkd` logged, line by line.
-struct Log(std::sync::mpsc::Receiver<String>);
+/// What `waylinkd` logged, line by line, and the lines read so far.
+struct Log {
+    lines: std::sync::mpsc::Receiver<String>,
+    read: RefCell<Vec<String>>,
+}
 
 impl Log {
     /// The text after `needle` on the first line (from here on) that holds it, up to the next
@@ -17,26 +22,48 @@ impl Log {
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             let line = self
-                .0
+                .lines
                 .recv_timeout(left)
                 .unwrap_or_else(|_| panic!("waylinkd logged no `{needle}`"));
-            if let Some(rest) = line.split(needle).nth(1) {
-                return rest.split(['/', ' ']).next().unwrap_or("").to_string();
+            let found = line
+                .split(needle)
+                .nth(1)
+                .map(|rest| rest.split(['/', ' ']).next().unwrap_or("").to_string());
+            self.read.borrow_mut().push(line);
+            if let Some(found) = found {
+                return found;
+            }
+        }
+    }
+
+    /// Every line of the log, once the process has closed its standard error.
+    fn all(self) -> Vec<String> {
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        let mut lines = self.read.into_inner();
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => lines.push(line),
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return lines,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    panic!("waylinkd's standard error stayed open: {lines:?}")
+                }
             }
         }
     }
 }
 
-/// Runs waylinkd with `args`, lets `check` look at it while it runs (given its HTTP address
-/// and its log), then sends `signal` and expects a clean exit.
-fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) {
+/// Runs waylinkd with `args` and its standard error on a pipe, lets `check` look at it while it
+/// runs (given its HTTP address and its log), then sends `signal`, expects a clean exit and
+/// returns the log.
+fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) -> Log {
     let dir = common::TempDir::new("binary");
     let mut child = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
         .args(["--listen", "127.0.0.1:0", "--data-dir"])
         .arg(&dir.0)
         .args(args)
         .env("RUST_LOG", "info")
-        .env("NO_COLOR", "1")
+        .env_remove("NO_COLOR")
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -47,7 +74,10 @@ fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) {
             let _ = line_tx.send(line);
         }
     });
-    let log = Log(line_rx);
+    let log = Log {
+        lines: line_rx,
+        read: RefCell::default(),
+    };
     let addr = log.after("open http://");
     check(&addr, &log);
     assert_eq!(unsafe_kill(child.id(), signal), 0);
@@ -55,7 +85,7 @@ fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) {
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             assert!(status.success(), "exit status {status}");
-            break;
+            return log;
         }
         assert!(
             std::time::Instant::now() < deadline,
@@ -136,6 +166,49 @@ fn a_signal_right_after_ready_is_still_handled() {
         run_and_signal(15, &[], |_, _| {});
         run_and_signal(2, &[], |_, _| {});
     }
+}
+
+#[test]
+fn text_logs_on_a_pipe_have_no_colours() {
+    let lines = run_and_signal(15, &[], health).all();
+    assert!(
+        lines.iter().any(|line| line.contains("waylinkd ready")),
+        "{lines:?}"
+    );
+    assert!(lines.iter().all(|line| !line.contains('\x1b')), "{lines:?}");
+}
+
+#[test]
+fn json_logs_are_one_object_a_line() {
+    let lines = run_and_signal(15, &["--log-format", "json"], health).all();
+    let messages: Vec<String> = lines
+        .iter()
+        .map(|line| {
+            let event: serde_json::Value = serde_json::from_str(line)
+                .unwrap_or_else(|error| panic!("not JSON ({error}): {line}"));
+            assert!(event["level"].is_string(), "{line}");
+            event["fields"]["message"]
+                .as_str()
+                .unwrap_or_else(|| panic!("no fields.message: {line}"))
+                .to_string()
+        })
+        .collect();
+    assert!(
+        messages.iter().any(|m| m.starts_with("waylinkd ready")),
+        "{messages:?}"
+    );
+    assert_eq!(messages.last().map(String::as_str), Some("stopped"));
+}
+
+#[test]
+fn refuses_an_unknown_log_format() {
+    let output = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
+        .args(["--log-format", "xml"])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("possible values: text, json"), "{stderr}");
 }
 
 #[test]

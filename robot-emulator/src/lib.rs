@@ -20,11 +20,13 @@
 //! - [`options`]: emulator settings as CLI flags or `key=value` address options.
 //! - [`plot`]: SVG plots of a simulated run.
 //! - [`signal`]: waiting for SIGINT or SIGTERM.
+//! - [`logging`]: the log output of both binaries, text or JSON (`--log-format`).
 //! - [`mopso`], [`tune`]: multi-objective particle swarm tuning of the controller gains.
 
 pub mod control;
 pub mod firmware;
 pub mod link;
+pub mod logging;
 pub mod metrics;
 pub mod mopso;
 pub mod options;

@@ -16,6 +16,7 @@ use tokio::sync::watch;
 use waylink_robot::control::Pose;
 use waylink_robot::firmware::Firmware;
 use waylink_robot::link::spawn_robot;
+use waylink_robot::logging::{self, LogFormat};
 use waylink_robot::options::{EmulatorOptions, apply_params, pose};
 use waylink_robot::params::RobotParams;
 use waylink_robot::signal::shutdown_signal;
@@ -31,6 +32,10 @@ use waylink_robot::{paths, plot, transport};
 struct Cli {
     #[command(subcommand)]
     command: Commands,
+    /// Log to standard error as text (coloured only on a terminal) or as one JSON object a
+    /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
 }
 
 #[derive(Subcommand)]
@@ -125,13 +130,12 @@ struct SimArgs {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let result = match Cli::parse().command {
+    let cli = Cli::parse();
+    if let Err(error) = logging::init(cli.log_format) {
+        eprintln!("error: {error}");
+        return ExitCode::FAILURE;
+    }
+    let result = match cli.command {
         Commands::Serve(args) => serve(args),
         Commands::Sim(args) => sim(args),
         Commands::Tune(args) => tune(args),
