@@ -278,7 +278,7 @@ async fn params_are_validated_merged_and_applied() {
 
 #[tokio::test]
 async fn the_parameter_table_is_served_and_every_bound_answers_422() {
-    let d = TestDaemon::emulated();
+    let d = TestDaemon::emulated().await;
     let (code, body) = d.get("/api/params").await;
     assert_eq!(code, StatusCode::OK, "{body}");
     let table: Vec<Value> = CONTROLLER_PARAMS

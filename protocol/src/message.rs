@@ -33,7 +33,7 @@ pub struct Pose {
     pub theta: f32,
 }
 
-/// Controller parameters the ground station may change at run time (CONTROL.md, Table 1).
+/// Controller parameters the ground station may change at run time (docs/CONTROL.md, "Parameters").
 /// Their defaults and valid ranges are the robot's: the parameter table in `waylink-robot`
 /// (`params::CONTROLLER_PARAMS`, in this field order), served by `GET /api/params`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
