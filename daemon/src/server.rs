@@ -65,7 +65,11 @@ impl Daemon {
     /// Opens the store and starts every robot's session (and the live Foxglove server if
     /// `settings` ask for it).
     pub async fn start(settings: &Settings) -> Result<Self, ServerError> {
-        let store = Store::open(&settings.data_dir).map_err(|source| ServerError::Store {
+        let dir = settings.data_dir.clone();
+        let opened = tokio::task::spawn_blocking(move || Store::open(&dir))
+            .await
+            .unwrap_or_else(|_| Err(StoreError::Closed));
+        let store = opened.map_err(|source| ServerError::Store {
             dir: settings.data_dir.clone(),
             source,
         })?;
