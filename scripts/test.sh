@@ -1,7 +1,15 @@
 #!/usr/bin/env bash
 # Runs every test of the workspace (unit, integration, doc tests), with every cargo feature
-# (the optional Foxglove live server included).
+# (the optional Foxglove live server included): with cargo-nextest where it is installed
+# (scripts/install-test-deps.sh installs it), else with plain `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo nextest run --workspace --release --all-features --no-fail-fast
-cargo test --workspace --release --all-features --doc
+if cargo nextest --version >/dev/null 2>&1; then
+  cargo nextest run --workspace --release --all-features --no-fail-fast
+  cargo test --workspace --release --all-features --doc
+else
+  echo "test.sh: cargo-nextest is not installed, running the tests with cargo test instead" \
+    "(scripts/install-test-deps.sh installs it)" >&2
+  # cargo test runs the doc tests too.
+  cargo test --workspace --release --all-features --no-fail-fast
+fi
