@@ -49,6 +49,10 @@ struct Cli {
     /// needs the `foxglove` feature; off by default).
     #[arg(long, value_name = "ADDR")]
     foxglove: Option<std::net::SocketAddr>,
+    /// Resolve the settings as a start would, print what would run and exit: 0 if they are
+    /// valid. Opens no database, binds no port and starts no robot.
+    #[arg(long)]
+    check_config: bool,
 }
 
 #[derive(clap::Subcommand)]
@@ -91,6 +95,9 @@ fn main() -> std::process::ExitCode {
             }
         };
     }
+    if cli.check_config {
+        return check_config(cli);
+    }
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(runtime) => runtime,
         Err(error) => {
@@ -128,7 +135,9 @@ async fn start_live(
     Ok(Some(live))
 }
 
-async fn run(cli: Cli) -> Result<()> {
+/// The settings a start with these flags runs with: the flags over the file over the defaults,
+/// the token from the environment last.
+fn resolve_settings(cli: Cli) -> Result<Settings> {
     let file = match &cli.config {
         Some(path) => FileConfig::load(path).map_err(anyhow::Error::msg)?,
         None => FileConfig::default(),
@@ -141,8 +150,53 @@ async fn run(cli: Cli) -> Result<()> {
         foxglove: cli.foxglove,
         robots: cli.robots,
     };
-    let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())
-        .map_err(anyhow::Error::msg)?;
+    let settings =
+        Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok()).map_err(anyhow::Error::msg);
+    match &cli.config {
+        Some(path) => settings.with_context(|| format!("settings from {}", path.display())),
+        None => settings,
+    }
+}
+
+/// `--check-config`: prints what a start would run (never the token itself), or why it would
+/// not start.
+fn check_config(cli: Cli) -> std::process::ExitCode {
+    let config = cli.config.clone();
+    let settings = match resolve_settings(cli) {
+        Ok(settings) => settings,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match &config {
+        Some(path) => println!("config file: {}", path.display()),
+        None => println!("config file: none"),
+    }
+    println!("listen: {}", settings.listen);
+    println!("data dir: {}", settings.data_dir.display());
+    println!(
+        "token: {}",
+        if settings.token.is_some() {
+            "set"
+        } else {
+            "not set"
+        }
+    );
+    println!("link timeout: {} ms", settings.link_timeout_ms);
+    match settings.foxglove {
+        Some(address) => println!("foxglove: {address}"),
+        None => println!("foxglove: off"),
+    }
+    for (name, address) in &settings.robots {
+        println!("robot {name}: {address}");
+    }
+    println!("settings are valid");
+    std::process::ExitCode::SUCCESS
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    let settings = resolve_settings(cli)?;
     let shutdown = shutdown_signal().context("cannot listen for signals")?;
     let store = Arc::new(Store::open(&settings.data_dir).with_context(|| {
         format!(
