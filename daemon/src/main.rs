@@ -47,6 +47,10 @@ struct Cli {
     /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
+    /// Resolve the settings as a start would, print what would run and exit: 0 if they are
+    /// valid. Opens no database, binds no port and starts no robot.
+    #[arg(long)]
+    check_config: bool,
 }
 
 #[derive(clap::Subcommand)]
@@ -87,6 +91,9 @@ fn main() -> std::process::ExitCode {
             }
         };
     }
+    if cli.check_config {
+        return check_config(cli);
+    }
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(runtime) => runtime,
         Err(error) => {
@@ -103,7 +110,9 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-async fn run(cli: Cli) -> Result<()> {
+/// The settings a start with these flags runs with: the flags over the file over the defaults,
+/// the token from the environment last.
+fn resolve_settings(cli: Cli) -> Result<Settings> {
     let file = match &cli.config {
         Some(path) => FileConfig::load(path)?,
         None => FileConfig::default(),
@@ -116,7 +125,53 @@ async fn run(cli: Cli) -> Result<()> {
         foxglove: cli.foxglove,
         robots: cli.robots,
     };
-    let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())?;
+    let settings =
+        Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok()).map_err(anyhow::Error::from);
+    match &cli.config {
+        Some(path) => settings.with_context(|| format!("settings from {}", path.display())),
+        None => settings,
+    }
+}
+
+/// `--check-config`: prints what a start would run (never the token itself), or why it would
+/// not start.
+fn check_config(cli: Cli) -> std::process::ExitCode {
+    let config = cli.config.clone();
+    let settings = match resolve_settings(cli) {
+        Ok(settings) => settings,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match &config {
+        Some(path) => println!("config file: {}", path.display()),
+        None => println!("config file: none"),
+    }
+    println!("listen: {}", settings.listen);
+    println!("data dir: {}", settings.data_dir.display());
+    println!(
+        "token: {}",
+        if settings.token.is_some() {
+            "set"
+        } else {
+            "not set"
+        }
+    );
+    println!("link timeout: {} ms", settings.link_timeout_ms);
+    match settings.foxglove {
+        Some(address) => println!("foxglove: {address}"),
+        None => println!("foxglove: off"),
+    }
+    for (name, address) in &settings.robots {
+        println!("robot {name}: {address}");
+    }
+    println!("settings are valid");
+    std::process::ExitCode::SUCCESS
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    let settings = resolve_settings(cli)?;
     let shutdown = shutdown_signal().context("cannot listen for signals")?;
     let listener = tokio::net::TcpListener::bind(settings.listen)
         .await
