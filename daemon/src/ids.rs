@@ -48,7 +48,8 @@ impl FromStr for Hex {
     }
 }
 
-/// The id of a mission this daemon uploaded (never 0: the robot reports 0 for "no mission").
+/// The id of a mission. The daemon never gives a mission id 0: the robot reports 0 for "no
+/// mission".
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct MissionId(pub Hex);

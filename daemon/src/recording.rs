@@ -17,9 +17,9 @@ use crate::topics;
 use mcap::records::MessageHeader;
 use serde_json::Value;
 
-/// Why a recording failed.
+/// Why a recording failed. The message names the file only by its name, not its path.
 #[derive(Debug, thiserror::Error)]
-#[error("recording {path}: {message}")]
+#[error("recording {}: {message}", path.file_name().map(|f| f.to_string_lossy()).unwrap_or_default())]
 pub struct RecordingError {
     /// The file.
     pub path: PathBuf,
@@ -99,11 +99,6 @@ impl Recorder {
         Ok(recorder)
     }
 
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     fn write(&mut self, topic: &str, now_ns: u64, data: &[u8]) {
         let Some(&channel_id) = self.channels.get(topic) else {
             return;
@@ -140,7 +135,9 @@ impl Recorder {
         for (topic, message) in topics::pose_messages(now_ns, "base_link", pose) {
             self.json(topic, now_ns, &message);
         }
-        self.track.push([pose.x, pose.y]);
+        if self.track.len() < crate::runs::MAX_TRACK_POINTS {
+            self.track.push([pose.x, pose.y]);
+        }
     }
 
     /// Records an event (mission, link, command, upload).

@@ -119,7 +119,7 @@ impl RunReport {
 }
 
 /// Track points kept at most, so a long run stays a bounded report.
-const MAX_TRACK_POINTS: usize = 20_000;
+pub const MAX_TRACK_POINTS: usize = 20_000;
 
 /// Scores a run in progress.
 #[derive(Debug, Clone)]

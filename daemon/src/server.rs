@@ -19,8 +19,8 @@ use crate::session::core::SessionConfig;
 use crate::session::task::{SessionError, SessionHandle, spawn_session};
 use crate::store::{Store, StoreError};
 
-/// Longest wait at shutdown for each session to finish.
-const SESSION_STOP: Duration = Duration::from_secs(2);
+/// Longest wait at shutdown for the sessions to finish (they hand the store what they hold).
+const SESSION_STOP: Duration = Duration::from_secs(3);
 /// Longest wait at shutdown for the store to write what was queued.
 const STORE_DRAIN: Duration = Duration::from_secs(5);
 
@@ -68,7 +68,12 @@ impl Daemon {
         let dir = settings.data_dir.clone();
         let opened = tokio::task::spawn_blocking(move || Store::open(&dir))
             .await
-            .unwrap_or_else(|_| Err(StoreError::Closed));
+            .unwrap_or_else(|error| {
+                Err(StoreError::Io {
+                    what: "opening the store failed",
+                    source: std::io::Error::other(error),
+                })
+            });
         let store = opened.map_err(|source| ServerError::Store {
             dir: settings.data_dir.clone(),
             source,
@@ -156,8 +161,9 @@ impl Daemon {
         if let Some(live) = self.live {
             live.stop().await;
         }
+        let deadline = tokio::time::Instant::now() + SESSION_STOP;
         for task in self.tasks {
-            let _ = tokio::time::timeout(SESSION_STOP, task).await;
+            let _ = tokio::time::timeout_at(deadline, task).await;
         }
         let store = self.state.store.clone();
         drop(self.state);

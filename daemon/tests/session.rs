@@ -15,6 +15,7 @@ use waylink_robot::link::{LinkConfig, spawn_robot};
 use waylink_robot::paths;
 use waylinkd::address::Address;
 use waylinkd::ids::{Hex, MissionId, RandomIds};
+use waylinkd::mission::StoredMission;
 use waylinkd::runs::RunOutcome;
 use waylinkd::session::core::{Refusal, SessionConfig, SessionCore};
 use waylinkd::session::effect::{Effect, Persist, RecordEntry};
@@ -478,4 +479,112 @@ fn a_mission_the_robot_holds_is_looked_up_and_its_run_scored() {
         assert_eq!(b.core.status().run_id.is_some(), known);
         assert_eq!(b.core.mission().is_some(), known);
     }
+}
+
+#[test]
+fn a_failed_look_up_is_asked_again() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    let mission = b.core.mission().unwrap();
+    b.core = SessionCore::new(
+        "r1",
+        "test",
+        SessionConfig::default(),
+        0,
+        Box::new(RandomIds::seeded(3)),
+    );
+    b.core.on_connected(b.now);
+    b.effects.clear();
+    let asked = |b: &mut Bench| {
+        let n = b
+            .effects
+            .iter()
+            .filter(|e| matches!(e, Effect::LoadMission(m) if *m == id))
+            .count();
+        b.effects.clear();
+        n
+    };
+    b.run_until(2000, connected);
+    assert_eq!(asked(&mut b), 1);
+    b.core.on_mission_lookup_failed(b.now, id);
+    // The robot reports its mission with every heartbeat answer: asked again then.
+    b.run_until(3000, |b| {
+        b.effects
+            .iter()
+            .any(|e| matches!(e, Effect::LoadMission(_)))
+    });
+    assert_eq!(asked(&mut b), 1);
+    b.core
+        .on_mission_loaded(b.now, id, Some((*mission).clone()));
+    assert!(b.core.mission().is_some());
+}
+
+#[test]
+fn a_robot_that_starts_another_mission_mid_run_ends_the_first_run() {
+    let mut core = SessionCore::new(
+        "r1",
+        "test",
+        SessionConfig::default(),
+        0,
+        Box::new(RandomIds::seeded(4)),
+    );
+    let a = StoredMission::new(MissionId::new(1), &paths::rectangle());
+    let b = StoredMission::new(MissionId::new(2), &paths::trapezoid());
+    core.add_mission(a);
+    core.add_mission(b);
+    core.on_connected(0);
+    let mut encoder = FrameEncoder::new();
+    let mut feed = |core: &mut SessionCore, now: u64, message: RobotMessage| {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let frame = encoder.encode(&message, &mut buf).unwrap().to_vec();
+        core.on_bytes(now, &frame);
+    };
+    let summary = MissionSummary {
+        mission_id: 1,
+        count: 5,
+        crc: 0,
+        state: MissionState::Ready,
+    };
+    let hello = RobotMessage::Hello {
+        protocol_version: PROTOCOL_VERSION,
+        boot_id: 1,
+        waypoint_capacity: 1024,
+        mission: summary,
+    };
+    feed(&mut core, 1, hello);
+    for (now, mission_id) in [(2, 1), (3, 2)] {
+        feed(
+            &mut core,
+            now,
+            RobotMessage::Event(MissionEvent::Started { mission_id }),
+        );
+    }
+    let finished: Vec<_> = core
+        .take_effects()
+        .into_iter()
+        .filter_map(|e| match e {
+            Effect::Persist(Persist::FinishRun { report, .. }) => Some(report),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(finished.len(), 1);
+    assert_eq!(
+        (finished[0].mission_id, finished[0].outcome),
+        (MissionId::new(1), RunOutcome::Interrupted)
+    );
+    assert!(
+        finished[0]
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("started mission 00000002")
+    );
+    assert!(
+        core.status().run_id.is_some(),
+        "the new mission's run goes on"
+    );
 }

@@ -159,3 +159,66 @@ async fn a_damaged_history_is_an_error_not_an_empty_list() {
         assert!(!error.contains(&*d.dir.to_string_lossy()), "{uri}: {error}");
     }
 }
+
+#[tokio::test]
+async fn a_stalled_store_holds_writes_and_the_events_behind_them_in_order() {
+    use std::sync::Arc;
+    use std::sync::atomic::Ordering;
+    use waylinkd::ids::RunId;
+    use waylinkd::session::effect::{Persist, RecordEntry};
+    use waylinkd::session::outbox::Outbox;
+    use waylinkd::session::status::{LinkState, SessionEvent};
+    use waylinkd::store::Store;
+
+    let dir = TempDir::new("outbox");
+    let store = Store::open_with_queue(&dir.0, 1).unwrap();
+    let (events, mut viewer) = tokio::sync::broadcast::channel(16);
+    let mut outbox = Outbox::new(store.clone(), events);
+    let link_event = |n: u64| Persist::LinkEvent {
+        robot: "r1".into(),
+        state: LinkState::Lost,
+        reason: Some(format!("event {n}")),
+        at_ms: n,
+    };
+    let db = rusqlite::Connection::open(dir.0.join("waylink.db")).unwrap();
+    db.execute_batch("BEGIN EXCLUSIVE").unwrap();
+    // The writer blocks on the first write; the queue holds one more; the rest wait here.
+    let mut pushed = 0;
+    while !outbox.is_waiting() {
+        assert!(pushed < 10, "the outbox never held a write");
+        outbox.push(link_event(pushed));
+        pushed += 1;
+    }
+    outbox.push(link_event(pushed));
+    pushed += 1;
+    let event = Arc::new(SessionEvent::Link {
+        state: LinkState::Lost,
+        reason: None,
+    });
+    outbox.publish(event.clone());
+    outbox.push(Persist::Record {
+        run: RunId::new(1, 1),
+        at_ns: 0,
+        entry: RecordEntry::Rx(vec![0]),
+    });
+    assert!(
+        viewer.try_recv().is_err(),
+        "the event waits behind the writes decided before it"
+    );
+    assert_eq!(store.stats().dropped_records.load(Ordering::Relaxed), 1);
+    db.execute_batch("COMMIT").unwrap();
+    tokio::time::timeout(Duration::from_secs(10), async {
+        while outbox.is_waiting() {
+            let permit = outbox.room().await.expect("the writer runs");
+            outbox.send_held(permit);
+        }
+    })
+    .await
+    .expect("the held writes were taken");
+    assert!(Arc::ptr_eq(&viewer.try_recv().unwrap(), &event));
+    let stored = store.link_events("r1".into()).await.unwrap();
+    let reasons: Vec<_> = stored.iter().map(|(_, r)| r.clone().unwrap()).collect();
+    let expected: Vec<_> = (0..pushed).map(|n| format!("event {n}")).collect();
+    assert_eq!(reasons, expected, "every write stored, in order");
+    assert_eq!(store.stats().write_errors.load(Ordering::Relaxed), 0);
+}

@@ -75,7 +75,7 @@ impl From<StoreError> for ApiError {
             StoreError::Busy | StoreError::Closed => StatusCode::SERVICE_UNAVAILABLE,
             _ => StatusCode::INTERNAL_SERVER_ERROR,
         };
-        tracing::error!(%error, "store request failed");
+        tracing::warn!(%error, "store request failed");
         Self::new(status, error.to_string())
     }
 }

@@ -19,13 +19,16 @@ use waylink_protocol::{
 use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
 
-use super::effect::{Effect, Outputs, RecordEntry};
+use super::effect::{Decisions, Effect, RecordEntry};
 use super::run::{RunLifecycle, Transition};
 use super::status::*;
 use super::upload::{Uploads, persist_mission};
 use crate::ids::{Hex, IdSource, MissionId, RunId};
 use crate::mission::{KnownMissions, StoredMission};
 use crate::runs::RunOutcome;
+
+/// Mission ids drawn at most for one upload before it is refused.
+const MISSION_ID_DRAWS: usize = 64;
 
 /// Timing of a session.
 #[derive(Debug, Clone, Copy)]
@@ -71,13 +74,50 @@ pub enum Refusal {
     },
 }
 
-/// Where the store's answer about the mission the robot holds stands.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Lookup {
+/// The session's look-ups of missions in the store: one in flight at a time, so a robot that
+/// reports ever new mission ids cannot flood the store.
+#[derive(Debug, Default)]
+struct Lookups {
     /// Asked for, no answer yet.
-    Asked(MissionId),
-    /// The store does not have it: a mission this daemon did not upload (warned once).
-    Foreign(MissionId),
+    in_flight: Option<MissionId>,
+    /// Wanted while another was in flight: asked next.
+    next: Option<MissionId>,
+    /// Missions the store does not have: this daemon did not upload them (warned once each).
+    foreign: std::collections::VecDeque<MissionId>,
+}
+
+impl Lookups {
+    /// Foreign missions remembered.
+    const FOREIGN: usize = 8;
+
+    /// True if `id` is to be asked for now.
+    fn want(&mut self, id: MissionId) -> bool {
+        if self.foreign.contains(&id) || self.in_flight == Some(id) {
+            return false;
+        }
+        if self.in_flight.is_some() {
+            self.next = Some(id);
+            return false;
+        }
+        self.in_flight = Some(id);
+        true
+    }
+
+    /// The look-up of `id` ended (`foreign` if the store does not have it); false if `id` was
+    /// not the one in flight.
+    fn ended(&mut self, id: MissionId, foreign: bool) -> bool {
+        if self.in_flight != Some(id) {
+            return false;
+        }
+        self.in_flight = None;
+        if foreign {
+            if self.foreign.len() == Self::FOREIGN {
+                self.foreign.pop_front();
+            }
+            self.foreign.push_back(id);
+        }
+        true
+    }
 }
 
 /// The session's state machine.
@@ -104,12 +144,12 @@ pub struct SessionCore {
     pose_seq: u64,
     pub(super) runs: RunLifecycle,
     known: KnownMissions,
-    lookup: Option<Lookup>,
+    lookups: Lookups,
     pub(super) params: ControllerParams,
     pub(super) stats: LinkStats,
     pub(super) rtt_ms: Option<f64>,
     bytes_out: Vec<u8>,
-    out: Outputs,
+    out: Decisions,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
 }
 
@@ -146,12 +186,12 @@ impl SessionCore {
             pose_seq: 0,
             runs: RunLifecycle::default(),
             known: KnownMissions::default(),
-            lookup: None,
+            lookups: Lookups::default(),
             params: RobotParams::default().controller(),
             stats: LinkStats::default(),
             rtt_ms: None,
             bytes_out: Vec::new(),
-            out: Outputs::new(name, epoch_unix_ms),
+            out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
         }
     }
@@ -261,7 +301,8 @@ impl SessionCore {
         self.poll(now);
     }
 
-    /// The store's answer to [`Effect::LoadMission`] for `id` at `now`.
+    /// The store's answer to [`Effect::LoadMission`] for `id` at `now`: the mission, or `None`
+    /// if the store does not have it.
     pub fn on_mission_loaded(
         &mut self,
         now: Millis,
@@ -269,12 +310,11 @@ impl SessionCore {
         mission: Option<StoredMission>,
     ) {
         self.set_now(now);
-        if self.lookup != Some(Lookup::Asked(id)) {
+        if !self.lookups.ended(id, mission.is_none()) {
             return;
         }
         match mission {
             Some(mission) => {
-                self.lookup = None;
                 self.known.insert(Arc::new(mission));
                 let driving = self
                     .telemetry
@@ -284,9 +324,24 @@ impl SessionCore {
                 }
             }
             None => {
-                self.lookup = Some(Lookup::Foreign(id));
                 tracing::warn!(robot = %self.name, mission = %id, "robot holds a mission this daemon did not upload; its runs are not scored");
             }
+        }
+        self.ask_next();
+    }
+
+    /// The look-up of `id` failed (the store is stalled or broken): it is asked again when the
+    /// robot next reports the mission.
+    pub fn on_mission_lookup_failed(&mut self, now: Millis, id: MissionId) {
+        self.set_now(now);
+        if self.lookups.ended(id, false) {
+            self.ask_next();
+        }
+    }
+
+    fn ask_next(&mut self) {
+        if let Some(next) = self.lookups.next.take() {
+            self.want_mission(next.get());
         }
     }
 
@@ -321,9 +376,7 @@ impl SessionCore {
             return;
         }
         let id = MissionId::new(id);
-        let asked = matches!(self.lookup, Some(Lookup::Asked(m) | Lookup::Foreign(m)) if m == id);
-        if self.known.get(id).is_none() && !asked {
-            self.lookup = Some(Lookup::Asked(id));
+        if self.known.get(id).is_none() && self.lookups.want(id) {
             self.out.effect(Effect::LoadMission(id));
         }
     }
@@ -415,6 +468,11 @@ impl SessionCore {
     fn start_run(&mut self, id: MissionId) {
         if self.runs.is_running(id) {
             return;
+        }
+        if self.runs.active().is_some() {
+            let reason = format!("the robot started mission {id}");
+            self.runs
+                .end(&mut self.out, RunOutcome::Interrupted, Some(reason));
         }
         let Some(mission) = self.known.get(id).cloned() else {
             self.want_mission(id.get());
@@ -650,13 +708,18 @@ impl SessionCore {
         if self.uploads.in_progress() {
             return Err(Refusal::Conflict("an upload is already in progress".into()));
         }
-        let mission_id = loop {
-            let id = MissionId::new(self.ids.mission_id());
+        let free = |id: MissionId| {
             let held = self.summary.is_some_and(|s| s.mission_id == id.get());
-            if id.get() != 0 && !held && self.known.get(id).is_none() {
-                break id;
-            }
+            id.get() != 0 && !held && self.known.get(id).is_none()
         };
+        let mission_id = (0..MISSION_ID_DRAWS)
+            .map(|_| MissionId::new(self.ids.mission_id()))
+            .find(|id| free(*id))
+            .ok_or_else(|| {
+                Refusal::Conflict(format!(
+                    "no free mission id in {MISSION_ID_DRAWS} draws of the id source"
+                ))
+            })?;
         let mission = Arc::new(StoredMission::new(mission_id, points));
         self.known.insert(mission.clone());
         persist_mission(&mut self.out, mission.clone());
@@ -686,10 +749,5 @@ impl SessionCore {
     /// Sequence number of the latest telemetry sample (for viewers: newest wins).
     pub fn pose_seq(&self) -> u64 {
         self.pose_seq
-    }
-
-    /// The latest telemetry sample.
-    pub fn telemetry(&self) -> Option<&Telemetry> {
-        self.telemetry.as_ref()
     }
 }

@@ -1,9 +1,11 @@
 //! What a session core decides beyond the bytes it sends: [`Effect`]s for the shell to carry
-//! out (store writes, recording, look-ups) and events for viewers, collected in [`Outputs`].
+//! out (store writes, recording, look-ups) and events for viewers, collected in [`Decisions`].
 //!
-//! The core never waits for an effect. Store writes and recordings go to the store's writer
-//! in the order the core produced them; a look-up comes back through
-//! [`SessionCore::on_mission_loaded`](super::core::SessionCore::on_mission_loaded).
+//! The core never waits for an effect. Store writes go to the store's writer in the order the
+//! core decided them (recording samples may be dropped when the writer is behind, nothing
+//! else); a look-up comes back through
+//! [`SessionCore::on_mission_loaded`](super::core::SessionCore::on_mission_loaded) or
+//! [`SessionCore::on_mission_lookup_failed`](super::core::SessionCore::on_mission_lookup_failed).
 
 use std::sync::Arc;
 
@@ -119,10 +121,10 @@ pub enum Effect {
     LoadMission(MissionId),
 }
 
-/// Where a core's decisions collect until the shell takes them: effects, events, and the
+/// What a core has decided and the shell has not taken yet: effects and events, with the
 /// clock they are stamped with.
 #[derive(Debug)]
-pub struct Outputs {
+pub struct Decisions {
     robot: String,
     epoch_unix_ms: u64,
     now: Millis,
@@ -131,8 +133,8 @@ pub struct Outputs {
     events: Vec<Arc<SessionEvent>>,
 }
 
-impl Outputs {
-    /// Outputs of robot `robot`'s session; `epoch_unix_ms` is the wall clock at time 0.
+impl Decisions {
+    /// Decisions of robot `robot`'s session; `epoch_unix_ms` is the wall clock at time 0.
     pub fn new(robot: &str, epoch_unix_ms: u64) -> Self {
         Self {
             robot: robot.to_string(),

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use waylink_protocol::{MissionState, Telemetry};
 
-use super::effect::{Outputs, Persist, RecordEntry};
+use super::effect::{Decisions, Persist, RecordEntry};
 use super::status::{PoseView, SessionEvent};
 use crate::ids::{MissionId, RunId};
 use crate::mission::StoredMission;
@@ -16,7 +16,7 @@ use crate::runs::{RunOutcome, RunScorer};
 pub enum Transition {
     /// Nothing changes.
     None,
-    /// The robot drives mission `0` and no run is scored: start one.
+    /// The robot drives this mission and no run is scored: start one.
     Start(MissionId),
     /// The run ended this way.
     End(RunOutcome, Option<String>),
@@ -43,7 +43,7 @@ impl RunLifecycle {
     /// `hello` is the robot's hello frame, so a replay of the recording starts with it.
     pub fn begin(
         &mut self,
-        out: &mut Outputs,
+        out: &mut Decisions,
         id: RunId,
         mission: Arc<StoredMission>,
         v_r: f64,
@@ -72,7 +72,7 @@ impl RunLifecycle {
 
     /// Ends the run in progress (if any) with `outcome`: stores its report, closes its
     /// recording and tells viewers.
-    pub fn end(&mut self, out: &mut Outputs, outcome: RunOutcome, reason: Option<String>) {
+    pub fn end(&mut self, out: &mut Decisions, outcome: RunOutcome, reason: Option<String>) {
         let Some(run) = self.run.take() else { return };
         let report = run.finish(outcome, reason, out.unix_ms());
         tracing::info!(robot = %out.robot(), run = %report.id, ?outcome, cte = report.metrics.avg_cross_track_error_mm, "run ended");
@@ -105,7 +105,7 @@ impl RunLifecycle {
     }
 
     /// Scores a sample of the run in progress and records it; no-op for other missions.
-    pub fn on_telemetry(&mut self, out: &mut Outputs, t: &Telemetry) {
+    pub fn on_telemetry(&mut self, out: &mut Decisions, t: &Telemetry) {
         let Some(run) = self
             .run
             .as_mut()

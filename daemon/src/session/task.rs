@@ -26,7 +26,7 @@ use crate::clock::unix_time;
 use crate::ids::{MissionId, RandomIds};
 use crate::mission::StoredMission;
 use crate::recording::RecordingError;
-use crate::store::Store;
+use crate::store::{Store, StoreError};
 
 /// First reconnect delay.
 pub const BACKOFF_START: Duration = Duration::from_millis(250);
@@ -266,8 +266,7 @@ pub fn spawn_session(
         status: status_tx,
         poses: poses_tx,
         mission: mission_tx,
-        events: events_tx,
-        outbox: Outbox::new(store),
+        outbox: Outbox::new(store, events_tx),
         loaded_tx,
         loaded: loaded_rx,
         pending: HashMap::new(),
@@ -286,10 +285,9 @@ struct Shell {
     status: watch::Sender<RobotStatus>,
     poses: watch::Sender<Option<PoseSample>>,
     mission: watch::Sender<Option<Arc<StoredMission>>>,
-    events: broadcast::Sender<Arc<SessionEvent>>,
     outbox: Outbox,
-    loaded_tx: mpsc::Sender<(MissionId, Option<StoredMission>)>,
-    loaded: mpsc::Receiver<(MissionId, Option<StoredMission>)>,
+    loaded_tx: mpsc::Sender<(MissionId, Result<Option<StoredMission>, StoreError>)>,
+    loaded: mpsc::Receiver<(MissionId, Result<Option<StoredMission>, StoreError>)>,
     pending: HashMap<u16, oneshot::Sender<Result<CommandOutcome, Refusal>>>,
     published_seq: u64,
     shutdown: watch::Receiver<bool>,
@@ -315,17 +313,13 @@ impl Shell {
                     let store = self.outbox.store().clone();
                     let loaded = self.loaded_tx.clone();
                     tokio::spawn(async move {
-                        let mission = store.mission(id).await.unwrap_or_else(|error| {
-                            tracing::error!(mission = %id, %error, "cannot look the mission up");
-                            None
-                        });
-                        let _ = loaded.send((id, mission)).await;
+                        let _ = loaded.send((id, store.mission(id).await)).await;
                     });
                 }
             }
         }
         for event in self.core.take_events() {
-            let _ = self.events.send(event);
+            self.outbox.publish(event);
         }
         let mission = self.core.mission();
         let changed = match (&*self.mission.borrow(), &mission) {
@@ -358,6 +352,17 @@ impl Shell {
         self.status.send_replace(status);
     }
 
+    fn on_loaded(&mut self, id: MissionId, answer: Result<Option<StoredMission>, StoreError>) {
+        let now = self.now();
+        match answer {
+            Ok(mission) => self.core.on_mission_loaded(now, id, mission),
+            Err(error) => {
+                tracing::warn!(mission = %id, %error, "cannot look the mission up; asking again later");
+                self.core.on_mission_lookup_failed(now, id);
+            }
+        }
+    }
+
     fn handle(&mut self, request: Request) {
         let now = self.now();
         match request {
@@ -375,7 +380,14 @@ impl Shell {
         }
     }
 
+    /// Runs the session until shutdown, then hands the store what it still holds.
     async fn run(mut self, connector: Connector) {
+        self.run_until_shutdown(connector).await;
+        self.publish();
+        self.outbox.drain().await;
+    }
+
+    async fn run_until_shutdown(&mut self, connector: Connector) {
         let mut backoff = BACKOFF_START;
         loop {
             self.publish();
@@ -406,16 +418,12 @@ impl Shell {
             let retry_at = Instant::now() + backoff;
             backoff = (backoff * 2).min(BACKOFF_CAP);
             loop {
-                let store = self.outbox.store().clone();
                 tokio::select! {
                     _ = tokio::time::sleep_until(retry_at) => break,
                     Some(request) = self.requests.recv() => self.handle(request),
-                    Some((id, mission)) = self.loaded.recv() => {
-                        let now = self.now();
-                        self.core.on_mission_loaded(now, id, mission);
-                    }
-                    Some(permit) = store.reserve(), if self.outbox.is_waiting() => {
-                        self.outbox.send_waiting(permit);
+                    Some((id, answer)) = self.loaded.recv() => self.on_loaded(id, answer),
+                    Some(permit) = self.outbox.room(), if self.outbox.is_waiting() => {
+                        self.outbox.send_held(permit);
                     }
                     _ = self.shutdown.changed() => return,
                 }
@@ -446,27 +454,16 @@ impl Shell {
                 .core
                 .next_deadline()
                 .map(|at| self.start + Duration::from_millis(at));
-            let store = self.outbox.store().clone();
             tokio::select! {
                 // A shutdown also stops in-process emulators: see it before their closed link.
+                // The robot's bytes come last, so a chatty robot starves nothing else.
                 biased;
                 _ = self.shutdown.changed() => return Ended::Shutdown,
-                read = reader.read(&mut buf) => match read {
-                    Ok(0) => return Ended::Link("link closed by the robot side".into()),
-                    Ok(n) => {
-                        let now = self.now();
-                        self.core.on_bytes(now, &buf[..n]);
-                    }
-                    Err(error) => return Ended::Link(format!("read failed: {error}")),
-                },
+                Some((id, answer)) = self.loaded.recv() => self.on_loaded(id, answer),
+                Some(permit) = self.outbox.room(), if self.outbox.is_waiting() => {
+                    self.outbox.send_held(permit);
+                }
                 Some(request) = self.requests.recv() => self.handle(request),
-                Some((id, mission)) = self.loaded.recv() => {
-                    let now = self.now();
-                    self.core.on_mission_loaded(now, id, mission);
-                }
-                Some(permit) = store.reserve(), if self.outbox.is_waiting() => {
-                    self.outbox.send_waiting(permit);
-                }
                 _ = async {
                     match deadline {
                         Some(at) => tokio::time::sleep_until(at).await,
@@ -476,6 +473,14 @@ impl Shell {
                     let now = self.now();
                     self.core.poll(now);
                 }
+                read = reader.read(&mut buf) => match read {
+                    Ok(0) => return Ended::Link("link closed by the robot side".into()),
+                    Ok(n) => {
+                        let now = self.now();
+                        self.core.on_bytes(now, &buf[..n]);
+                    }
+                    Err(error) => return Ended::Link(format!("read failed: {error}")),
+                },
             }
         }
     }

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use waylink_protocol::{Millis, MissionUploader, UploadConfig, UploadStatus};
 
-use super::effect::{Outputs, Persist, UploadRecord};
+use super::effect::{Decisions, Persist, UploadRecord};
 use super::status::{SessionEvent, UploadState, UploadView};
 use crate::ids::MissionId;
 use crate::mission::StoredMission;
@@ -62,7 +62,7 @@ impl Uploads {
     }
 
     /// Cancels an upload in progress, failing it with `reason`; the failure notice if one was.
-    pub fn cancel(&mut self, out: &mut Outputs, reason: &str) -> Option<String> {
+    pub fn cancel(&mut self, out: &mut Decisions, reason: &str) -> Option<String> {
         if !self.in_progress() {
             return None;
         }
@@ -73,7 +73,11 @@ impl Uploads {
     /// Brings the view up to date with the uploader; emits the change and records a finished
     /// upload. `error_override` replaces the uploader's reason for a failure. Returns the notice
     /// for the mission state if the upload has just failed.
-    pub fn update(&mut self, out: &mut Outputs, error_override: Option<String>) -> Option<String> {
+    pub fn update(
+        &mut self,
+        out: &mut Decisions,
+        error_override: Option<String>,
+    ) -> Option<String> {
         let view = match self.uploader.status() {
             UploadStatus::Idle => return None,
             UploadStatus::Uploading {
@@ -146,7 +150,7 @@ impl Uploads {
 
 /// Keeps `mission` for the store (the shell writes it; the session needs it to score a run
 /// after a restart).
-pub fn persist_mission(out: &mut Outputs, mission: Arc<StoredMission>) {
+pub fn persist_mission(out: &mut Decisions, mission: Arc<StoredMission>) {
     let at_ms = out.unix_ms();
     out.persist(Persist::Mission { mission, at_ms });
 }

@@ -107,26 +107,41 @@ pub struct Store {
 }
 
 /// Room for one write in the writer's queue.
-pub struct WritePermit<'a>(mpsc::Permit<'a, Op>);
+pub struct WritePermit(mpsc::OwnedPermit<Op>);
 
-impl WritePermit<'_> {
+impl WritePermit {
     /// Queues `write`.
     pub fn send(self, write: Persist) {
         self.0.send(Op::Persist(write));
     }
 }
 
+/// Why the writer's queue did not take a write.
+#[derive(Debug)]
+pub enum Rejected {
+    /// The queue is full; the write is handed back.
+    Full(Persist),
+    /// The writer has stopped.
+    Closed,
+}
+
 impl Store {
     /// Opens the data directory `root` (creating it and its recordings folder if needed),
-    /// opens and checks the database, and starts the writer thread.
+    /// opens and checks the database, and starts the writer thread with a queue of
+    /// [`QUEUE_CAPACITY`].
     pub fn open(root: &Path) -> Result<Self, StoreError> {
+        Self::open_with_queue(root, QUEUE_CAPACITY)
+    }
+
+    /// [`Store::open`] with a queue of `capacity` operations (at least 1).
+    pub fn open_with_queue(root: &Path, capacity: usize) -> Result<Self, StoreError> {
         let recordings = root.join(RECORDINGS_DIR);
         std::fs::create_dir_all(&recordings).map_err(|source| StoreError::Io {
             what: "cannot create the data directory",
             source,
         })?;
         let db = Database::open(root)?;
-        let (queue, ops) = mpsc::channel(QUEUE_CAPACITY);
+        let (queue, ops) = mpsc::channel(capacity.max(1));
         let (stopped_tx, stopped) = watch::channel(false);
         let stats = Arc::new(StoreStats::default());
         let writer = Writer {
@@ -164,18 +179,26 @@ impl Store {
     }
 
     /// Queues `write` if there is room; gives it back if the queue is full.
-    pub fn try_persist(&self, write: Persist) -> Result<(), Persist> {
-        self.queue
-            .try_send(Op::Persist(write))
-            .map_err(|error| match error.into_inner() {
-                Op::Persist(write) => write,
-                Op::Call(_) => unreachable!("a persist was sent"),
-            })
+    pub fn try_persist(&self, write: Persist) -> Result<(), Rejected> {
+        match self.queue.try_reserve() {
+            Ok(permit) => {
+                permit.send(Op::Persist(write));
+                Ok(())
+            }
+            Err(mpsc::error::TrySendError::Full(())) => Err(Rejected::Full(write)),
+            Err(mpsc::error::TrySendError::Closed(())) => Err(Rejected::Closed),
+        }
     }
 
-    /// Waits for room in the queue (`None` once the writer has stopped).
-    pub async fn reserve(&self) -> Option<WritePermit<'_>> {
-        self.queue.reserve().await.ok().map(WritePermit)
+    /// Waits for room in the queue (`None` once the writer has stopped). Waiters are served
+    /// in the order they started waiting.
+    pub async fn reserve(&self) -> Option<WritePermit> {
+        self.queue
+            .clone()
+            .reserve_owned()
+            .await
+            .ok()
+            .map(WritePermit)
     }
 
     /// Counts a recording sample dropped because the writer was behind.
@@ -222,18 +245,22 @@ impl Store {
 
     /// Deletes a run and its recording; false if there was none.
     pub async fn delete_run(&self, id: String) -> Result<bool, StoreError> {
-        let Some(report) = self.call(move |db| db.delete_run(&id)).await? else {
-            return Ok(false);
-        };
-        if let Some(file) = report.recording {
-            match tokio::fs::remove_file(self.recordings.join(&file)).await {
-                Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
-                    tracing::warn!(%file, %error, "cannot delete the recording of a deleted run");
+        let recordings = self.recordings.clone();
+        self.call(move |db| {
+            let Some(report) = db.delete_run(&id)? else {
+                return Ok(false);
+            };
+            if let Some(file) = report.recording {
+                match std::fs::remove_file(recordings.join(&file)) {
+                    Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
+                        tracing::warn!(%file, %error, "cannot delete the recording of a deleted run");
+                    }
+                    _ => {}
                 }
-                _ => {}
             }
-        }
-        Ok(true)
+            Ok(true)
+        })
+        .await
     }
 
     /// A mission uploaded earlier, by id.
