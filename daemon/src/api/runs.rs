@@ -1,11 +1,14 @@
 //! Run history routes: the reports of finished runs, their deletion and their recordings.
-//! Every read goes through the store's writer, so a run announced by a `run` event is there.
+//! Every read of the history goes through the store's writer, so a run announced by a `run`
+//! event is there; a recording is streamed from its file on tokio's blocking pool.
 
 use axum::Json;
+use axum::body::Body;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
+use tokio_util::io::ReaderStream;
 
 use super::AppState;
 use super::error::ApiError;
@@ -75,7 +78,7 @@ pub async fn recording(
             format!("run `{id}` has no recording"),
         )
     })?;
-    let bytes = tokio::fs::read(state.store.recordings_dir().join(&file))
+    let opened = tokio::fs::File::open(state.store.recordings_dir().join(&file))
         .await
         .map_err(|e| {
             ApiError::new(
@@ -89,7 +92,7 @@ pub async fn recording(
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
             (header::CONTENT_DISPOSITION, disposition),
         ],
-        bytes,
+        Body::from_stream(ReaderStream::new(opened)),
     )
         .into_response())
 }
