@@ -115,6 +115,16 @@ async fn a_stalled_store_delays_no_other_robots_heartbeat_or_answer() {
         "{} heartbeats of b",
         heartbeats.len()
     );
+    let worst_answer = answers.iter().map(|(_, took)| *took).max().unwrap();
+    let worst_gap = heartbeats
+        .windows(2)
+        .map(|pair| (pair[1] - pair[0]).abs_diff(Duration::from_secs(1)))
+        .max()
+        .unwrap();
+    println!(
+        "store stalled {read:?}: {} answers of robot c, the slowest {worst_answer:?}; robot b's heartbeats at most {worst_gap:?} off 1 s",
+        answers.len()
+    );
     for pair in heartbeats.windows(2) {
         let gap = pair[1] - pair[0];
         assert!(
