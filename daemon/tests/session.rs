@@ -479,3 +479,34 @@ fn a_mission_the_robot_holds_is_looked_up_and_its_run_scored() {
         assert_eq!(b.core.mission().is_some(), known);
     }
 }
+
+#[test]
+fn a_stop_overtakes_unanswered_commands_and_a_full_queue_refuses() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.cut = true;
+    for _ in 0..4 {
+        b.core
+            .command(b.now, Command::SetTelemetryRate { hz: 10 })
+            .unwrap();
+    }
+    b.run_until(1000, |b| b.now >= 500);
+    b.sent.clear();
+    let stop = b.core.command(b.now, Command::Stop).unwrap();
+    b.step();
+    assert!(
+        b.sent.iter().any(|m| *m
+            == GroundMessage::Command {
+                id: stop,
+                command: Command::Stop
+            }),
+        "the stop was not sent at once: {:?}",
+        b.sent
+    );
+    for _ in 0..3 {
+        b.core.command(b.now, Command::Pause).unwrap();
+    }
+    let refused = b.core.command(b.now, Command::Pause).unwrap_err();
+    assert!(matches!(refused, Refusal::Busy(_)), "{refused:?}");
+    assert!(refused.to_string().contains("8 commands"), "{refused}");
+}

@@ -31,7 +31,7 @@ pub mod sim;
 
 #[cfg(feature = "alloc")]
 pub use command::CommandClient;
-pub use command::{CommandDeduper, CommandOutcome};
+pub use command::{COMMAND_QUEUE_CAPACITY, CommandDeduper, CommandOutcome, SubmitError};
 pub use frame::{
     EncodeError, Frame, FrameDecoder, FrameEncoder, FrameError, LinkCounters, encode_frame,
 };

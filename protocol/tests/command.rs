@@ -5,17 +5,137 @@ use waylink_protocol::*;
 #[test]
 fn the_first_command_is_timed_by_the_initial_guess_until_a_round_trip_is_measured() {
     let mut guessing = CommandClient::new(RetryPolicy::default(), 1);
-    guessing.submit(Command::Start);
+    guessing.submit(Command::Start).unwrap();
     assert!(guessing.poll_transmit(0).is_some());
     assert_eq!(guessing.poll_timeout(), Some(250));
 
     let mut measured = CommandClient::new(RetryPolicy::default(), 1);
     // A heartbeat's 8 ms round trip: timeout 8 + 4 × 4 = 24 ms, raised to the 50 ms floor.
     measured.observe_round_trip(8);
-    measured.submit(Command::Start);
+    measured.submit(Command::Start).unwrap();
     assert!(measured.poll_transmit(0).is_some());
     assert_eq!(measured.poll_timeout(), Some(50));
     assert_eq!(measured.poll_transmit(49), None);
     assert!(measured.poll_transmit(50).is_some());
     assert_eq!(measured.retransmissions(), 1);
+}
+
+#[test]
+fn a_stop_goes_out_at_once_ahead_of_unacknowledged_commands() {
+    let mut client = CommandClient::new(RetryPolicy::default(), 1);
+    for _ in 0..4 {
+        client.submit(Command::SetTelemetryRate { hz: 10 }).unwrap();
+    }
+    assert!(client.poll_transmit(0).is_some());
+    let stop = client.submit(Command::Stop).unwrap();
+    let sent = client.poll_transmit(1);
+    assert_eq!(
+        sent,
+        Some(GroundMessage::Command {
+            id: stop,
+            command: Command::Stop
+        })
+    );
+}
+
+fn ack(id: u16) -> RobotMessage {
+    RobotMessage::Ack {
+        id,
+        result: AckResult::Done,
+    }
+}
+
+#[test]
+fn a_stop_is_retried_on_its_own_schedule_beside_the_command_in_flight() {
+    let mut client = CommandClient::new(RetryPolicy::default(), 1);
+    let rate = client.submit(Command::SetTelemetryRate { hz: 10 }).unwrap();
+    assert!(client.poll_transmit(0).is_some());
+    let stop = client.submit(Command::Stop).unwrap();
+    assert!(client.poll_transmit(100).is_some());
+    assert_eq!(client.poll_transmit(101), None);
+    // The rate command is due again at 250 ms, the stop at 100 + 250 ms.
+    assert_eq!(client.poll_timeout(), Some(250));
+    let resent = client.poll_transmit(250);
+    assert!(matches!(resent, Some(GroundMessage::Command { id, .. }) if id == rate));
+    assert_eq!(client.poll_timeout(), Some(350));
+    let resent = client.poll_transmit(350);
+    assert!(
+        matches!(resent, Some(GroundMessage::Command { id, command: Command::Stop }) if id == stop)
+    );
+    client.on_message(360, &ack(stop));
+    assert_eq!(
+        client.poll_outcome(),
+        Some((
+            stop,
+            Command::Stop,
+            CommandOutcome::Answered(AckResult::Done)
+        ))
+    );
+    client.on_message(370, &ack(rate));
+    assert!(
+        matches!(client.poll_outcome(), Some((id, _, CommandOutcome::Answered(_))) if id == rate)
+    );
+}
+
+#[test]
+fn a_stop_cancels_the_starts_and_resumes_not_yet_answered() {
+    let mut client = CommandClient::new(RetryPolicy::default(), 1);
+    let start = client.submit(Command::Start).unwrap();
+    assert!(client.poll_transmit(0).is_some());
+    let rate = client.submit(Command::SetTelemetryRate { hz: 10 }).unwrap();
+    let resume = client.submit(Command::Resume).unwrap();
+    let stop = client.submit(Command::Stop).unwrap();
+    let cancelled = CommandOutcome::Cancelled { by: stop };
+    assert_eq!(
+        client.poll_outcome(),
+        Some((start, Command::Start, cancelled))
+    );
+    assert_eq!(
+        client.poll_outcome(),
+        Some((resume, Command::Resume, cancelled))
+    );
+    assert_eq!(client.poll_outcome(), None);
+    let sent: Vec<_> = std::iter::from_fn(|| client.poll_transmit(1)).collect();
+    assert_eq!(
+        sent,
+        [
+            GroundMessage::Command {
+                id: stop,
+                command: Command::Stop
+            },
+            GroundMessage::Command {
+                id: rate,
+                command: Command::SetTelemetryRate { hz: 10 }
+            },
+        ]
+    );
+}
+
+#[test]
+fn stops_submitted_while_one_is_on_its_way_join_it() {
+    let mut client = CommandClient::new(RetryPolicy::default(), 1);
+    let first = client.submit(Command::Stop).unwrap();
+    assert!(client.poll_transmit(0).is_some());
+    let second = client.submit(Command::Stop).unwrap();
+    assert_eq!(client.poll_transmit(1), None);
+    client.on_message(5, &ack(first));
+    let done = CommandOutcome::Answered(AckResult::Done);
+    assert_eq!(client.poll_outcome(), Some((first, Command::Stop, done)));
+    assert_eq!(client.poll_outcome(), Some((second, Command::Stop, done)));
+}
+
+#[test]
+fn the_queue_is_bounded_and_refuses_with_its_capacity() {
+    let mut client = CommandClient::with_capacity(RetryPolicy::default(), 1, 3);
+    for _ in 0..3 {
+        client.submit(Command::Pause).unwrap();
+    }
+    assert_eq!(
+        client.submit(Command::Stop),
+        Err(SubmitError::QueueFull { capacity: 3 })
+    );
+    assert_eq!(client.held(), 3);
+    assert!(client.poll_transmit(0).is_some());
+    client.on_message(1, &ack(1));
+    assert!(client.submit(Command::Stop).is_ok());
 }

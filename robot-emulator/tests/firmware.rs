@@ -94,7 +94,7 @@ impl Ground {
 
     fn command(&mut self, robot: &mut Firmware, command: Command) -> CommandOutcome {
         let before = self.outcomes.len();
-        self.commands.submit(command);
+        self.commands.submit(command).unwrap();
         self.run_until(robot, 5000, |g, _| g.outcomes.len() > before);
         self.outcomes[before].1
     }

@@ -52,7 +52,7 @@ impl ApiError {
 impl From<Refusal> for ApiError {
     fn from(refusal: Refusal) -> Self {
         let status = match &refusal {
-            Refusal::NotConnected(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Refusal::NotConnected(_) | Refusal::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
             Refusal::Conflict(_) => StatusCode::CONFLICT,
             Refusal::OverCapacity { .. } => StatusCode::UNPROCESSABLE_ENTITY,
         };

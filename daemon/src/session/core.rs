@@ -14,7 +14,7 @@ use waylink_protocol::{
     AckResult, Command, CommandClient, CommandOutcome, ControllerParams, FrameDecoder,
     FrameEncoder, FrameError, GroundMessage, HeartbeatSchedule, Liveness, MAX_FRAME_LEN, Millis,
     MissionEvent, MissionState, MissionSummary, PROTOCOL_VERSION, RetryPolicy, RobotMessage,
-    Telemetry, UploadConfig,
+    SubmitError, Telemetry, UploadConfig,
 };
 use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
@@ -61,6 +61,9 @@ pub enum Refusal {
     /// The request conflicts with what the robot is doing.
     #[error("{0}")]
     Conflict(String),
+    /// The session already holds as many commands as it may; try again once they are answered.
+    #[error("the robot has not yet answered {0}; try again when it has")]
+    Busy(String),
     /// The mission exceeds the robot's capacity.
     #[error("mission has {count} waypoints, the robot holds at most {capacity}")]
     OverCapacity {
@@ -672,7 +675,9 @@ impl SessionCore {
     pub fn command(&mut self, now: Millis, command: Command) -> Result<u16, Refusal> {
         self.set_now(now);
         self.require_connected()?;
-        let id = self.commands.submit(command);
+        let id = self.commands.submit(command).map_err(|error| match error {
+            SubmitError::QueueFull { capacity } => Refusal::Busy(format!("{capacity} commands")),
+        })?;
         self.poll(now);
         Ok(id)
     }

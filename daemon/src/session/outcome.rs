@@ -82,6 +82,12 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
                 Some(format!("the robot refused: {refusal}")),
             ),
         },
+        CommandOutcome::Cancelled { by } => (
+            Ending::Refused,
+            Some(format!(
+                "cancelled by a stop (command {by}) before the robot answered"
+            )),
+        ),
         CommandOutcome::TimedOut { attempts } => (
             Ending::TimedOut,
             Some(format!(
