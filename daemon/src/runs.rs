@@ -20,6 +20,8 @@ pub enum RunOutcome {
     Failsafe,
     /// The robot rebooted (or lost its mission) before the run ended.
     Interrupted,
+    /// The robot made no progress toward its target for its stall timeout and stopped.
+    Stalled,
 }
 
 impl RunOutcome {
@@ -30,6 +32,7 @@ impl RunOutcome {
             Self::Aborted => "aborted",
             Self::Failsafe => "failsafe",
             Self::Interrupted => "interrupted",
+            Self::Stalled => "stalled",
         }
     }
 }

@@ -606,3 +606,41 @@ async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
             .any(|(state, _)| state == "connected")
     );
 }
+
+#[tokio::test]
+async fn a_robot_stuck_with_its_target_behind_it_ends_the_run_stalled() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let out_and_back =
+        json!({ "waypoints": [{"x": 200, "y": 200}, {"x": 400, "y": 200}, {"x": 200, "y": 200}] });
+    let (code, body) = d.put_json("/api/robots/emu/mission", &out_and_back).await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+    let running = d
+        .wait_for("emu", 10, "running", |s| s.run_id.is_some())
+        .await;
+    // About 5 s to the turn and 5 s stalled there, at 20× speed.
+    let stalled = d
+        .wait_for("emu", 10, "stalled", |s| {
+            s.mission.state == MissionStateView::Stalled
+        })
+        .await;
+    let reason = stalled.mission.reason.unwrap_or_default();
+    assert!(reason.contains("no progress toward waypoint 2"), "{reason}");
+    let (code, report) = d
+        .get(&format!("/api/runs/{}", running.run_id.unwrap()))
+        .await;
+    assert_eq!(code, StatusCode::OK, "{report}");
+    assert_eq!(report["outcome"], "stalled");
+    assert!(
+        report["reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("for 5.0 s")),
+        "{report}"
+    );
+    assert_eq!(report["waypoints_reached"], 1);
+}

@@ -76,6 +76,9 @@ pub enum MissionState {
     Aborted,
     /// The robot stopped because the ground station went silent (see [`MissionEvent::Failsafe`]).
     Failsafe,
+    /// The robot stopped because it made no progress toward its target (see
+    /// [`MissionEvent::Stalled`]).
+    Stalled,
 }
 
 impl MissionState {
@@ -89,6 +92,7 @@ impl MissionState {
             Self::Completed => "completed",
             Self::Aborted => "aborted",
             Self::Failsafe => "failsafe",
+            Self::Stalled => "stalled",
         }
     }
 }
@@ -104,7 +108,7 @@ impl core::fmt::Display for MissionState {
 #[non_exhaustive]
 pub enum Command {
     /// Start (or restart from the first target) the loaded mission. Needs state `Ready`,
-    /// `Completed`, `Aborted` or `Failsafe`.
+    /// `Completed`, `Aborted`, `Failsafe` or `Stalled`.
     Start,
     /// Stop at once and abort the mission. Accepted in every state (idempotent).
     Stop,
@@ -112,7 +116,8 @@ pub enum Command {
     Pause,
     /// Continue a paused mission. Needs state `Paused`.
     Resume,
-    /// Overwrite the robot's dead-reckoned pose. Refused while `Running`.
+    /// Overwrite the robot's dead-reckoned pose. Refused while `Running`, or when a value is
+    /// NaN or infinite (`OutOfRange` with the index of the field: 0 x, 1 y, 2 θ).
     SetPose(Pose),
     /// Replace the controller parameters. Refused while `Running`, or when out of range.
     SetParams(ControllerParams),
@@ -235,6 +240,18 @@ pub enum MissionEvent {
         silent_ms: u32,
         /// True if the robot stopped; false if it was configured to carry on.
         stopped: bool,
+    },
+    /// The robot came no closer to its target for its stall timeout, so it stopped and ended
+    /// the mission (state [`MissionState::Stalled`]).
+    Stalled {
+        /// Mission id.
+        mission_id: u32,
+        /// Index of the target it could not reach.
+        target: u16,
+        /// Distance to that target when it stopped, mm.
+        distance_mm: f32,
+        /// Robot time without progress, ms.
+        stalled_ms: u32,
     },
 }
 

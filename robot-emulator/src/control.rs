@@ -431,6 +431,83 @@ impl Odometry {
     }
 }
 
+/// Progress toward the target that counts, mm: less is noise (a step is 0.13 mm).
+pub const STALL_PROGRESS_MM: f64 = 1.0;
+/// Turning toward the target that counts as progress, rad (a pivot keeps the distance).
+pub const STALL_PROGRESS_RAD: f64 = 0.01;
+
+/// A stall: no progress toward a target for the detector's timeout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stall {
+    /// Index of the target.
+    pub target: usize,
+    /// Distance to it, mm.
+    pub distance: f64,
+    /// Time without progress, ms.
+    pub stalled_ms: u64,
+}
+
+/// Watches the distance and the heading error to the target: a stall is neither
+/// [`STALL_PROGRESS_MM`] closer nor [`STALL_PROGRESS_RAD`] better aimed within `timeout_ms`.
+/// A new target counts as progress.
+///
+/// This catches the law's singular case (docs/CONTROL.md, "Stalls"): a target exactly behind
+/// the robot gives ω = 0 and, with v_min = 0, v = 0, so the robot stands still for ever.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StallDetector {
+    timeout_ms: u64,
+    target: usize,
+    best_distance: f64,
+    best_heading: f64,
+    since_ms: u64,
+}
+
+impl StallDetector {
+    /// A detector with `timeout_ms` of patience; 0 never reports a stall.
+    pub fn new(timeout_ms: u64) -> Self {
+        Self {
+            timeout_ms,
+            target: usize::MAX,
+            best_distance: f64::INFINITY,
+            best_heading: f64::INFINITY,
+            since_ms: 0,
+        }
+    }
+
+    /// Starts watching afresh (a start or resume): the next observation is progress.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.timeout_ms);
+    }
+
+    /// Observes `error` (eqs 5–6) toward `target` at `now_ms`; the stall, once progress has
+    /// been missing for the timeout.
+    pub fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<Stall> {
+        let heading = error.theta().abs();
+        if target != self.target {
+            self.reset();
+            self.target = target;
+        }
+        let closer = error.distance <= self.best_distance - STALL_PROGRESS_MM;
+        let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+        if closer {
+            self.best_distance = error.distance;
+        }
+        if aimed {
+            self.best_heading = heading;
+        }
+        if closer || aimed {
+            self.since_ms = now_ms;
+            return None;
+        }
+        let stalled_ms = now_ms.saturating_sub(self.since_ms);
+        (self.timeout_ms > 0 && stalled_ms >= self.timeout_ms).then_some(Stall {
+            target,
+            distance: error.distance,
+            stalled_ms,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -654,6 +731,46 @@ mod tests {
         let mut drive = Drive::new(params, Pose::default());
         let total: i32 = (0..200).map(|_| drive.run_period(&path).steps[0]).sum();
         assert!((300..=316).contains(&total), "{total}");
+    }
+
+    #[test]
+    fn no_progress_for_the_timeout_is_a_stall_and_a_new_target_is_progress() {
+        // Straight ahead at `distance`, or off by `angle` at 100 mm.
+        let ahead = |distance: f64| PoseError {
+            x: distance,
+            y: 0.0,
+            distance,
+        };
+        let off = |angle: f64| PoseError {
+            x: 100.0 * angle.cos(),
+            y: 100.0 * angle.sin(),
+            distance: 100.0,
+        };
+        let mut stall = StallDetector::new(5000);
+        assert_eq!(stall.observe(0, 1, &ahead(100.0)), None);
+        assert_eq!(stall.observe(3000, 1, &ahead(99.5)), None);
+        assert_eq!(
+            stall.observe(4000, 1, &ahead(98.9)),
+            None,
+            "1.1 mm closer: progress"
+        );
+        assert_eq!(stall.observe(8999, 1, &ahead(98.5)), None);
+        let found = stall.observe(9000, 1, &ahead(98.5)).unwrap();
+        assert_eq!((found.target, found.stalled_ms), (1, 5000));
+        assert_eq!(stall.observe(9001, 2, &off(PI)), None, "a new target");
+        assert_eq!(
+            stall.observe(13_000, 2, &off(PI - 0.02)),
+            None,
+            "turning toward it"
+        );
+        assert!(stall.observe(18_000, 2, &off(PI - 0.02)).is_some());
+        stall.reset();
+        assert_eq!(stall.observe(20_000, 2, &off(PI)), None);
+        assert!(
+            StallDetector::new(0)
+                .observe(1 << 40, 1, &ahead(1.0))
+                .is_none()
+        );
     }
 
     #[test]

@@ -17,7 +17,7 @@ use waylink_protocol::{
     RobotMessage, Telemetry,
 };
 
-use crate::control::{Drive, PeriodReport, Point, Pose};
+use crate::control::{Drive, PeriodReport, Point, Pose, Stall, StallDetector, pose_error};
 use crate::params::RobotParams;
 
 /// Waypoint storage of the emulated robot; the announced capacity may be lower.
@@ -25,6 +25,9 @@ pub const MAX_CAPACITY: usize = 8192;
 
 /// Telemetry frames allowed to wait for the wire; older ones are dropped for newer.
 const TELEMETRY_BACKLOG: usize = 4;
+
+/// Default stall timeout, ms of robot time.
+pub const DEFAULT_STALL_TIMEOUT_MS: u32 = 5000;
 
 /// What the robot does when the ground station goes silent while it drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -51,6 +54,9 @@ pub struct FirmwareConfig {
     pub failsafe_timeout_ms: u32,
     /// What the failsafe does.
     pub failsafe_action: FailsafeAction,
+    /// Robot time without progress toward the target after which the robot stops and ends
+    /// the mission `Stalled`, ms (0: never).
+    pub stall_timeout_ms: u32,
     /// Protocol version written in frames (a different one emulates incompatible firmware).
     pub protocol_version: u8,
     /// Id of this boot; the shell draws a fresh random one at every start.
@@ -59,7 +65,7 @@ pub struct FirmwareConfig {
 
 impl Default for FirmwareConfig {
     /// The paper's robot at (200, 200, 0), 1024 waypoints, 50 Hz telemetry, a 3 s stop
-    /// failsafe, this protocol version, boot id 1.
+    /// failsafe, a 5 s stall timeout, this protocol version, boot id 1.
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
@@ -72,6 +78,7 @@ impl Default for FirmwareConfig {
             telemetry_hz: 50,
             failsafe_timeout_ms: DEFAULT_LINK_TIMEOUT_MS,
             failsafe_action: FailsafeAction::Stop,
+            stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
             protocol_version: PROTOCOL_VERSION,
             boot_id: 1,
         }
@@ -102,6 +109,7 @@ pub struct Firmware {
     next_telemetry_ms: f64,
     last_period: Option<PeriodReport>,
     failsafe: Option<FailsafeReport>,
+    stall: StallDetector,
     telemetry_dropped: u64,
 }
 
@@ -126,6 +134,7 @@ impl Firmware {
             next_telemetry_ms: 0.0,
             last_period: None,
             failsafe: None,
+            stall: StallDetector::new(u64::from(config.stall_timeout_ms)),
             telemetry_dropped: 0,
             config,
         };
@@ -293,6 +302,7 @@ impl Firmware {
                 self.drive.restart();
                 self.state = Running;
                 self.failsafe = None;
+                self.stall.reset();
                 self.event(MissionEvent::Started { mission_id });
                 AckResult::Done
             }
@@ -311,6 +321,7 @@ impl Firmware {
             (Command::Pause, state) => wrong(state),
             (Command::Resume, Paused) => {
                 self.state = Running;
+                self.stall.reset();
                 AckResult::Done
             }
             (Command::Resume, state) => wrong(state),
@@ -382,8 +393,31 @@ impl Firmware {
         if report.completed {
             self.state = MissionState::Completed;
             self.event(MissionEvent::Completed { mission_id });
+        } else if let Some(&target) = self.mission.get(report.target) {
+            let (sin, cos) = report.pose.theta.sin_cos();
+            let error = pose_error(&report.pose, cos, sin, target);
+            if let Some(stall) = self.stall.observe(self.robot_ms, report.target, &error) {
+                self.stalled(mission_id, stall);
+            }
         }
         self.last_period = Some(report);
+    }
+
+    fn stalled(&mut self, mission_id: u32, stall: Stall) {
+        self.drive.halt();
+        self.state = MissionState::Stalled;
+        tracing::warn!(
+            target = stall.target,
+            distance_mm = stall.distance,
+            stalled_ms = stall.stalled_ms,
+            "stalled: no progress toward the target"
+        );
+        self.event(MissionEvent::Stalled {
+            mission_id,
+            target: stall.target as u16,
+            distance_mm: stall.distance as f32,
+            stalled_ms: stall.stalled_ms as u32,
+        });
     }
 
     fn check_failsafe(&mut self, now: Millis) {

@@ -6,7 +6,7 @@ use waylink_protocol::PROTOCOL_VERSION;
 use waylink_protocol::sim::LinkModel;
 
 use crate::control::Pose;
-use crate::firmware::{FailsafeAction, FirmwareConfig, MAX_CAPACITY};
+use crate::firmware::{DEFAULT_STALL_TIMEOUT_MS, FailsafeAction, FirmwareConfig, MAX_CAPACITY};
 use crate::link::LinkConfig;
 use crate::params::{ParamError, RobotParams};
 
@@ -80,6 +80,10 @@ pub struct EmulatorOptions {
     /// What the failsafe does: stop, or continue.
     #[arg(long, default_value = "stop", value_parser = failsafe)]
     pub failsafe: FailsafeAction,
+    /// Robot time without progress toward the target after which the robot stops and ends
+    /// the mission stalled, ms (0: never).
+    #[arg(long, default_value_t = DEFAULT_STALL_TIMEOUT_MS)]
+    pub stall_timeout: u32,
     /// Dead-reckoned pose at boot: x,y,theta (mm, mm, rad).
     #[arg(long, default_value = "200,200,0", value_parser = pose)]
     pub start: Pose,
@@ -147,6 +151,7 @@ impl EmulatorOptions {
             telemetry_hz: self.telemetry_hz,
             failsafe_timeout_ms: self.failsafe_timeout,
             failsafe_action: self.failsafe,
+            stall_timeout_ms: self.stall_timeout,
             protocol_version: self.protocol_version,
             boot_id: self.boot_id.unwrap_or_else(rand::random),
         };

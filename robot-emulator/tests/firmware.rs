@@ -504,3 +504,47 @@ fn a_robot_of_another_protocol_version_is_recognised() {
         }))
     );
 }
+
+/// Out and straight back: at the turn the target lies exactly behind the robot, where the
+/// control law's output is zero.
+fn out_and_back() -> Vec<waylink_robot::control::Point> {
+    [(200.0, 200.0), (400.0, 200.0), (200.0, 200.0)]
+        .map(|(x, y)| waylink_robot::control::Point { x, y })
+        .to_vec()
+}
+
+#[test]
+fn a_robot_that_makes_no_progress_stops_and_ends_the_mission_stalled() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    ground.upload(&mut robot, 9, &out_and_back());
+    assert_eq!(ground.command(&mut robot, Command::Start), DONE);
+    ground.run_until(&mut robot, 60_000, |_, r| {
+        r.state() == MissionState::Running && r.pose().x > 370.0
+    });
+    let halted_at = robot.robot_ms();
+    // 5 s without progress, plus a margin for the approach to the halt.
+    ground.run_until(&mut robot, 7_000, |_, r| r.state() != MissionState::Running);
+    assert_eq!(robot.state(), MissionState::Stalled);
+    assert!(robot.robot_ms() - halted_at >= 5_000);
+    let stalled = ground.events().into_iter().find_map(|e| match e {
+        MissionEvent::Stalled {
+            mission_id,
+            target,
+            distance_mm,
+            stalled_ms,
+        } => Some((mission_id, target, distance_mm, stalled_ms)),
+        _ => None,
+    });
+    let (mission_id, target, distance_mm, stalled_ms) = stalled.expect("a stalled event");
+    assert_eq!((mission_id, target, stalled_ms), (9, 2, 5000));
+    assert!((170.0..180.0).contains(&distance_mm), "{distance_mm}");
+    let pose = robot.pose();
+    assert!((pose.x - 373.3).abs() < 1.0 && pose.y == 200.0, "{pose:?}");
+    // Stopped: the pose no longer changes, and a start drives the mission again.
+    let later = ground.now + 2_000;
+    ground.run_until(&mut robot, 3_000, |g, _| g.now >= later);
+    assert_eq!(robot.pose(), pose);
+    assert_eq!(ground.command(&mut robot, Command::Start), DONE);
+    assert_eq!(robot.state(), MissionState::Running);
+}

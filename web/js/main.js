@@ -74,7 +74,7 @@ function updateButtons() {
   const mission = s?.mission?.state;
   const problem = validatePath(editor.points, capacity());
   $('upload').disabled = !connected || !!problem || mission === 'uploading' || mission === 'running' || mission === 'paused';
-  $('start').disabled = !connected || !['ready', 'completed', 'aborted', 'interrupted', 'failed'].includes(mission) || !s?.mission?.mission_id;
+  $('start').disabled = !connected || !['ready', 'completed', 'aborted', 'interrupted', 'failed', 'stalled'].includes(mission) || !s?.mission?.mission_id;
   $('pause').disabled = !connected || mission !== 'running';
   $('resume').disabled = !connected || mission !== 'paused';
   $('stop').disabled = !connected;

@@ -453,6 +453,7 @@ impl SessionCore {
             MissionEvent::Completed { .. } => Some(MissionState::Completed),
             MissionEvent::Aborted { .. } => Some(MissionState::Aborted),
             MissionEvent::Failsafe { stopped: true, .. } => Some(MissionState::Failsafe),
+            MissionEvent::Stalled { .. } => Some(MissionState::Stalled),
             _ => None,
         };
         if let (Some(state), Some(summary)) = (state, self.summary.as_mut()) {
@@ -511,6 +512,26 @@ impl SessionCore {
                     self.notice = Some((MissionStateView::Aborted, format!("failsafe: {detail}")));
                 }
                 (MissionEventKind::Failsafe, mission_id, None, Some(detail))
+            }
+            MissionEvent::Stalled {
+                mission_id,
+                target,
+                distance_mm,
+                stalled_ms,
+            } => {
+                let detail = format!(
+                    "no progress toward waypoint {target} for {:.1} s: the robot stopped {distance_mm:.0} mm from it",
+                    f64::from(stalled_ms) / 1000.0
+                );
+                self.runs
+                    .end(&mut self.out, RunOutcome::Stalled, Some(detail.clone()));
+                self.notice = Some((MissionStateView::Stalled, format!("stalled: {detail}")));
+                (
+                    MissionEventKind::Stalled,
+                    mission_id,
+                    Some(target),
+                    Some(detail),
+                )
             }
             _ => return,
         };

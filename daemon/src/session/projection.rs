@@ -14,6 +14,7 @@ fn mission_state_view(state: Option<MissionState>) -> MissionStateView {
         Some(MissionState::Running) => MissionStateView::Running,
         Some(MissionState::Paused) => MissionStateView::Paused,
         Some(MissionState::Completed) => MissionStateView::Completed,
+        Some(MissionState::Stalled) => MissionStateView::Stalled,
         Some(_) => MissionStateView::Aborted,
     }
 }

@@ -96,6 +96,10 @@ impl RunLifecycle {
                 RunOutcome::Failsafe,
                 Some("the robot's failsafe stopped it: the ground station was silent for longer than its timeout".into()),
             ),
+            MissionState::Stalled => Transition::End(
+                RunOutcome::Stalled,
+                Some("the robot stopped: it made no progress toward its target".into()),
+            ),
             MissionState::Empty | MissionState::Ready => Transition::End(
                 RunOutcome::Interrupted,
                 Some("the robot no longer runs the mission".into()),

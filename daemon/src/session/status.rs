@@ -127,6 +127,8 @@ pub enum MissionStateView {
     Failed,
     /// The robot rebooted during the run.
     Interrupted,
+    /// The robot stopped itself: no progress toward its target (see `reason`).
+    Stalled,
 }
 
 /// Where an upload stands.
@@ -279,6 +281,8 @@ pub enum MissionEventKind {
     Aborted,
     /// The robot's failsafe acted: the ground station was silent.
     Failsafe,
+    /// The robot made no progress toward its target and stopped.
+    Stalled,
 }
 
 /// Something that happened, for WebSocket clients.

@@ -34,6 +34,7 @@ pub fn state() -> impl Strategy<Value = MissionState> {
         Just(MissionState::Completed),
         Just(MissionState::Aborted),
         Just(MissionState::Failsafe),
+        Just(MissionState::Stalled),
     ]
 }
 
@@ -166,6 +167,14 @@ pub fn event() -> impl Strategy<Value = MissionEvent> {
                 stopped,
             }
         }),
+        (any::<u32>(), any::<u16>(), coord(), any::<u32>()).prop_map(
+            |(mission_id, target, distance_mm, stalled_ms)| MissionEvent::Stalled {
+                mission_id,
+                target,
+                distance_mm,
+                stalled_ms,
+            }
+        ),
     ]
 }
 
