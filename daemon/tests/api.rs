@@ -644,3 +644,39 @@ async fn a_robot_stuck_with_its_target_behind_it_ends_the_run_stalled() {
     );
     assert_eq!(report["waypoints_reached"], 1);
 }
+
+#[tokio::test]
+async fn a_pose_that_is_not_finite_or_out_of_range_is_refused_and_changes_nothing() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let cases = [
+        ("{\"x\": 1e999, \"y\": 0}", StatusCode::BAD_REQUEST),
+        ("{\"x\": 0, \"y\": -1e999}", StatusCode::BAD_REQUEST),
+        ("{\"x\": NaN, \"y\": 0}", StatusCode::BAD_REQUEST),
+        (
+            "{\"x\": 0, \"y\": 0, \"theta\": 1e999}",
+            StatusCode::BAD_REQUEST,
+        ),
+        ("{\"x\": 1e300, \"y\": 0}", StatusCode::UNPROCESSABLE_ENTITY),
+    ];
+    for (body, expected) in cases {
+        let (code, answer) = d
+            .call(
+                Method::POST,
+                "/api/robots/emu/pose",
+                Some("application/json"),
+                body,
+            )
+            .await;
+        assert_eq!(code, expected, "{body}: {answer}");
+        assert!(
+            answer["error"].as_str().is_some_and(|e| !e.is_empty()),
+            "{answer}"
+        );
+    }
+    let status = d
+        .wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
+        .await;
+    let pose = status.pose.unwrap();
+    assert_eq!((pose.x, pose.y, pose.theta), (200.0, 200.0, 0.0));
+}

@@ -327,6 +327,12 @@ impl Firmware {
             (Command::Resume, state) => wrong(state),
             (Command::SetPose(_) | Command::SetParams(_), Running) => wrong(Running),
             (Command::SetPose(pose), _) => {
+                if let Some(field) = [pose.x, pose.y, pose.theta]
+                    .iter()
+                    .position(|v| !v.is_finite())
+                {
+                    return refuse(CommandRefusal::OutOfRange(field as u8));
+                }
                 self.drive.set_pose(Pose {
                     x: f64::from(pose.x),
                     y: f64::from(pose.y),

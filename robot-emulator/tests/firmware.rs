@@ -548,3 +548,31 @@ fn a_robot_that_makes_no_progress_stops_and_ends_the_mission_stalled() {
     assert_eq!(ground.command(&mut robot, Command::Start), DONE);
     assert_eq!(robot.state(), MissionState::Running);
 }
+
+#[test]
+fn a_pose_that_is_not_finite_is_refused_naming_the_field() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    let before = robot.pose();
+    let bad = [
+        (f32::NAN, 0.0, 0.0, 0),
+        (0.0, f32::INFINITY, 0.0, 1),
+        (0.0, 0.0, f32::NEG_INFINITY, 2),
+        (f32::NAN, f32::INFINITY, f32::NAN, 0),
+    ];
+    for (x, y, theta, field) in bad {
+        let pose = waylink_protocol::Pose { x, y, theta };
+        assert_eq!(
+            ground.command(&mut robot, Command::SetPose(pose)),
+            refused(CommandRefusal::OutOfRange(field)),
+            "{pose:?}"
+        );
+    }
+    assert_eq!(robot.pose(), before);
+    ground.run_until(&mut robot, 100, |g, _| g.now % 50 == 0);
+    let telemetry = ground.received.iter().rev().find_map(|m| match m {
+        RobotMessage::Telemetry(t) => Some(t.pose),
+        _ => None,
+    });
+    assert!(telemetry.is_some_and(|p| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()));
+}

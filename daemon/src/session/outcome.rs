@@ -70,6 +70,10 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
                     Command::SetParams(_) => CONTROLLER_PARAMS
                         .get(usize::from(index))
                         .map_or("?", |param| param.name),
+                    Command::SetPose(_) => ["x", "y", "theta"]
+                        .get(usize::from(index))
+                        .copied()
+                        .unwrap_or("value"),
                     _ => "value",
                 };
                 (
