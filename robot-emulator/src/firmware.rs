@@ -25,6 +25,20 @@ pub const MAX_CAPACITY: usize = 8192;
 
 /// Telemetry frames allowed to wait for the wire; older ones are dropped for newer.
 const TELEMETRY_BACKLOG: usize = 4;
+/// Frames of any kind allowed to wait for the wire; beyond, the least needed is dropped (see
+/// [`Firmware::poll_transmit`]).
+pub const OUTBOX_LIMIT: usize = 64;
+
+/// How much a queued message is needed, least first: what goes first when the outbox is full.
+/// The newest telemetry frame counts as much as an ack.
+fn keep_rank(message: &RobotMessage, newest_telemetry: bool) -> u8 {
+    match message {
+        RobotMessage::Telemetry(_) if !newest_telemetry => 0,
+        RobotMessage::Hello { .. } | RobotMessage::Heartbeat { .. } => 1,
+        RobotMessage::Event(_) => 3,
+        _ => 2,
+    }
+}
 
 /// Default stall timeout, ms of robot time.
 pub const DEFAULT_STALL_TIMEOUT_MS: u32 = 5000;
@@ -111,6 +125,7 @@ pub struct Firmware {
     failsafe: Option<FailsafeReport>,
     stall: StallDetector,
     telemetry_dropped: u64,
+    replies_dropped: u64,
 }
 
 impl Firmware {
@@ -136,6 +151,7 @@ impl Firmware {
             failsafe: None,
             stall: StallDetector::new(u64::from(config.stall_timeout_ms)),
             telemetry_dropped: 0,
+            replies_dropped: 0,
             config,
         };
         firmware.queue(firmware.hello());
@@ -172,6 +188,19 @@ impl Firmware {
         self.telemetry_dropped
     }
 
+    /// Frames other than telemetry dropped because the outbox was full.
+    pub fn replies_dropped(&self) -> u64 {
+        self.replies_dropped
+    }
+
+    /// A new ground connection: forgets the previous one's half-received frame and the
+    /// answers queued for it, keeping events and telemetry.
+    pub fn on_connect(&mut self) {
+        self.decoder.reset();
+        self.outbox
+            .retain(|m| matches!(m, RobotMessage::Event(_) | RobotMessage::Telemetry(_)));
+    }
+
     fn hello(&self) -> RobotMessage {
         RobotMessage::Hello {
             protocol_version: self.config.protocol_version,
@@ -199,6 +228,20 @@ impl Firmware {
             }
         }
         self.outbox.push_back(message);
+        if self.outbox.len() > OUTBOX_LIMIT {
+            let newest = self
+                .outbox
+                .iter()
+                .rposition(|m| matches!(m, RobotMessage::Telemetry(_)));
+            let least = (0..self.outbox.len())
+                .min_by_key(|&i| keep_rank(&self.outbox[i], Some(i) == newest));
+            if let Some(dropped) = least.and_then(|i| self.outbox.remove(i)) {
+                match dropped {
+                    RobotMessage::Telemetry(_) => self.telemetry_dropped += 1,
+                    _ => self.replies_dropped += 1,
+                }
+            }
+        }
     }
 
     fn event(&mut self, event: MissionEvent) {
@@ -206,6 +249,11 @@ impl Firmware {
     }
 
     /// The next frame to put on the wire, encoded, if any.
+    ///
+    /// At most [`OUTBOX_LIMIT`] frames wait (at most 4 of them telemetry, the newest). When a
+    /// flood of requests fills the outbox, the oldest of the least needed goes: older telemetry,
+    /// then hello and heartbeat answers (the ground repeats those), then acks (the ground
+    /// resends the command and gets the same answer) and the newest telemetry, events last.
     pub fn poll_transmit(&mut self) -> Option<Vec<u8>> {
         let message = self.outbox.pop_front()?;
         let mut buf = [0u8; MAX_FRAME_LEN];

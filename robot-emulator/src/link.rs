@@ -222,6 +222,8 @@ async fn run_robot(
                 Some(stream) => {
                     tracing::info!("ground station connected");
                     report.connections += 1;
+                    splitter = FrameSplitter::default();
+                    firmware.on_connect();
                     connection = Some(attach(stream));
                 }
                 None => handles_gone = true,

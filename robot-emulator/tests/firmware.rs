@@ -576,3 +576,85 @@ fn a_pose_that_is_not_finite_is_refused_naming_the_field() {
     });
     assert!(telemetry.is_some_and(|p| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()));
 }
+
+fn encoded(message: &GroundMessage) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    FrameEncoder::new()
+        .encode(message, &mut buf)
+        .unwrap()
+        .to_vec()
+}
+
+#[test]
+fn a_flood_of_requests_leaves_a_bounded_outbox_keeping_events_and_the_newest_telemetry() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    ground.upload(&mut robot, 3, &paths::rectangle());
+    while robot.poll_transmit().is_some() {}
+    let hello = encoded(&GroundMessage::Hello {
+        protocol_version: PROTOCOL_VERSION,
+    });
+    let start = encoded(&GroundMessage::Command {
+        id: 500,
+        command: Command::Start,
+    });
+    robot.receive(ground.now, &start);
+    for ms in 0..2000u64 {
+        let now = ground.now + ms;
+        for _ in 0..4 {
+            robot.receive(now, &hello);
+        }
+        robot.advance(now, 1);
+    }
+    let mut decoder = FrameDecoder::<RobotMessage>::new();
+    let mut queued = Vec::new();
+    while let Some(frame) = robot.poll_transmit() {
+        let mut input = &frame[..];
+        while let Some(Ok(f)) = decoder.decode_next(&mut input) {
+            queued.push(f.message);
+        }
+    }
+    assert!(queued.len() <= 64, "{} frames queued", queued.len());
+    assert!(queued.contains(&RobotMessage::Event(MissionEvent::Started {
+        mission_id: 3
+    })));
+    let newest = queued.iter().rev().find_map(|m| match m {
+        RobotMessage::Telemetry(t) => Some(t.time_ms),
+        _ => None,
+    });
+    assert!(
+        newest.is_some_and(|t| u64::from(t) + 50 >= robot.robot_ms()),
+        "{newest:?}"
+    );
+}
+
+#[test]
+fn a_new_connection_is_answered_before_what_was_queued_for_the_previous_one() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let beat = encoded(&GroundMessage::Heartbeat { time_ms: 1 });
+    for ms in 0..1000 {
+        robot.receive(ms, &beat);
+        robot.advance(ms, 1);
+    }
+    robot.on_connect();
+    robot.receive(
+        1000,
+        &encoded(&GroundMessage::Hello {
+            protocol_version: PROTOCOL_VERSION,
+        }),
+    );
+    let mut decoder = FrameDecoder::<RobotMessage>::new();
+    let ahead = std::iter::from_fn(|| robot.poll_transmit())
+        .position(|frame| {
+            let mut input = &frame[..];
+            matches!(
+                decoder.decode_next(&mut input),
+                Some(Ok(Frame {
+                    message: RobotMessage::Hello { .. },
+                    ..
+                }))
+            )
+        })
+        .expect("a Hello answer");
+    assert!(ahead <= 4, "{ahead} frames ahead of the Hello answer");
+}

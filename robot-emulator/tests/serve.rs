@@ -157,3 +157,29 @@ async fn pacing_holds_the_downlink_to_the_baud_rate() {
         "{rate} bytes/s over a 960 bytes/s line"
     );
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_new_client_is_answered_though_the_previous_one_left_half_a_frame() {
+    let (_stop_tx, stop) = watch::channel(false);
+    let (robot, _task) = spawn_robot(
+        Firmware::new(FirmwareConfig::default()),
+        LinkConfig::default(),
+        stop,
+    );
+    let (mut first, robot_end) = tokio::io::duplex(1 << 16);
+    robot.connect(robot_end).await;
+    handshake(&mut first).await;
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let frame = FrameEncoder::new()
+        .encode(&GroundMessage::Heartbeat { time_ms: 7 }, &mut buf)
+        .unwrap();
+    first.write_all(&frame[..frame.len() / 2]).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    drop(first);
+    let (mut second, robot_end) = tokio::io::duplex(1 << 16);
+    robot.connect(robot_end).await;
+    assert!(matches!(
+        handshake(&mut second).await,
+        RobotMessage::Hello { .. }
+    ));
+}
