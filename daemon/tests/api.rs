@@ -680,3 +680,13 @@ async fn a_pose_that_is_not_finite_or_out_of_range_is_refused_and_changes_nothin
     let pose = status.pose.unwrap();
     assert_eq!((pose.x, pose.y, pose.theta), (200.0, 200.0, 0.0));
 }
+
+#[tokio::test]
+async fn points_that_round_to_the_same_wire_point_are_refused_as_duplicates() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let mission = json!({ "waypoints": [{"x": 200, "y": 200}, {"x": 200.000001, "y": 200}] });
+    let (code, body) = d.put_json("/api/robots/emu/mission", &mission).await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["detail"]["index"], 1, "{body}");
+}

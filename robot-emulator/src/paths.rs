@@ -56,7 +56,7 @@ impl PathError {
 }
 
 /// Checks a mission: at least two waypoints, all finite and within range, no two consecutive
-/// ones equal.
+/// ones equal once rounded to the wire's `f32` (what the robot receives).
 pub fn validate_path(points: &[Point]) -> Result<(), PathError> {
     if points.len() < 2 {
         return Err(PathError::TooFew {
@@ -74,7 +74,7 @@ pub fn validate_path(points: &[Point]) -> Result<(), PathError> {
                 y: p.y,
             });
         }
-        if index > 0 && points[index - 1] == *p {
+        if index > 0 && wire(&points[index - 1]) == wire(p) {
             return Err(PathError::Duplicate {
                 index,
                 x: p.x,
@@ -83,6 +83,11 @@ pub fn validate_path(points: &[Point]) -> Result<(), PathError> {
         }
     }
     Ok(())
+}
+
+/// A point as the wire carries it.
+fn wire(p: &Point) -> (f32, f32) {
+    (p.x as f32, p.y as f32)
 }
 
 fn points(coords: &[(f64, f64)]) -> Vec<Point> {
@@ -269,6 +274,17 @@ mod tests {
             validate_path(&path).unwrap();
             assert_eq!(path.first(), path.last());
         }
+    }
+
+    #[test]
+    fn points_equal_once_rounded_to_the_wire_f32_are_duplicates() {
+        let path = points(&[(200.0, 200.0), (200.000001, 200.0), (400.0, 200.0)]);
+        assert!(matches!(
+            validate_path(&path),
+            Err(PathError::Duplicate { index: 1, .. })
+        ));
+        let apart = points(&[(200.0, 200.0), (200.0001, 200.0)]);
+        validate_path(&apart).unwrap();
     }
 
     #[test]
