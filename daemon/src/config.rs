@@ -65,7 +65,13 @@ pub enum ConfigError {
     /// The link timeout is out of range.
     #[error("link timeout {0} ms is outside 100 ms to 10 min")]
     LinkTimeout(u32),
+    /// The start distance is out of range.
+    #[error("start distance {0} mm is outside 1 mm to {MAX_START_DISTANCE_MM} mm")]
+    StartDistance(f32),
 }
+
+/// Largest start distance the settings accept, mm.
+pub const MAX_START_DISTANCE_MM: f32 = 10_000.0;
 
 /// The configuration file.
 #[derive(Debug, Default, Deserialize)]
@@ -81,6 +87,8 @@ pub struct FileConfig {
     pub link_timeout_ms: Option<u32>,
     /// Live Foxglove WebSocket server address (feature `foxglove`).
     pub foxglove: Option<SocketAddr>,
+    /// Farthest a robot may stand from a mission's first waypoint for `start`, mm.
+    pub start_distance_mm: Option<f32>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -113,6 +121,9 @@ pub struct Settings {
     pub link_timeout_ms: u32,
     /// Live Foxglove WebSocket server address, if it is to run.
     pub foxglove: Option<SocketAddr>,
+    /// Farthest a robot may stand from a mission's first waypoint for `start`, mm; `None`:
+    /// the controller's d_T.
+    pub start_distance_mm: Option<f32>,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
 }
@@ -142,6 +153,8 @@ pub struct Overrides {
     pub link_timeout_ms: Option<u32>,
     /// `--foxglove`.
     pub foxglove: Option<SocketAddr>,
+    /// `--start-distance`.
+    pub start_distance_mm: Option<f32>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
 }
@@ -216,6 +229,12 @@ impl Settings {
         if !(100..=600_000).contains(&link_timeout_ms) {
             return Err(ConfigError::LinkTimeout(link_timeout_ms));
         }
+        let start_distance_mm = flags.start_distance_mm.or(file.start_distance_mm);
+        if let Some(mm) = start_distance_mm
+            && !(1.0..=MAX_START_DISTANCE_MM).contains(&mm)
+        {
+            return Err(ConfigError::StartDistance(mm));
+        }
         Ok(Self {
             listen,
             data_dir: flags
@@ -225,6 +244,7 @@ impl Settings {
             token,
             link_timeout_ms,
             foxglove,
+            start_distance_mm,
             robots,
         })
     }
@@ -253,6 +273,22 @@ mod tests {
         let s = Settings::resolve(file, flags, None).unwrap();
         let names: Vec<_> = s.robots.iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(names, ["r1", "r2"]);
+    }
+
+    #[test]
+    fn the_start_distance_comes_from_the_flag_or_the_file_and_is_bounded() {
+        let file: FileConfig = toml::from_str("start_distance_mm = 50\n").unwrap();
+        let s = Settings::resolve(file, Overrides::default(), None).unwrap();
+        assert_eq!(s.start_distance_mm, Some(50.0));
+        for bad in [0.0, -5.0, f32::NAN, 1e6] {
+            let flags = Overrides {
+                start_distance_mm: Some(bad),
+                ..Overrides::default()
+            };
+            let error = Settings::resolve(FileConfig::default(), flags, None).unwrap_err();
+            assert!(matches!(error, ConfigError::StartDistance(_)), "{error}");
+            assert!(error.to_string().contains("1 mm to 10000 mm"), "{error}");
+        }
     }
 
     #[test]

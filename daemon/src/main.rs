@@ -39,6 +39,10 @@ struct Cli {
     /// Silence after which a robot's link counts as lost, ms [default: 3000].
     #[arg(long, value_name = "MS")]
     link_timeout: Option<u32>,
+    /// Farthest a robot may stand from a mission's first waypoint for `start`, mm
+    /// [default: the controller's d_T].
+    #[arg(long, value_name = "MM")]
+    start_distance: Option<f32>,
     /// Also serve the robots live to Foxglove on this WebSocket address (e.g. 127.0.0.1:8765;
     /// needs the `foxglove` feature; off by default).
     #[arg(long, value_name = "ADDR")]
@@ -114,6 +118,7 @@ async fn run(cli: Cli) -> Result<()> {
         token: cli.token,
         link_timeout_ms: cli.link_timeout,
         foxglove: cli.foxglove,
+        start_distance_mm: cli.start_distance,
         robots: cli.robots,
     };
     let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())?;

@@ -80,6 +80,7 @@ impl Daemon {
         let (stop, stop_rx) = watch::channel(false);
         let config = SessionConfig {
             link_timeout_ms: settings.link_timeout_ms,
+            start_distance_mm: settings.start_distance_mm,
             ..SessionConfig::default()
         };
         let mut sessions = Vec::new();

@@ -690,3 +690,109 @@ async fn points_that_round_to_the_same_wire_point_are_refused_as_duplicates() {
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
     assert_eq!(body["detail"]["index"], 1, "{body}");
 }
+
+/// Moves the (stopped) emulated robot's dead-reckoned pose to (`x`, `y`, 0).
+async fn place_robot(d: &TestDaemon, x: f64, y: f64) {
+    let pose = json!({"x": x, "y": y, "theta": 0.0}).to_string();
+    let (code, body) = d
+        .call(
+            Method::POST,
+            "/api/robots/emu/pose",
+            Some("application/json"),
+            pose,
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{body}");
+    d.wait_for("emu", 5, "at the new pose", |s| {
+        s.pose.is_some_and(|p| p.x == x && p.y == y)
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn a_mission_starts_where_the_robot_is_or_begins_at_it_on_request() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    place_robot(&d, 1460.0, 200.0).await;
+    upload_rectangle(&d).await;
+    let (code, body) = d.post("/api/robots/emu/start").await;
+    assert_eq!(code, StatusCode::CONFLICT, "{body}");
+    let error = body["error"].as_str().unwrap();
+    assert!(
+        error.contains("1260 mm") && error.contains("27 mm"),
+        "{error}"
+    );
+    assert_eq!(
+        body["detail"],
+        json!({"distance_mm": 1260.0, "limit_mm": 27.0})
+    );
+    assert_eq!(
+        d.session("emu").status().mission.state,
+        MissionStateView::Ready
+    );
+    // Begin the mission at the robot instead: its position becomes waypoint 0.
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=robot", &rectangle())
+        .await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    assert_eq!(body["waypoints"], 6, "{body}");
+    d.wait_for("emu", 10, "holding the longer mission", |s| {
+        s.mission.state == MissionStateView::Ready && s.mission.count == 6
+    })
+    .await;
+    let (_, mission) = d.get("/api/robots/emu/mission").await;
+    assert_eq!(mission["waypoints"][0], json!({"x": 1460.0, "y": 200.0}));
+    assert_eq!(mission["waypoints"][1], json!({"x": 200.0, "y": 200.0}));
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn a_robot_already_at_waypoint_0_gets_the_mission_as_given_from_robot() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    d.wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
+        .await;
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=robot", &rectangle())
+        .await;
+    assert_eq!(
+        (code, &body["waypoints"]),
+        (StatusCode::ACCEPTED, &json!(5)),
+        "{body}"
+    );
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=somewhere", &rectangle())
+        .await;
+    assert_eq!(code, StatusCode::BAD_REQUEST, "{body}");
+}
+
+#[tokio::test]
+async fn a_plan_naming_a_robot_starts_at_its_pose() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    place_robot(&d, 300.0, 250.0).await;
+    let mut request: Value =
+        serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
+    request.as_object_mut().unwrap().remove("start");
+    request["robot"] = json!("emu");
+    let (code, planned) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{planned}");
+    assert_eq!(planned["waypoints"][0], json!({"x": 300.0, "y": 250.0}));
+    request["robot"] = json!("nobody");
+    let (code, _) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::NOT_FOUND);
+}

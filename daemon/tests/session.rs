@@ -510,3 +510,30 @@ fn a_stop_overtakes_unanswered_commands_and_a_full_queue_refuses() {
     assert!(matches!(refused, Refusal::Busy(_)), "{refused:?}");
     assert!(refused.to_string().contains("8 commands"), "{refused}");
 }
+
+#[test]
+fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
+    let mut b = Bench::new(FirmwareConfig {
+        start_pose: waylink_robot::control::Pose {
+            x: 1460.0,
+            y: 200.0,
+            theta: 0.0,
+        },
+        ..FirmwareConfig::default()
+    });
+    b.run_until(100, connected);
+    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    let refused = b.core.command(b.now, Command::Start).unwrap_err();
+    assert_eq!(
+        refused,
+        Refusal::TooFar {
+            distance_mm: 1260.0,
+            limit_mm: 27.0
+        }
+    );
+    assert!(refused.to_string().contains("1260 mm"), "{refused}");
+    assert_eq!(b.robot.state(), MissionState::Ready);
+}

@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
 use fantoccini::{Client, ClientBuilder, Locator};
+use serde_json::json;
 use waylink_e2e::*;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
@@ -270,6 +271,12 @@ async fn the_ground_station_page_flies_a_robot() {
         t.starts_with("uploaded in")
     })
     .await;
+    // The first click lies far from the robot: "from the robot" (checked by default) makes
+    // the robot's position the mission's first waypoint, so the start is allowed.
+    let (_, mission) = daemon.get("/api/robots/emu/mission").unwrap();
+    let waypoints = mission["waypoints"].as_array().unwrap();
+    assert_eq!(waypoints.len(), 5, "{mission}");
+    assert_eq!(waypoints[0], json!({"x": 200.0, "y": 200.0}), "{mission}");
     let before = js(&client, "return document.body.dataset.pose || ''").await;
     client
         .find(Locator::Css("#start"))

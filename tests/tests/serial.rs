@@ -229,10 +229,10 @@ async fn a_daemon_restart_keeps_the_runs_and_picks_up_the_driving_robot() {
     );
     let pty = robot.pty.clone().unwrap();
     let mut daemon = serial_daemon(&dir, &pty);
-    // A first, finished run.
+    // A first, finished run, ending where the rectangle starts (within d_T of it).
     upload(
         &daemon,
-        &json!({"waypoints":[{"x":200,"y":200},{"x":260,"y":200}]}),
+        &json!({"waypoints":[{"x":200,"y":200},{"x":260,"y":200},{"x":230,"y":250},{"x":200,"y":200}]}),
         Duration::from_secs(10),
     );
     assert_eq!(daemon.post("/api/robots/r1/start").0, 200);
@@ -460,7 +460,7 @@ async fn the_run_history_survives_a_kill_9_mid_run() {
     });
     let (code, _) = daemon.put_json(
         "/api/robots/emu/mission",
-        &json!({"waypoints":[{"x":200,"y":200},{"x":300,"y":200}]}),
+        &json!({"waypoints":[{"x":200,"y":200},{"x":300,"y":200},{"x":250,"y":260},{"x":200,"y":200}]}),
     );
     assert_eq!(code, 202);
     daemon.wait_robot("emu", Duration::from_secs(10), "ready", |s| {

@@ -283,7 +283,8 @@ async function upload() {
   const problem = validatePath(editor.points, capacity());
   if (problem) { $('path-error').textContent = problem; return; }
   await run(async () => {
-    await api('PUT', `/api/robots/${state.robot}/mission`, { waypoints: editor.points });
+    const from = $('from-robot').checked ? '?from=robot' : '';
+    await api('PUT', `/api/robots/${state.robot}/mission${from}`, { waypoints: editor.points });
     state.mission = editor.snapshot();
   });
 }

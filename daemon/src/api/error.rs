@@ -53,13 +53,17 @@ impl From<Refusal> for ApiError {
     fn from(refusal: Refusal) -> Self {
         let status = match &refusal {
             Refusal::NotConnected(_) | Refusal::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
-            Refusal::Conflict(_) => StatusCode::CONFLICT,
+            Refusal::Conflict(_) | Refusal::TooFar { .. } => StatusCode::CONFLICT,
             Refusal::OverCapacity { .. } => StatusCode::UNPROCESSABLE_ENTITY,
         };
         let detail = match &refusal {
             Refusal::OverCapacity { count, capacity } => {
                 serde_json::json!({ "count": count, "capacity": capacity })
             }
+            Refusal::TooFar {
+                distance_mm,
+                limit_mm,
+            } => serde_json::json!({ "distance_mm": distance_mm, "limit_mm": limit_mm }),
             _ => Value::Null,
         };
         Self::new(status, refusal.to_string()).with_detail(detail)

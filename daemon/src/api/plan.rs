@@ -2,19 +2,43 @@
 
 use axum::Json;
 use axum::body::Bytes;
+use axum::extract::State;
 use axum::extract::rejection::BytesRejection;
 use axum::http::{HeaderMap, StatusCode};
+use serde_json::{Value, json};
 
+use super::AppState;
 use super::error::ApiError;
-use super::robots::{body, json_body};
+use super::robots::{body, json_body, session};
 use crate::plan::{Plan, PlanError, PlanRequest, plan};
 
-/// Plans a path; 422 with the reason when there is none.
+/// Plans a path; 422 with the reason when there is none. A request naming a robot
+/// (`"robot": "emu"`) without a `start` starts at that robot's position.
 pub async fn post(
+    State(state): State<AppState>,
     headers: HeaderMap,
     raw: Result<Bytes, BytesRejection>,
 ) -> Result<Json<Plan>, ApiError> {
-    let request: PlanRequest = json_body(&headers, &body(raw)?)?;
+    let mut request: Value = json_body(&headers, &body(raw)?)?;
+    if let Some(fields) = request.as_object_mut()
+        && let Some(robot) = fields.remove("robot")
+    {
+        let name = robot.as_str().ok_or_else(|| {
+            ApiError::new(StatusCode::BAD_REQUEST, "`robot` must be a robot's name")
+        })?;
+        let pose = session(&state, name)?.status().pose;
+        if !fields.contains_key("start") {
+            let pose = pose.ok_or_else(|| {
+                ApiError::new(
+                    StatusCode::CONFLICT,
+                    format!("robot `{name}` has not reported its pose yet; give a `start`"),
+                )
+            })?;
+            fields.insert("start".into(), json!({ "x": pose.x, "y": pose.y }));
+        }
+    }
+    let request: PlanRequest = serde_json::from_value(request)
+        .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("malformed JSON: {e}")))?;
     let planned = tokio::task::spawn_blocking(move || plan(&request))
         .await
         .map_err(|e| {

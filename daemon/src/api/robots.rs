@@ -2,8 +2,8 @@
 
 use axum::Json;
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, State};
+use axum::extract::rejection::{BytesRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -47,6 +47,22 @@ pub async fn get(
 #[serde(deny_unknown_fields)]
 struct MissionBody {
     waypoints: Vec<Point>,
+}
+
+/// The query of `PUT /api/robots/{name}/mission`.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MissionQuery {
+    /// Where the mission begins.
+    pub from: Option<MissionFrom>,
+}
+
+/// Where an uploaded mission begins.
+#[derive(Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionFrom {
+    /// At the robot's position (`?from=robot`).
+    Robot,
 }
 
 /// The request body, or the error for a rejected one (413 over the limit).
@@ -101,14 +117,23 @@ fn path_error(error: PathError) -> ApiError {
     .with_detail(detail)
 }
 
-/// `PUT /api/robots/{name}/mission` with JSON `{"waypoints":[..]}` or `text/csv` (`x,y`).
+/// `PUT /api/robots/{name}/mission` with JSON `{"waypoints":[..]}` or `text/csv` (`x,y`);
+/// `?from=robot` begins the mission at the robot's position.
 pub async fn put_mission(
     State(state): State<AppState>,
     Path(name): Path<String>,
+    query: Result<Query<MissionQuery>, QueryRejection>,
     headers: HeaderMap,
     raw: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let session = session(&state, &name)?;
+    let Query(query) = query.map_err(|rejection| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            format!("{} (the only one is `from=robot`)", rejection.body_text()),
+        )
+    })?;
+    let from_robot = query.from == Some(MissionFrom::Robot);
     let bytes = body(raw)?;
     let points = match media_type(&headers).as_str() {
         "application/json" => json_body::<MissionBody>(&headers, &bytes)?.waypoints,
@@ -127,12 +152,16 @@ pub async fn put_mission(
         }
     };
     validate_path(&points).map_err(path_error)?;
-    let count = points.len();
     let (reply, answer) = oneshot::channel();
-    if !session.request(Request::Upload { points, reply }).await {
+    let request = Request::Upload {
+        points,
+        from_robot,
+        reply,
+    };
+    if !session.request(request).await {
         return Err(ApiError::session_gone());
     }
-    let mission_id = answer.await.map_err(|_| ApiError::session_gone())??;
+    let (mission_id, count) = answer.await.map_err(|_| ApiError::session_gone())??;
     let body = json!({ "mission_id": mission_id, "waypoints": count, "status": format!("/api/robots/{name}") });
     Ok((StatusCode::ACCEPTED, Json(body)).into_response())
 }

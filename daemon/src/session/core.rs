@@ -18,6 +18,7 @@ use waylink_protocol::{
 };
 use waylink_robot::control::Point;
 use waylink_robot::params::RobotParams;
+use waylink_robot::paths::validate_path;
 
 use super::effect::{Effect, Outputs, RecordEntry};
 use super::run::{RunLifecycle, Transition};
@@ -38,16 +39,21 @@ pub struct SessionConfig {
     pub upload: UploadConfig,
     /// Command retry settings.
     pub commands: RetryPolicy,
+    /// Farthest the robot may stand from the mission's first waypoint for `start`, mm; `None`
+    /// is the controller's d_T as last set on the robot.
+    pub start_distance_mm: Option<f32>,
 }
 
 impl Default for SessionConfig {
-    /// 3 s liveness, 1 s heartbeats, the protocol's default upload and retry settings.
+    /// 3 s liveness, 1 s heartbeats, the protocol's default upload and retry settings, a
+    /// start distance of d_T.
     fn default() -> Self {
         Self {
             link_timeout_ms: waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS,
             heartbeat_ms: waylink_protocol::liveness::DEFAULT_HEARTBEAT_INTERVAL_MS,
             upload: UploadConfig::default(),
             commands: RetryPolicy::default(),
+            start_distance_mm: None,
         }
     }
 }
@@ -64,6 +70,16 @@ pub enum Refusal {
     /// The session already holds as many commands as it may; try again once they are answered.
     #[error("the robot has not yet answered {0}; try again when it has")]
     Busy(String),
+    /// The robot stands too far from the mission's first waypoint to start it.
+    #[error(
+        "the robot is {distance_mm:.0} mm from the mission's first waypoint, farther than the {limit_mm:.0} mm a start allows: move it there, set its pose, or upload the mission with ?from=robot"
+    )]
+    TooFar {
+        /// Distance from the robot's pose to waypoint 0, mm (rounded to 0.1 mm).
+        distance_mm: f64,
+        /// The start distance, mm.
+        limit_mm: f64,
+    },
     /// The mission exceeds the robot's capacity.
     #[error("mission has {count} waypoints, the robot holds at most {capacity}")]
     OverCapacity {
@@ -696,11 +712,77 @@ impl SessionCore {
     pub fn command(&mut self, now: Millis, command: Command) -> Result<u16, Refusal> {
         self.set_now(now);
         self.require_connected()?;
+        if command == Command::Start {
+            self.check_start()?;
+        }
         let id = self.commands.submit(command).map_err(|error| match error {
             SubmitError::QueueFull { capacity } => Refusal::Busy(format!("{capacity} commands")),
         })?;
         self.poll(now);
         Ok(id)
+    }
+
+    /// Farthest the robot may stand from waypoint 0 for a start, mm.
+    fn start_distance_mm(&self) -> f64 {
+        f64::from(self.config.start_distance_mm.unwrap_or(self.params.d_t))
+    }
+
+    /// The robot's position from the latest telemetry, or why there is none.
+    fn robot_position(&self) -> Result<Point, Refusal> {
+        let pose = self.telemetry.map(|t| t.pose).ok_or_else(|| {
+            Refusal::Conflict("the robot has not reported its pose yet; try again".into())
+        })?;
+        Ok(Point {
+            x: f64::from(pose.x),
+            y: f64::from(pose.y),
+        })
+    }
+
+    /// Refuses a start of a held mission unless the robot stands within the start distance of
+    /// its first waypoint. Without a mission (or while driving) the robot answers itself.
+    fn check_start(&self) -> Result<(), Refusal> {
+        let Some(summary) = self.summary.filter(|s| s.mission_id != 0) else {
+            return Ok(());
+        };
+        if matches!(summary.state, MissionState::Running | MissionState::Paused) {
+            return Ok(());
+        }
+        let mission = self.mission().ok_or_else(|| {
+            Refusal::Conflict(format!(
+                "the robot holds mission {}, whose waypoints this daemon does not have at hand, so it cannot check that the robot is at the first one: upload the mission again",
+                MissionId::new(summary.mission_id)
+            ))
+        })?;
+        let robot = self.robot_position()?;
+        let first = mission.waypoints.first().copied().unwrap_or(robot);
+        let distance_mm = (first.x - robot.x).hypot(first.y - robot.y);
+        let limit_mm = self.start_distance_mm();
+        if distance_mm > limit_mm {
+            return Err(Refusal::TooFar {
+                distance_mm: (distance_mm * 10.0).round() / 10.0,
+                limit_mm,
+            });
+        }
+        Ok(())
+    }
+
+    /// `points` beginning where the robot is: its position prepended as waypoint 0, unless it
+    /// already stands within the start distance of the first one (then `points` as given).
+    pub fn begin_at_robot(&self, mut points: Vec<Point>) -> Result<Vec<Point>, Refusal> {
+        let robot = self.robot_position()?;
+        let near = points
+            .first()
+            .is_some_and(|p| (p.x - robot.x).hypot(p.y - robot.y) <= self.start_distance_mm());
+        if !near {
+            points.insert(0, robot);
+        }
+        validate_path(&points).map_err(|error| {
+            Refusal::Conflict(format!(
+                "the mission cannot begin at the robot's position ({:.1}, {:.1}): {error}",
+                robot.x, robot.y
+            ))
+        })?;
+        Ok(points)
     }
 
     /// The mission the robot holds, if this daemon uploaded it and the session has it at hand.

@@ -54,8 +54,10 @@ pub enum Request {
     Upload {
         /// Waypoints, mm.
         points: Vec<Point>,
-        /// The mission id, or why not.
-        reply: oneshot::Sender<Result<MissionId, Refusal>>,
+        /// Begin the mission at the robot's position ([`SessionCore::begin_at_robot`]).
+        from_robot: bool,
+        /// The mission id and its number of waypoints, or why not.
+        reply: oneshot::Sender<Result<(MissionId, usize), Refusal>>,
     },
     /// Send a command and wait for its acknowledgement.
     Command {
@@ -361,8 +363,21 @@ impl Shell {
     fn handle(&mut self, request: Request) {
         let now = self.now();
         match request {
-            Request::Upload { points, reply } => {
-                let _ = reply.send(self.core.upload(now, &points));
+            Request::Upload {
+                points,
+                from_robot,
+                reply,
+            } => {
+                let points = if from_robot {
+                    self.core.begin_at_robot(points)
+                } else {
+                    Ok(points)
+                };
+                let uploaded = points.and_then(|points| {
+                    let id = self.core.upload(now, &points)?;
+                    Ok((id, points.len()))
+                });
+                let _ = reply.send(uploaded);
             }
             Request::Command { command, reply } => match self.core.command(now, command) {
                 Ok(id) => {
