@@ -350,7 +350,8 @@ pub enum GroundMessage {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub enum RobotMessage {
-    /// Answer to [`GroundMessage::Hello`], also sent once at boot.
+    /// Answer to [`GroundMessage::Hello`], also sent unasked at boot and when a new
+    /// connection attaches (the emulator's TCP or PTY clients).
     Hello {
         /// Robot's protocol version.
         protocol_version: u8,

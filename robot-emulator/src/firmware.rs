@@ -194,11 +194,13 @@ impl Firmware {
     }
 
     /// A new ground connection: forgets the previous one's half-received frame and the
-    /// answers queued for it, keeping events and telemetry.
+    /// answers queued for it, keeping events and telemetry, and introduces itself with a
+    /// `Hello` ahead of them (as at boot, so the ground learns the boot id first).
     pub fn on_connect(&mut self) {
         self.decoder.reset();
         self.outbox
             .retain(|m| matches!(m, RobotMessage::Event(_) | RobotMessage::Telemetry(_)));
+        self.outbox.push_front(self.hello());
     }
 
     fn hello(&self) -> RobotMessage {
