@@ -437,7 +437,7 @@ pub const STALL_PROGRESS_MM: f64 = 1.0;
 pub const STALL_PROGRESS_RAD: f64 = 0.01;
 
 /// A stall: no progress toward a target for the detector's timeout.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Stall {
     /// Index of the target.
     pub target: usize,

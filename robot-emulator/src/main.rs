@@ -127,6 +127,10 @@ struct SimArgs {
     /// Give up after this much simulated time, s.
     #[arg(long, default_value_t = 600.0)]
     time_limit: f64,
+    /// End the run stalled after this much simulated time without progress toward the
+    /// target, ms (0: never).
+    #[arg(long, default_value_t = waylink_robot::firmware::DEFAULT_STALL_TIMEOUT_MS)]
+    stall_timeout: u32,
 }
 
 fn main() -> ExitCode {
@@ -224,6 +228,7 @@ fn sim(args: SimArgs) -> Result<()> {
             seed: args.seed,
         },
         record_every: u32::from(args.trajectory.is_some() || args.plot.is_some()),
+        stall_timeout_ms: args.stall_timeout,
     };
     let started = Instant::now();
     let mut result = simulate(&path, &config);
@@ -276,10 +281,15 @@ fn print_summary(
     println!(
         "path {name}: {} of {targets} waypoints reached{}",
         r.waypoints_reached,
-        if r.reached_all_waypoints {
-            " (complete)"
-        } else {
-            " (time limit)"
+        match (r.reached_all_waypoints, &r.stalled) {
+            (true, _) => " (complete)".to_string(),
+            (false, Some(stall)) => format!(
+                " (stalled: no progress toward waypoint {} for {:.1} s, {:.0} mm from it)",
+                stall.target,
+                stall.stalled_ms as f64 / 1000.0,
+                stall.distance
+            ),
+            (false, None) => " (time limit)".to_string(),
         }
     );
     println!(

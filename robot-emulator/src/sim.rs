@@ -1,4 +1,5 @@
-//! The simulator: drives a waypoint path from a start pose to completion (or a time limit)
+//! The simulator: drives a waypoint path from a start pose to completion (or a stall, or a
+//! time limit)
 //! as fast as the CPU allows and scores the run with the paper's metrics.
 //!
 //! Without realism options the dead-reckoned pose is the true pose, as in the paper's
@@ -9,7 +10,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::control::{Drive, Odometry, Point, Pose};
+use crate::control::{Drive, Odometry, Point, Pose, Stall, StallDetector, pose_error};
+use crate::firmware::DEFAULT_STALL_TIMEOUT_MS;
 use crate::metrics::{MetricsSummary, TrackingMetrics};
 use crate::params::RobotParams;
 
@@ -49,10 +51,14 @@ pub struct SimConfig {
     pub realism: Realism,
     /// Record a trajectory sample every this many periods (0: none).
     pub record_every: u32,
+    /// Simulated time without progress toward the target after which the run ends stalled,
+    /// ms (0: never), as the firmware's.
+    pub stall_timeout_ms: u32,
 }
 
 impl Default for SimConfig {
-    /// The paper's robot at (200, 200, 0), 600 s limit, ideal, no recording.
+    /// The paper's robot at (200, 200, 0), 600 s limit, ideal, no recording, the firmware's
+    /// 5 s stall timeout.
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
@@ -64,6 +70,7 @@ impl Default for SimConfig {
             time_limit_s: 600.0,
             realism: Realism::default(),
             record_every: 0,
+            stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
         }
     }
 }
@@ -105,6 +112,8 @@ pub struct SimResult {
     pub reference_length_mm: f64,
     /// True if the last waypoint was reached.
     pub reached_all_waypoints: bool,
+    /// The stall that ended the run, if one did.
+    pub stalled: Option<Stall>,
     /// Targets reached (the start P_w0 not counted).
     pub waypoints_reached: usize,
     /// Stepper ticks simulated.
@@ -150,6 +159,8 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     let mut driven = 0.0;
     let mut periods = 0u64;
     let mut completed = false;
+    let mut stalled = None;
+    let mut stall = StallDetector::new(u64::from(config.stall_timeout_ms));
     let mut target = 1;
     while periods < max_periods {
         let before = truth.pose();
@@ -173,6 +184,12 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         if report.completed {
             completed = true;
             break;
+        }
+        if let Some(&aim) = path.get(report.target) {
+            let (sin, cos) = report.pose.theta.sin_cos();
+            let error = pose_error(&report.pose, cos, sin, aim);
+            let now_ms = ((periods + 1) as f64 * period * 1000.0).round() as u64;
+            stalled = stall.observe(now_ms, report.target, &error);
         }
         let sample_pose = if ideal { report.pose } else { before };
         let steps = report.steps[0] + report.steps[1];
@@ -212,6 +229,9 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         let after = if ideal { drive.pose() } else { truth.pose() };
         driven += (after.x - sample_pose.x).hypot(after.y - sample_pose.y);
         periods += 1;
+        if stalled.is_some() {
+            break;
+        }
     }
     let final_pose = drive.pose();
     SimResult {
@@ -221,6 +241,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         path_length_mm: driven,
         reference_length_mm: polyline_length(path),
         reached_all_waypoints: completed,
+        stalled,
         waypoints_reached: target.min(path.len()).saturating_sub(1),
         ticks: periods * u64::from(params.ticks_per_period),
         final_pose,
@@ -290,6 +311,19 @@ mod tests {
         assert!(!result.reached_all_waypoints);
         assert_eq!(result.ticks, 2000);
         assert!((result.duration_s - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_target_exactly_behind_the_robot_ends_the_run_stalled() {
+        let path = [(200.0, 200.0), (400.0, 200.0), (200.0, 200.0)].map(|(x, y)| Point { x, y });
+        let result = simulate(&path, &SimConfig::default());
+        assert!(!result.reached_all_waypoints);
+        assert_eq!(result.waypoints_reached, 1);
+        // About 4.7 s to the turn and 5 s standing there, not the 600 s limit.
+        assert!((9.0..12.0).contains(&result.duration_s), "{result:?}");
+        assert!((result.final_pose.x - 373.3).abs() < 1.0, "{result:?}");
+        let stall = result.stalled.unwrap();
+        assert_eq!((stall.target, stall.stalled_ms), (2, 5000));
     }
 
     #[test]
