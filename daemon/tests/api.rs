@@ -606,3 +606,193 @@ async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
             .any(|(state, _)| state == "connected")
     );
 }
+
+#[tokio::test]
+async fn a_robot_stuck_with_its_target_behind_it_ends_the_run_stalled() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let out_and_back =
+        json!({ "waypoints": [{"x": 200, "y": 200}, {"x": 400, "y": 200}, {"x": 200, "y": 200}] });
+    let (code, body) = d.put_json("/api/robots/emu/mission", &out_and_back).await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+    let running = d
+        .wait_for("emu", 10, "running", |s| s.run_id.is_some())
+        .await;
+    // About 5 s to the turn and 5 s stalled there, at 20× speed.
+    let stalled = d
+        .wait_for("emu", 10, "stalled", |s| {
+            s.mission.state == MissionStateView::Stalled
+        })
+        .await;
+    let reason = stalled.mission.reason.unwrap_or_default();
+    assert!(reason.contains("no progress toward waypoint 2"), "{reason}");
+    let (code, report) = d
+        .get(&format!("/api/runs/{}", running.run_id.unwrap()))
+        .await;
+    assert_eq!(code, StatusCode::OK, "{report}");
+    assert_eq!(report["outcome"], "stalled");
+    assert!(
+        report["reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("for 5.0 s")),
+        "{report}"
+    );
+    assert_eq!(report["waypoints_reached"], 1);
+}
+
+#[tokio::test]
+async fn a_pose_that_is_not_finite_or_out_of_range_is_refused_and_changes_nothing() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let cases = [
+        ("{\"x\": 1e999, \"y\": 0}", StatusCode::BAD_REQUEST),
+        ("{\"x\": 0, \"y\": -1e999}", StatusCode::BAD_REQUEST),
+        ("{\"x\": NaN, \"y\": 0}", StatusCode::BAD_REQUEST),
+        (
+            "{\"x\": 0, \"y\": 0, \"theta\": 1e999}",
+            StatusCode::BAD_REQUEST,
+        ),
+        ("{\"x\": 1e300, \"y\": 0}", StatusCode::UNPROCESSABLE_ENTITY),
+    ];
+    for (body, expected) in cases {
+        let (code, answer) = d
+            .call(
+                Method::POST,
+                "/api/robots/emu/pose",
+                Some("application/json"),
+                body,
+            )
+            .await;
+        assert_eq!(code, expected, "{body}: {answer}");
+        assert!(
+            answer["error"].as_str().is_some_and(|e| !e.is_empty()),
+            "{answer}"
+        );
+    }
+    let status = d
+        .wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
+        .await;
+    let pose = status.pose.unwrap();
+    assert_eq!((pose.x, pose.y, pose.theta), (200.0, 200.0, 0.0));
+}
+
+#[tokio::test]
+async fn points_that_round_to_the_same_wire_point_are_refused_as_duplicates() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let mission = json!({ "waypoints": [{"x": 200, "y": 200}, {"x": 200.000001, "y": 200}] });
+    let (code, body) = d.put_json("/api/robots/emu/mission", &mission).await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["detail"]["index"], 1, "{body}");
+}
+
+/// Moves the (stopped) emulated robot's dead-reckoned pose to (`x`, `y`, 0).
+async fn place_robot(d: &TestDaemon, x: f64, y: f64) {
+    let pose = json!({"x": x, "y": y, "theta": 0.0}).to_string();
+    let (code, body) = d
+        .call(
+            Method::POST,
+            "/api/robots/emu/pose",
+            Some("application/json"),
+            pose,
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{body}");
+    d.wait_for("emu", 5, "at the new pose", |s| {
+        s.pose.is_some_and(|p| p.x == x && p.y == y)
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn a_mission_starts_where_the_robot_is_or_begins_at_it_on_request() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    place_robot(&d, 1460.0, 200.0).await;
+    upload_rectangle(&d).await;
+    let (code, body) = d.post("/api/robots/emu/start").await;
+    assert_eq!(code, StatusCode::CONFLICT, "{body}");
+    let error = body["error"].as_str().unwrap();
+    assert!(
+        error.contains("1260 mm") && error.contains("27 mm"),
+        "{error}"
+    );
+    assert_eq!(
+        body["detail"],
+        json!({"distance_mm": 1260.0, "limit_mm": 27.0})
+    );
+    assert_eq!(
+        d.session("emu").status().mission.state,
+        MissionStateView::Ready
+    );
+    // Begin the mission at the robot instead: its position becomes waypoint 0.
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=robot", &rectangle())
+        .await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    assert_eq!(body["waypoints"], 6, "{body}");
+    d.wait_for("emu", 10, "holding the longer mission", |s| {
+        s.mission.state == MissionStateView::Ready && s.mission.count == 6
+    })
+    .await;
+    let (_, mission) = d.get("/api/robots/emu/mission").await;
+    assert_eq!(mission["waypoints"][0], json!({"x": 1460.0, "y": 200.0}));
+    assert_eq!(mission["waypoints"][1], json!({"x": 200.0, "y": 200.0}));
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn a_robot_already_at_waypoint_0_gets_the_mission_as_given_from_robot() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    d.wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
+        .await;
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=robot", &rectangle())
+        .await;
+    assert_eq!(
+        (code, &body["waypoints"]),
+        (StatusCode::ACCEPTED, &json!(5)),
+        "{body}"
+    );
+    let (code, body) = d
+        .put_json("/api/robots/emu/mission?from=somewhere", &rectangle())
+        .await;
+    assert_eq!(code, StatusCode::BAD_REQUEST, "{body}");
+}
+
+#[tokio::test]
+async fn a_plan_naming_a_robot_starts_at_its_pose() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    place_robot(&d, 300.0, 250.0).await;
+    let mut request: Value =
+        serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
+    request.as_object_mut().unwrap().remove("start");
+    request["robot"] = json!("emu");
+    let (code, planned) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::OK, "{planned}");
+    assert_eq!(planned["waypoints"][0], json!({"x": 300.0, "y": 250.0}));
+    request["robot"] = json!("nobody");
+    let (code, _) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request.to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::NOT_FOUND);
+}

@@ -588,3 +588,61 @@ fn a_robot_that_starts_another_mission_mid_run_ends_the_first_run() {
         "the new mission's run goes on"
     );
 }
+
+#[test]
+fn a_stop_overtakes_unanswered_commands_and_a_full_queue_refuses() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.cut = true;
+    for _ in 0..4 {
+        b.core
+            .command(b.now, Command::SetTelemetryRate { hz: 10 })
+            .unwrap();
+    }
+    b.run_until(1000, |b| b.now >= 500);
+    b.sent.clear();
+    let stop = b.core.command(b.now, Command::Stop).unwrap();
+    b.step();
+    assert!(
+        b.sent.iter().any(|m| *m
+            == GroundMessage::Command {
+                id: stop,
+                command: Command::Stop
+            }),
+        "the stop was not sent at once: {:?}",
+        b.sent
+    );
+    for _ in 0..3 {
+        b.core.command(b.now, Command::Pause).unwrap();
+    }
+    let refused = b.core.command(b.now, Command::Pause).unwrap_err();
+    assert!(matches!(refused, Refusal::Busy(_)), "{refused:?}");
+    assert!(refused.to_string().contains("8 commands"), "{refused}");
+}
+
+#[test]
+fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
+    let mut b = Bench::new(FirmwareConfig {
+        start_pose: waylink_robot::control::Pose {
+            x: 1460.0,
+            y: 200.0,
+            theta: 0.0,
+        },
+        ..FirmwareConfig::default()
+    });
+    b.run_until(100, connected);
+    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    let refused = b.core.command(b.now, Command::Start).unwrap_err();
+    assert_eq!(
+        refused,
+        Refusal::TooFar {
+            distance_mm: 1260.0,
+            limit_mm: 27.0
+        }
+    );
+    assert!(refused.to_string().contains("1260 mm"), "{refused}");
+    assert_eq!(b.robot.state(), MissionState::Ready);
+}

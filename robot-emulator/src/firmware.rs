@@ -17,7 +17,7 @@ use waylink_protocol::{
     RobotMessage, Telemetry,
 };
 
-use crate::control::{Drive, PeriodReport, Point, Pose};
+use crate::control::{Drive, PeriodReport, Point, Pose, Stall, StallDetector, pose_error};
 use crate::params::RobotParams;
 
 /// Waypoint storage of the emulated robot; the announced capacity may be lower.
@@ -25,6 +25,23 @@ pub const MAX_CAPACITY: usize = 8192;
 
 /// Telemetry frames allowed to wait for the wire; older ones are dropped for newer.
 const TELEMETRY_BACKLOG: usize = 4;
+/// Frames of any kind allowed to wait for the wire; beyond, the least needed is dropped (see
+/// [`Firmware::poll_transmit`]).
+pub const OUTBOX_LIMIT: usize = 64;
+
+/// How much a queued message is needed, least first: what goes first when the outbox is full.
+/// The newest telemetry frame counts as much as an ack.
+fn keep_rank(message: &RobotMessage, newest_telemetry: bool) -> u8 {
+    match message {
+        RobotMessage::Telemetry(_) if !newest_telemetry => 0,
+        RobotMessage::Hello { .. } | RobotMessage::Heartbeat { .. } => 1,
+        RobotMessage::Event(_) => 3,
+        _ => 2,
+    }
+}
+
+/// Default stall timeout, ms of robot time.
+pub const DEFAULT_STALL_TIMEOUT_MS: u32 = 5000;
 
 /// What the robot does when the ground station goes silent while it drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -51,6 +68,9 @@ pub struct FirmwareConfig {
     pub failsafe_timeout_ms: u32,
     /// What the failsafe does.
     pub failsafe_action: FailsafeAction,
+    /// Robot time without progress toward the target after which the robot stops and ends
+    /// the mission `Stalled`, ms (0: never).
+    pub stall_timeout_ms: u32,
     /// Protocol version written in frames (a different one emulates incompatible firmware).
     pub protocol_version: u8,
     /// Id of this boot; the shell draws a fresh random one at every start.
@@ -59,7 +79,7 @@ pub struct FirmwareConfig {
 
 impl Default for FirmwareConfig {
     /// The paper's robot at (200, 200, 0), 1024 waypoints, 50 Hz telemetry, a 3 s stop
-    /// failsafe, this protocol version, boot id 1.
+    /// failsafe, a 5 s stall timeout, this protocol version, boot id 1.
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
@@ -72,6 +92,7 @@ impl Default for FirmwareConfig {
             telemetry_hz: 50,
             failsafe_timeout_ms: DEFAULT_LINK_TIMEOUT_MS,
             failsafe_action: FailsafeAction::Stop,
+            stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
             protocol_version: PROTOCOL_VERSION,
             boot_id: 1,
         }
@@ -102,7 +123,9 @@ pub struct Firmware {
     next_telemetry_ms: f64,
     last_period: Option<PeriodReport>,
     failsafe: Option<FailsafeReport>,
+    stall: StallDetector,
     telemetry_dropped: u64,
+    replies_dropped: u64,
 }
 
 impl Firmware {
@@ -126,7 +149,9 @@ impl Firmware {
             next_telemetry_ms: 0.0,
             last_period: None,
             failsafe: None,
+            stall: StallDetector::new(u64::from(config.stall_timeout_ms)),
             telemetry_dropped: 0,
+            replies_dropped: 0,
             config,
         };
         firmware.queue(firmware.hello());
@@ -163,6 +188,21 @@ impl Firmware {
         self.telemetry_dropped
     }
 
+    /// Frames other than telemetry dropped because the outbox was full.
+    pub fn replies_dropped(&self) -> u64 {
+        self.replies_dropped
+    }
+
+    /// A new ground connection: forgets the previous one's half-received frame and the
+    /// answers queued for it, keeping events and telemetry, and introduces itself with a
+    /// `Hello` ahead of them (as at boot, so the ground learns the boot id first).
+    pub fn on_connect(&mut self) {
+        self.decoder.reset();
+        self.outbox
+            .retain(|m| matches!(m, RobotMessage::Event(_) | RobotMessage::Telemetry(_)));
+        self.outbox.push_front(self.hello());
+    }
+
     fn hello(&self) -> RobotMessage {
         RobotMessage::Hello {
             protocol_version: self.config.protocol_version,
@@ -190,6 +230,20 @@ impl Firmware {
             }
         }
         self.outbox.push_back(message);
+        if self.outbox.len() > OUTBOX_LIMIT {
+            let newest = self
+                .outbox
+                .iter()
+                .rposition(|m| matches!(m, RobotMessage::Telemetry(_)));
+            let least = (0..self.outbox.len())
+                .min_by_key(|&i| keep_rank(&self.outbox[i], Some(i) == newest));
+            if let Some(dropped) = least.and_then(|i| self.outbox.remove(i)) {
+                match dropped {
+                    RobotMessage::Telemetry(_) => self.telemetry_dropped += 1,
+                    _ => self.replies_dropped += 1,
+                }
+            }
+        }
     }
 
     fn event(&mut self, event: MissionEvent) {
@@ -197,6 +251,11 @@ impl Firmware {
     }
 
     /// The next frame to put on the wire, encoded, if any.
+    ///
+    /// At most [`OUTBOX_LIMIT`] frames wait (at most 4 of them telemetry, the newest). When a
+    /// flood of requests fills the outbox, the oldest of the least needed goes: older telemetry,
+    /// then hello and heartbeat answers (the ground repeats those), then acks (the ground
+    /// resends the command and gets the same answer) and the newest telemetry, events last.
     pub fn poll_transmit(&mut self) -> Option<Vec<u8>> {
         let message = self.outbox.pop_front()?;
         let mut buf = [0u8; MAX_FRAME_LEN];
@@ -293,6 +352,7 @@ impl Firmware {
                 self.drive.restart();
                 self.state = Running;
                 self.failsafe = None;
+                self.stall.reset();
                 self.event(MissionEvent::Started { mission_id });
                 AckResult::Done
             }
@@ -311,11 +371,18 @@ impl Firmware {
             (Command::Pause, state) => wrong(state),
             (Command::Resume, Paused) => {
                 self.state = Running;
+                self.stall.reset();
                 AckResult::Done
             }
             (Command::Resume, state) => wrong(state),
             (Command::SetPose(_) | Command::SetParams(_), Running) => wrong(Running),
             (Command::SetPose(pose), _) => {
+                if let Some(field) = [pose.x, pose.y, pose.theta]
+                    .iter()
+                    .position(|v| !v.is_finite())
+                {
+                    return refuse(CommandRefusal::OutOfRange(field as u8));
+                }
                 self.drive.set_pose(Pose {
                     x: f64::from(pose.x),
                     y: f64::from(pose.y),
@@ -382,8 +449,31 @@ impl Firmware {
         if report.completed {
             self.state = MissionState::Completed;
             self.event(MissionEvent::Completed { mission_id });
+        } else if let Some(&target) = self.mission.get(report.target) {
+            let (sin, cos) = report.pose.theta.sin_cos();
+            let error = pose_error(&report.pose, cos, sin, target);
+            if let Some(stall) = self.stall.observe(self.robot_ms, report.target, &error) {
+                self.stalled(mission_id, stall);
+            }
         }
         self.last_period = Some(report);
+    }
+
+    fn stalled(&mut self, mission_id: u32, stall: Stall) {
+        self.drive.halt();
+        self.state = MissionState::Stalled;
+        tracing::warn!(
+            target = stall.target,
+            distance_mm = stall.distance,
+            stalled_ms = stall.stalled_ms,
+            "stalled: no progress toward the target"
+        );
+        self.event(MissionEvent::Stalled {
+            mission_id,
+            target: stall.target as u16,
+            distance_mm: stall.distance as f32,
+            stalled_ms: stall.stalled_ms as u32,
+        });
     }
 
     fn check_failsafe(&mut self, now: Millis) {

@@ -94,7 +94,7 @@ impl Ground {
 
     fn command(&mut self, robot: &mut Firmware, command: Command) -> CommandOutcome {
         let before = self.outcomes.len();
-        self.commands.submit(command);
+        self.commands.submit(command).unwrap();
         self.run_until(robot, 5000, |g, _| g.outcomes.len() > before);
         self.outcomes[before].1
     }
@@ -503,4 +503,158 @@ fn a_robot_of_another_protocol_version_is_recognised() {
             expected: PROTOCOL_VERSION
         }))
     );
+}
+
+/// Out and straight back: at the turn the target lies exactly behind the robot, where the
+/// control law's output is zero.
+fn out_and_back() -> Vec<waylink_robot::control::Point> {
+    [(200.0, 200.0), (400.0, 200.0), (200.0, 200.0)]
+        .map(|(x, y)| waylink_robot::control::Point { x, y })
+        .to_vec()
+}
+
+#[test]
+fn a_robot_that_makes_no_progress_stops_and_ends_the_mission_stalled() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    ground.upload(&mut robot, 9, &out_and_back());
+    assert_eq!(ground.command(&mut robot, Command::Start), DONE);
+    ground.run_until(&mut robot, 60_000, |_, r| {
+        r.state() == MissionState::Running && r.pose().x > 370.0
+    });
+    let halted_at = robot.robot_ms();
+    // 5 s without progress, plus a margin for the approach to the halt.
+    ground.run_until(&mut robot, 7_000, |_, r| r.state() != MissionState::Running);
+    assert_eq!(robot.state(), MissionState::Stalled);
+    assert!(robot.robot_ms() - halted_at >= 5_000);
+    let stalled = ground.events().into_iter().find_map(|e| match e {
+        MissionEvent::Stalled {
+            mission_id,
+            target,
+            distance_mm,
+            stalled_ms,
+        } => Some((mission_id, target, distance_mm, stalled_ms)),
+        _ => None,
+    });
+    let (mission_id, target, distance_mm, stalled_ms) = stalled.expect("a stalled event");
+    assert_eq!((mission_id, target, stalled_ms), (9, 2, 5000));
+    assert!((170.0..180.0).contains(&distance_mm), "{distance_mm}");
+    let pose = robot.pose();
+    assert!((pose.x - 373.3).abs() < 1.0 && pose.y == 200.0, "{pose:?}");
+    // Stopped: the pose no longer changes, and a start drives the mission again.
+    let later = ground.now + 2_000;
+    ground.run_until(&mut robot, 3_000, |g, _| g.now >= later);
+    assert_eq!(robot.pose(), pose);
+    assert_eq!(ground.command(&mut robot, Command::Start), DONE);
+    assert_eq!(robot.state(), MissionState::Running);
+}
+
+#[test]
+fn a_pose_that_is_not_finite_is_refused_naming_the_field() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    let before = robot.pose();
+    let bad = [
+        (f32::NAN, 0.0, 0.0, 0),
+        (0.0, f32::INFINITY, 0.0, 1),
+        (0.0, 0.0, f32::NEG_INFINITY, 2),
+        (f32::NAN, f32::INFINITY, f32::NAN, 0),
+    ];
+    for (x, y, theta, field) in bad {
+        let pose = waylink_protocol::Pose { x, y, theta };
+        assert_eq!(
+            ground.command(&mut robot, Command::SetPose(pose)),
+            refused(CommandRefusal::OutOfRange(field)),
+            "{pose:?}"
+        );
+    }
+    assert_eq!(robot.pose(), before);
+    ground.run_until(&mut robot, 100, |g, _| g.now % 50 == 0);
+    let telemetry = ground.received.iter().rev().find_map(|m| match m {
+        RobotMessage::Telemetry(t) => Some(t.pose),
+        _ => None,
+    });
+    assert!(telemetry.is_some_and(|p| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()));
+}
+
+fn encoded(message: &GroundMessage) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    FrameEncoder::new()
+        .encode(message, &mut buf)
+        .unwrap()
+        .to_vec()
+}
+
+#[test]
+fn a_flood_of_requests_leaves_a_bounded_outbox_keeping_events_and_the_newest_telemetry() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let mut ground = Ground::new();
+    ground.upload(&mut robot, 3, &paths::rectangle());
+    while robot.poll_transmit().is_some() {}
+    let hello = encoded(&GroundMessage::Hello {
+        protocol_version: PROTOCOL_VERSION,
+    });
+    let start = encoded(&GroundMessage::Command {
+        id: 500,
+        command: Command::Start,
+    });
+    robot.receive(ground.now, &start);
+    for ms in 0..2000u64 {
+        let now = ground.now + ms;
+        for _ in 0..4 {
+            robot.receive(now, &hello);
+        }
+        robot.advance(now, 1);
+    }
+    let mut decoder = FrameDecoder::<RobotMessage>::new();
+    let mut queued = Vec::new();
+    while let Some(frame) = robot.poll_transmit() {
+        let mut input = &frame[..];
+        while let Some(Ok(f)) = decoder.decode_next(&mut input) {
+            queued.push(f.message);
+        }
+    }
+    assert!(queued.len() <= 64, "{} frames queued", queued.len());
+    assert!(queued.contains(&RobotMessage::Event(MissionEvent::Started {
+        mission_id: 3
+    })));
+    let newest = queued.iter().rev().find_map(|m| match m {
+        RobotMessage::Telemetry(t) => Some(t.time_ms),
+        _ => None,
+    });
+    assert!(
+        newest.is_some_and(|t| u64::from(t) + 50 >= robot.robot_ms()),
+        "{newest:?}"
+    );
+}
+
+#[test]
+fn a_new_connection_is_answered_before_what_was_queued_for_the_previous_one() {
+    let mut robot = Firmware::new(FirmwareConfig::default());
+    let beat = encoded(&GroundMessage::Heartbeat { time_ms: 1 });
+    for ms in 0..1000 {
+        robot.receive(ms, &beat);
+        robot.advance(ms, 1);
+    }
+    robot.on_connect();
+    robot.receive(
+        1000,
+        &encoded(&GroundMessage::Hello {
+            protocol_version: PROTOCOL_VERSION,
+        }),
+    );
+    let mut decoder = FrameDecoder::<RobotMessage>::new();
+    let ahead = std::iter::from_fn(|| robot.poll_transmit())
+        .position(|frame| {
+            let mut input = &frame[..];
+            matches!(
+                decoder.decode_next(&mut input),
+                Some(Ok(Frame {
+                    message: RobotMessage::Hello { .. },
+                    ..
+                }))
+            )
+        })
+        .expect("a Hello answer");
+    assert!(ahead <= 4, "{ahead} frames ahead of the Hello answer");
 }
