@@ -3,7 +3,7 @@
 
 use std::fmt;
 
-use waylink_robot::options::EmulatorOptions;
+use waylink_robot::options::{self, EmulatorOptions};
 
 /// Default baud rate of a serial address without one.
 pub const DEFAULT_BAUD: u32 = 115_200;
@@ -29,7 +29,7 @@ pub enum Address {
     Replay {
         /// The MCAP recording.
         file: std::path::PathBuf,
-        /// Playback speed (1 is as recorded).
+        /// Playback speed (1 is as recorded), within [`options::SPEED_RANGE`].
         speed: f64,
     },
 }
@@ -94,19 +94,11 @@ impl Address {
                 .map_err(|e| fail(e.to_string())),
             "replay" => {
                 let (file, speed) = match rest.rsplit_once(":speed=") {
-                    Some((file, speed)) => (
-                        file,
-                        speed
-                            .parse::<f64>()
-                            .map_err(|_| fail(format!("speed `{speed}` is not a number")))?,
-                    ),
+                    Some((file, speed)) => (file, options::speed(speed).map_err(fail)?),
                     None => (rest, 1.0),
                 };
                 if file.is_empty() {
                     return Err(fail("missing recording file".into()));
-                }
-                if !(speed > 0.0 && speed.is_finite()) {
-                    return Err(fail(format!("speed {speed} must be positive")));
                 }
                 Ok(Self::Replay {
                     file: file.into(),
@@ -163,7 +155,7 @@ mod tests {
             Address::parse("replay:run.mcap:speed=0")
                 .unwrap_err()
                 .reason
-                .contains("positive")
+                .contains("0.001 to 1000")
         );
     }
 
@@ -194,5 +186,16 @@ mod tests {
                 .contains("probability")
         );
         assert!(Address::parse("nothing").is_err());
+    }
+
+    #[test]
+    fn replay_speeds_out_of_range_are_refused_with_the_range() {
+        for speed in ["1e-300", "5e-324", "1e300", "inf", "NaN", "-2"] {
+            let error = Address::parse(&format!("replay:run.mcap:speed={speed}")).unwrap_err();
+            assert!(error.reason.contains("0.001 to 1000"), "{speed}: {error}");
+        }
+        assert!(Address::parse("replay:run.mcap:speed=1000").is_ok());
+        let error = Address::parse("emulator:speed=1e300").unwrap_err();
+        assert!(error.reason.contains("0.001 to 1000"), "{error}");
     }
 }

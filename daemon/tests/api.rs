@@ -566,6 +566,44 @@ async fn plans_over_http_with_the_same_json_as_the_cli() {
 }
 
 #[tokio::test]
+async fn oversized_plans_are_refused_with_the_limit_named() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
+    let request = |size: f64| {
+        json!({"arena": {"width": size, "height": size}, "start": {"x": 100, "y": 100},
+            "goal": {"x": size - 100.0, "y": size - 100.0}, "samples": 1, "spacing": 1})
+    };
+    let (code, answer) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request(1e8).to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(answer["detail"]["kind"], "invalid");
+    assert!(
+        answer["error"]
+            .as_str()
+            .unwrap()
+            .contains("at most 100000 mm"),
+        "{answer}"
+    );
+    let (code, answer) = d
+        .call(
+            Method::POST,
+            "/api/plan",
+            Some("application/json"),
+            request(1e5).to_string(),
+        )
+        .await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(answer["detail"]["kind"], "too_many_waypoints");
+    assert_eq!(answer["detail"]["limit"], 1024);
+    assert!(answer["detail"]["needed"].as_u64().unwrap() > 100_000);
+}
+
+#[tokio::test]
 async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
     let d = TestDaemon::emulated().await;
     d.connected("emu").await;

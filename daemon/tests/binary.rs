@@ -277,4 +277,18 @@ fn plans_from_a_file_and_reports_impossible_requests() {
         String::from_utf8_lossy(&output.stderr)
             .contains("goal (60, 60) is outside the arena or closer than 42 mm")
     );
+    let huge = dir.0.join("huge.json");
+    std::fs::write(
+        &huge,
+        r#"{"arena":{"width":1e8,"height":1e8},"start":{"x":100,"y":100},"goal":{"x":99999900,"y":99999900},"samples":1,"spacing":1}"#,
+    )
+    .unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
+        .arg("plan")
+        .arg(&huge)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(1), "an error, not an abort");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("at most 100000 mm"), "{stderr}");
 }

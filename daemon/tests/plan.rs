@@ -205,3 +205,84 @@ fn the_simulated_robot_drives_a_planned_path_without_touching_an_obstacle() {
         "the robot's centre came within {worst} mm of an obstacle (radius 37)"
     );
 }
+
+#[test]
+fn oversized_requests_are_refused_with_the_limit_named() {
+    let open = |width: f64, goal: f64, spacing: f64| PlanRequest {
+        arena: Arena {
+            width,
+            height: width,
+        },
+        start: Point { x: 100.0, y: 100.0 },
+        goal: Point { x: goal, y: goal },
+        samples: 1,
+        spacing,
+        obstacles: Vec::new(),
+        ..paper_example()
+    };
+    // A straight 141 m path at 1 mm spacing would be 141 000 waypoints.
+    let error = plan(&open(100_000.0, 99_900.0, 1.0)).unwrap_err();
+    assert!(
+        matches!(error, PlanError::TooManyWaypoints { limit: 1024, .. }),
+        "{error}"
+    );
+    assert!(
+        error
+            .to_string()
+            .contains("raise `spacing` to at least 139 mm"),
+        "{error}"
+    );
+    // The same path at a spacing it allows fits the robot.
+    let planned = plan(&open(100_000.0, 99_900.0, 139.0)).unwrap();
+    assert!(planned.waypoints.len() <= 1024);
+    let error = plan(&open(1e8, 99_999_900.0, 1.0)).unwrap_err();
+    assert!(error.to_string().contains("at most 100000 mm"), "{error}");
+    let request = PlanRequest {
+        samples: 1_000_000,
+        ..paper_example()
+    };
+    assert!(
+        plan(&request)
+            .unwrap_err()
+            .to_string()
+            .contains("1 to 5000"),
+        "samples are bounded"
+    );
+    let request = PlanRequest {
+        obstacles: vec![
+            Obstacle::Circle {
+                x: 900.0,
+                y: 100.0,
+                r: 1.0
+            };
+            257
+        ],
+        ..paper_example()
+    };
+    assert!(
+        plan(&request)
+            .unwrap_err()
+            .to_string()
+            .contains("at most 256 obstacles"),
+        "obstacles are bounded"
+    );
+    let mut request = paper_example();
+    request.obstacles.push(Obstacle::Polygon {
+        points: (0..100)
+            .map(|i| {
+                let a = f64::from(i) * std::f64::consts::TAU / 100.0;
+                Point {
+                    x: 900.0 + 10.0 * a.cos(),
+                    y: 100.0 + 10.0 * a.sin(),
+                }
+            })
+            .collect(),
+    });
+    assert!(
+        plan(&request)
+            .unwrap_err()
+            .to_string()
+            .contains("at most 64 points"),
+        "polygons are bounded"
+    );
+}

@@ -187,3 +187,23 @@ async fn a_client_that_never_reads_does_not_hold_back_the_others() {
     let mut closing = readers.pop().unwrap();
     closing.send(Message::Close(None)).await.unwrap();
 }
+
+#[tokio::test]
+async fn a_rate_out_of_range_is_refused_with_its_range() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
+    let addr = serve(&d).await;
+    for hz in ["1e-300", "5e-324", "0", "-1", "inf", "1e9"] {
+        let url = format!("ws://{addr}/api/robots/emu/telemetry?hz={hz}");
+        match tokio_tungstenite::connect_async(url).await {
+            Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+                assert_eq!(response.status(), 400, "hz={hz}");
+                let body =
+                    String::from_utf8_lossy(response.body().as_deref().unwrap_or(b"")).into_owned();
+                assert!(body.contains("0.01 to 1000"), "hz={hz}: {body}");
+            }
+            other => panic!("hz={hz}: {:?}", other.map(|_| "upgraded")),
+        }
+    }
+    // The daemon still serves: a valid rate upgrades.
+    let _ = connect(addr, "?hz=0.01").await;
+}

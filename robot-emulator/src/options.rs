@@ -41,8 +41,9 @@ pub enum OptionsError {
 /// How the emulated robot and its link behave.
 #[derive(Debug, Clone, Args)]
 pub struct EmulatorOptions {
-    /// Robot time per wall time (the link and protocol timers stay on the wall clock).
-    #[arg(long, default_value_t = 1.0, value_parser = positive)]
+    /// Robot time per wall time (the link and protocol timers stay on the wall clock), within
+    /// [`SPEED_RANGE`].
+    #[arg(long, default_value_t = 1.0, value_parser = speed)]
     pub speed: f64,
     /// Link speed in baud (10 bits per byte) for the pacing of both directions.
     #[arg(long, default_value_t = 115_200)]
@@ -203,10 +204,19 @@ fn probability(text: &str) -> Result<f64, String> {
     }
 }
 
-fn positive(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(v) if v > 0.0 && v.is_finite() => Ok(v),
-        _ => Err(format!("`{text}` is not a positive number")),
+/// Speed factors a clock may run at (the emulated robot's, a replay's): a robot second per
+/// 1000 s of wall time to 1000 robot seconds per wall second.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.001..=1000.0;
+
+/// Parses a speed factor within [`SPEED_RANGE`].
+pub fn speed(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if SPEED_RANGE.contains(&v) => Ok(v),
+        _ => Err(format!(
+            "speed `{text}` is not a number from {} to {}",
+            SPEED_RANGE.start(),
+            SPEED_RANGE.end()
+        )),
     }
 }
 

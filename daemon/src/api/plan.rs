@@ -9,7 +9,8 @@ use super::error::ApiError;
 use super::robots::{body, json_body};
 use crate::plan::{Plan, PlanError, PlanRequest, plan};
 
-/// Plans a path; 422 with the reason when there is none.
+/// Plans a path whose answer holds at most [`crate::plan::DEFAULT_MAX_WAYPOINTS`] (the emulated robot's
+/// default capacity); 422 with the reason when there is none.
 pub async fn post(
     headers: HeaderMap,
     raw: Result<Bytes, BytesRejection>,
@@ -24,12 +25,22 @@ pub async fn post(
             )
         })?;
     planned.map(Json).map_err(|error| {
-        let kind = match error {
-            PlanError::Invalid(_) => "invalid",
-            PlanError::Blocked { .. } => "blocked",
-            PlanError::NoPath { .. } => "no_path",
+        let detail = match error {
+            PlanError::Invalid(_) => serde_json::json!({ "kind": "invalid" }),
+            PlanError::Blocked { .. } => serde_json::json!({ "kind": "blocked" }),
+            PlanError::NoPath { .. } => serde_json::json!({ "kind": "no_path" }),
+            PlanError::TooManyWaypoints {
+                needed,
+                limit,
+                min_spacing,
+                ..
+            } => serde_json::json!({
+                "kind": "too_many_waypoints",
+                "needed": needed,
+                "limit": limit,
+                "min_spacing": min_spacing,
+            }),
         };
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error.to_string())
-            .with_detail(serde_json::json!({ "kind": kind }))
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error.to_string()).with_detail(detail)
     })
 }

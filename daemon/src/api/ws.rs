@@ -21,6 +21,10 @@ use super::AppState;
 use super::error::ApiError;
 use crate::session::task::SessionHandle;
 
+/// The decimation rates a client may ask for, poses per second: from one every 100 s to one
+/// per millisecond (the robot sends at most 200 a second).
+pub const HZ_RANGE: std::ops::RangeInclusive<f64> = 0.01..=1000.0;
+
 /// Query of the telemetry route.
 #[derive(Debug, Deserialize)]
 pub struct TelemetryQuery {
@@ -42,11 +46,15 @@ pub async fn telemetry(
         .ok_or_else(|| ApiError::unknown_robot(&name))?;
     let interval = match query.hz {
         None => None,
-        Some(hz) if hz > 0.0 && hz.is_finite() => Some(Duration::from_secs_f64(1.0 / hz)),
+        Some(hz) if HZ_RANGE.contains(&hz) => Some(Duration::from_secs_f64(1.0 / hz)),
         Some(hz) => {
             return Err(ApiError::new(
                 axum::http::StatusCode::BAD_REQUEST,
-                format!("hz={hz} must be a positive number"),
+                format!(
+                    "hz={hz} is out of range: give {} to {} poses per second",
+                    HZ_RANGE.start(),
+                    HZ_RANGE.end()
+                ),
             ));
         }
     };

@@ -120,9 +120,33 @@ pub enum PlanError {
         /// The disc diameter the passage must admit, mm.
         width: f64,
     },
+    /// The path, spaced as asked, has more waypoints than a robot holds.
+    #[error(
+        "the path needs {needed} waypoints at a spacing of {spacing} mm, more than the {limit} a robot holds: raise `spacing` to at least {min_spacing:.0} mm"
+    )]
+    TooManyWaypoints {
+        /// Waypoints the spaced path would have.
+        needed: usize,
+        /// Waypoints an answer may hold.
+        limit: usize,
+        /// The spacing asked for, mm.
+        spacing: f64,
+        /// The smallest spacing that fits the limit, mm.
+        min_spacing: f64,
+    },
 }
 
-const MAX_SAMPLES: usize = 20_000;
+/// Largest arena side, mm (100 m).
+pub const MAX_ARENA_MM: f64 = 100_000.0;
+/// Largest roadmap budget: the roadmap's work grows with its square.
+pub const MAX_SAMPLES: usize = 5_000;
+/// Most obstacles a request may hold.
+pub const MAX_OBSTACLES: usize = 256;
+/// Most vertices of one polygon obstacle.
+pub const MAX_POLYGON_POINTS: usize = 64;
+/// Waypoints an answer holds at most when no robot's capacity is known: the emulated
+/// robot's default capacity.
+pub const DEFAULT_MAX_WAYPOINTS: usize = 1024;
 const NEIGHBOURS: usize = 12;
 
 struct World<'a> {
@@ -172,9 +196,10 @@ impl Ord for Open {
 fn check(request: &PlanRequest) -> Result<(), PlanError> {
     let invalid = |m: String| Err(PlanError::Invalid(m));
     let a = request.arena;
-    if !(a.width.is_finite() && a.height.is_finite() && a.width > 0.0 && a.height > 0.0) {
+    let side = 0.0..=MAX_ARENA_MM;
+    if !(side.contains(&a.width) && side.contains(&a.height) && a.width > 0.0 && a.height > 0.0) {
         return invalid(format!(
-            "arena must have a positive width and height, got {} × {}",
+            "arena must have a positive width and height of at most {MAX_ARENA_MM} mm, got {} × {}",
             a.width, a.height
         ));
     }
@@ -207,7 +232,21 @@ fn check(request: &PlanRequest) -> Result<(), PlanError> {
             return invalid(format!("{which} is not a finite point"));
         }
     }
+    if request.obstacles.len() > MAX_OBSTACLES {
+        return invalid(format!(
+            "at most {MAX_OBSTACLES} obstacles, got {}",
+            request.obstacles.len()
+        ));
+    }
     for (i, o) in request.obstacles.iter().enumerate() {
+        if let Obstacle::Polygon { points } = o
+            && points.len() > MAX_POLYGON_POINTS
+        {
+            return invalid(format!(
+                "obstacle {i}: a polygon has at most {MAX_POLYGON_POINTS} points, got {}",
+                points.len()
+            ));
+        }
         if let Some(problem) = o.problem() {
             return invalid(format!("obstacle {i}: {problem}"));
         }
@@ -215,8 +254,14 @@ fn check(request: &PlanRequest) -> Result<(), PlanError> {
     Ok(())
 }
 
-/// Plans a path for `request`.
+/// Plans a path for `request` whose answer holds at most [`DEFAULT_MAX_WAYPOINTS`].
 pub fn plan(request: &PlanRequest) -> Result<Plan, PlanError> {
+    plan_within(request, DEFAULT_MAX_WAYPOINTS)
+}
+
+/// Plans a path for `request` whose answer holds at most `max_waypoints` (the capacity of
+/// the robot that will drive it).
+pub fn plan_within(request: &PlanRequest, max_waypoints: usize) -> Result<Plan, PlanError> {
     check(request)?;
     let world = World {
         request,
@@ -273,8 +318,13 @@ pub fn plan(request: &PlanRequest) -> Result<Plan, PlanError> {
             .filter(|&j| j != i)
             .map(|j| (distance(nodes[i], nodes[j]), j))
             .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for &(d, j) in near.iter().take(NEIGHBOURS) {
+        let nearest = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if near.len() > NEIGHBOURS {
+            near.select_nth_unstable_by(NEIGHBOURS, nearest);
+            near.truncate(NEIGHBOURS);
+        }
+        near.sort_by(nearest);
+        for &(d, j) in &near {
             if adjacency[i].iter().any(|&(k, _)| k == j) {
                 continue;
             }
@@ -291,6 +341,17 @@ pub fn plan(request: &PlanRequest) -> Result<Plan, PlanError> {
     })?;
     let points: Vec<Point> = route.iter().map(|&i| nodes[i]).collect();
     let short = shortcut(&world, &points);
+    let needed = spaced_len(&short, request.spacing);
+    if needed > max_waypoints {
+        let length: f64 = short.windows(2).map(|w| distance(w[0], w[1])).sum();
+        let room = max_waypoints.saturating_sub(short.len()).max(1);
+        return Err(PlanError::TooManyWaypoints {
+            needed,
+            limit: max_waypoints,
+            spacing: request.spacing,
+            min_spacing: (length / room as f64).ceil(),
+        });
+    }
     let waypoints = space(&short, request.spacing);
     let path_length_mm = waypoints.windows(2).map(|w| distance(w[0], w[1])).sum();
     Ok(Plan {
@@ -350,12 +411,25 @@ fn shortcut(world: &World<'_>, points: &[Point]) -> Vec<Point> {
     out
 }
 
+/// Steps of `spacing` at most that cover the segment `a`–`b` (at least one).
+fn steps(a: Point, b: Point, spacing: f64) -> usize {
+    (distance(a, b) / spacing).ceil().max(1.0) as usize
+}
+
+/// The number of waypoints [`space`] makes of `points`, computed without making them.
+fn spaced_len(points: &[Point], spacing: f64) -> usize {
+    points
+        .windows(2)
+        .map(|w| steps(w[0], w[1], spacing))
+        .fold(1, usize::saturating_add)
+}
+
 /// Inserts evenly spaced points so that no two consecutive waypoints are farther apart than
 /// `spacing`; the corners are kept.
 fn space(points: &[Point], spacing: f64) -> Vec<Point> {
     let mut out = vec![points[0]];
     for w in points.windows(2) {
-        let n = (distance(w[0], w[1]) / spacing).ceil().max(1.0) as usize;
+        let n = steps(w[0], w[1], spacing);
         for k in 1..=n {
             let t = k as f64 / n as f64;
             out.push(Point {

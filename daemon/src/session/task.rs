@@ -216,7 +216,11 @@ async fn play(stream: tokio::io::DuplexStream, rx: Arc<Vec<(u64, Vec<u8>)>>, spe
     let start = Instant::now();
     let first = rx.first().map_or(0, |(t, _)| *t);
     for (t, bytes) in rx.iter() {
-        let at = start + Duration::from_secs_f64((t - first) as f64 / 1e9 / speed);
+        // Float to integer saturates, so no recorded time or speed can overflow the wait.
+        let wait = Duration::from_nanos((t.saturating_sub(first) as f64 / speed) as u64);
+        let Some(at) = start.checked_add(wait) else {
+            break;
+        };
         tokio::time::sleep_until(at).await;
         if writer.write_all(bytes).await.is_err() {
             return;

@@ -19,7 +19,13 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let minutes: f64 = args.get(1).and_then(|m| m.parse().ok()).unwrap_or(30.0);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let duration = Duration::from_secs_f64(minutes * 60.0);
+    let Some(duration) = Duration::try_from_secs_f64(minutes * 60.0)
+        .ok()
+        .filter(|d| !d.is_zero() && *d <= Duration::from_secs(7 * 24 * 3600))
+    else {
+        eprintln!("soak: MINUTES must be more than 0 and at most a week, got {minutes}");
+        std::process::exit(2);
+    };
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     // Outages of 1–8 s, one every 40–120 s, scripted into the emulator's link.
     let mut outages = Vec::new();
