@@ -61,6 +61,10 @@ pub struct RunReport {
     pub reached_all_waypoints: bool,
     /// The paper's metrics over the telemetry samples.
     pub metrics: MetricsSummary,
+    /// Telemetry samples left out of the metrics and the track because a value was not a
+    /// finite number.
+    #[serde(default)]
+    pub non_finite_samples: u64,
     /// Times the link was lost during the run.
     pub link_losses: u64,
     /// The mission's waypoints, mm.
@@ -137,6 +141,14 @@ pub struct RunScorer {
     last_track_t_ms: Option<u32>,
     started_at_ms: u64,
     link_losses: u64,
+    non_finite_samples: u64,
+}
+
+/// True if every number of the sample the scorer uses is finite.
+fn finite(t: &Telemetry) -> bool {
+    [t.pose.x, t.pose.y, t.pose.theta, t.v_cmd, t.v_meas]
+        .iter()
+        .all(|v| v.is_finite())
 }
 
 impl RunScorer {
@@ -164,6 +176,7 @@ impl RunScorer {
             last_track_t_ms: None,
             started_at_ms,
             link_losses: 0,
+            non_finite_samples: 0,
         }
     }
 
@@ -184,9 +197,14 @@ impl RunScorer {
         Some(cross_track_error(Point { x, y }, from, to))
     }
 
-    /// Adds a telemetry sample taken while the robot drives this run.
+    /// Adds a telemetry sample taken while the robot drives this run; a sample with a
+    /// non-finite value is counted and left out.
     pub fn on_telemetry(&mut self, t: &Telemetry) {
         if self.first_t_ms.is_some_and(|_| t.time_ms <= self.last_t_ms) {
+            return;
+        }
+        if !finite(t) {
+            self.non_finite_samples += 1;
             return;
         }
         self.first_t_ms.get_or_insert(t.time_ms);
@@ -252,6 +270,7 @@ impl RunScorer {
             waypoints_reached: self.reached.min(targets),
             reached_all_waypoints: self.reached >= targets,
             metrics: self.metrics.summary(),
+            non_finite_samples: self.non_finite_samples,
             link_losses: self.link_losses,
             mission: self.path,
             track: self.track,
@@ -311,5 +330,30 @@ mod tests {
         assert_eq!(report.waypoints_reached, 1);
         assert!(!report.reached_all_waypoints);
         assert_eq!(report.track.len(), 3);
+    }
+
+    #[test]
+    fn non_finite_telemetry_is_skipped_so_the_report_reads_back() {
+        let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
+        let mut run = RunScorer::new(
+            RunId::new(1000, 1),
+            "emu",
+            MissionId::new(1),
+            path,
+            40.0,
+            1000,
+        );
+        run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
+        run.on_telemetry(&sample(100, f32::NAN, f32::INFINITY, 1, 40.0));
+        run.on_telemetry(&sample(200, 20.0, 2.0, 1, f32::NAN));
+        run.on_telemetry(&sample(300, 30.0, 2.0, 1, 40.0));
+        let report = run.finish(RunOutcome::Completed, None, 9000);
+        let json = serde_json::to_string(&report).unwrap();
+        let back: RunReport = serde_json::from_str(&json).expect("the report reads back");
+        assert_eq!(back, report);
+        assert_eq!(report.metrics.samples, 2);
+        assert_eq!(report.metrics.avg_cross_track_error_mm, 2.0);
+        assert_eq!(report.track, vec![[10.0, 2.0], [30.0, 2.0]]);
+        assert_eq!(report.non_finite_samples, 2);
     }
 }

@@ -167,7 +167,7 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     let report = &d.session("emu").status().run_id;
     assert!(report.is_none(), "the run has ended");
     let runs = d.store.runs(Some("emu".into())).await.unwrap();
-    let expected = &runs.last().unwrap().track;
+    let expected = &runs.last().unwrap().report().expect("readable").track;
     let driven = track.last().unwrap().1["poses"].as_array().unwrap().clone();
     assert!(driven.len() > 100, "{} track poses", driven.len());
     assert_eq!(driven.len(), expected.len());

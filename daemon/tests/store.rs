@@ -134,7 +134,10 @@ async fn a_stalled_store_delays_no_other_robots_heartbeat_or_answer() {
         .await
         .unwrap()
         .expect("the run is stored");
-    assert!(report.recording.is_some(), "the run was recorded");
+    assert!(
+        report.report().unwrap().recording.is_some(),
+        "the run was recorded"
+    );
     let mission = d.session("a").mission().unwrap();
     assert_eq!(
         d.store.mission(mission.mission_id).await.unwrap(),
@@ -143,19 +146,51 @@ async fn a_stalled_store_delays_no_other_robots_heartbeat_or_answer() {
 }
 
 #[tokio::test]
-async fn a_damaged_history_is_an_error_not_an_empty_list() {
+async fn a_damaged_run_is_listed_marked_damaged_and_counted() {
     let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
     let db = rusqlite::Connection::open(d.dir.join("waylink.db")).unwrap();
     db.execute(
-        "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 0, 0, '{broken')",
+        "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 10, 20, '{broken')",
         [],
     )
     .unwrap();
-    for uri in ["/api/runs", "/api/robots/emu/runs", "/api/runs/r1"] {
+    // A report whose metrics were stored as null (NaN telemetry before the scorer skipped it).
+    db.execute(
+        "INSERT INTO runs VALUES ('r2', 'emu', 1, 'completed', 30, 40, '{\"metrics\":{\"samples\":1,\"avg_cross_track_error_mm\":null}}')",
+        [],
+    )
+    .unwrap();
+    for uri in ["/api/runs", "/api/robots/emu/runs"] {
         let (code, body) = d.get(uri).await;
-        assert_eq!(code, StatusCode::INTERNAL_SERVER_ERROR, "{uri}: {body}");
-        let error = body["error"].as_str().unwrap();
-        assert!(error.contains("run r1"), "{uri}: {error}");
-        assert!(!error.contains(&*d.dir.to_string_lossy()), "{uri}: {error}");
+        assert_eq!(code, StatusCode::OK, "{uri}: {body}");
+        let runs = body.as_array().unwrap();
+        assert_eq!(runs.len(), 2, "{uri}: {body}");
+        for (run, id, started) in [(&runs[0], "r1", 10), (&runs[1], "r2", 30)] {
+            assert_eq!(run["id"], id, "{uri}: {body}");
+            assert_eq!(run["robot"], "emu");
+            assert_eq!(run["outcome"], "completed");
+            assert_eq!(run["started_at_ms"], started);
+            let damaged = run["damaged"].as_str().expect("marked damaged");
+            assert!(damaged.contains("does not read back"), "{damaged}");
+            assert!(!damaged.contains(&*d.dir.to_string_lossy()), "{damaged}");
+        }
     }
+    let (code, run) = d.get("/api/runs/r1").await;
+    assert_eq!(code, StatusCode::OK, "{run}");
+    assert!(run["damaged"].is_string(), "{run}");
+    assert_eq!(run["ended_at_ms"], 20);
+    let (_, metrics) = d.call(axum::http::Method::GET, "/metrics", None, "").await;
+    let text = metrics
+        .as_str()
+        .map(str::to_string)
+        .unwrap_or_else(|| metrics.to_string());
+    assert!(text.contains("waylink_store_damaged_runs 2"), "{text}");
+    // A damaged run can still be deleted.
+    assert_eq!(
+        d.call(axum::http::Method::DELETE, "/api/runs/r1", None, "")
+            .await
+            .0,
+        StatusCode::NO_CONTENT
+    );
+    assert_eq!(d.get("/api/runs/r1").await.0, StatusCode::NOT_FOUND);
 }

@@ -147,5 +147,10 @@ pub async fn prometheus(State(state): State<AppState>) -> impl IntoResponse {
         "# HELP waylink_recording_samples_dropped_total Recording samples dropped while the store was behind.\n# TYPE waylink_recording_samples_dropped_total counter\nwaylink_recording_samples_dropped_total {}",
         stats.dropped_records.load(Ordering::Relaxed)
     );
+    let _ = writeln!(
+        out,
+        "# HELP waylink_store_damaged_runs Stored runs whose report does not read back, among those read since the start.\n# TYPE waylink_store_damaged_runs gauge\nwaylink_store_damaged_runs {}",
+        stats.damaged_runs.load(Ordering::Relaxed)
+    );
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out)
 }

@@ -10,12 +10,18 @@ use serde_json::{Value, json};
 use super::AppState;
 use super::error::ApiError;
 use super::robots::session;
-use crate::runs::RunReport;
+use crate::store::db::StoredRun;
 
-fn summaries(runs: &[RunReport]) -> Json<Value> {
-    Json(json!(
-        runs.iter().map(RunReport::summary).collect::<Vec<_>>()
-    ))
+/// The list form of a run: its summary, or the readable columns of a damaged row.
+fn listed(run: &StoredRun) -> Value {
+    match run {
+        StoredRun::Report(report) => json!(report.summary()),
+        StoredRun::Damaged(damaged) => json!(damaged),
+    }
+}
+
+fn summaries(runs: &[StoredRun]) -> Json<Value> {
+    Json(Value::Array(runs.iter().map(listed).collect()))
 }
 
 fn no_run(id: &str) -> ApiError {
@@ -36,13 +42,14 @@ pub async fn all(State(state): State<AppState>) -> Result<Json<Value>, ApiError>
     Ok(summaries(&state.store.runs(None).await?))
 }
 
-/// `GET /api/runs/{id}`
+/// `GET /api/runs/{id}`: the report, or for a damaged row its readable columns and `damaged`.
 pub async fn get(
     State(state): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Json<RunReport>, ApiError> {
+) -> Result<Json<Value>, ApiError> {
     match state.store.run(id.clone()).await? {
-        Some(report) => Ok(Json(report)),
+        Some(StoredRun::Report(report)) => Ok(Json(json!(report))),
+        Some(StoredRun::Damaged(damaged)) => Ok(Json(json!(damaged))),
         None => Err(no_run(&id)),
     }
 }
@@ -64,17 +71,20 @@ pub async fn recording(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let report = state
+    let run = state
         .store
         .run(id.clone())
         .await?
         .ok_or_else(|| no_run(&id))?;
-    let file = report.recording.ok_or_else(|| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            format!("run `{id}` has no recording"),
-        )
-    })?;
+    let file = run
+        .report()
+        .and_then(|r| r.recording.clone())
+        .ok_or_else(|| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("run `{id}` has no recording"),
+            )
+        })?;
     let bytes = tokio::fs::read(state.store.recordings_dir().join(&file))
         .await
         .map_err(|e| {

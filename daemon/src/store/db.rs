@@ -7,6 +7,7 @@
 //! versioned (`PRAGMA user_version`) and migrated forward at open; the integrity is checked at
 //! open too.
 
+use std::collections::HashSet;
 use std::path::Path;
 
 use rusqlite::{Connection, OptionalExtension, params};
@@ -63,6 +64,54 @@ pub const DATABASE_FILE: &str = "waylink.db";
 /// The open database.
 pub struct Database {
     db: Connection,
+    damaged: HashSet<String>,
+}
+
+/// A stored run: its report, or what could be read of a row whose report does not read back.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StoredRun {
+    /// The report.
+    Report(Box<RunReport>),
+    /// A row whose report is damaged.
+    Damaged(DamagedRun),
+}
+
+impl StoredRun {
+    /// The report, unless the row is damaged.
+    pub fn report(&self) -> Option<&RunReport> {
+        match self {
+            Self::Report(report) => Some(report),
+            Self::Damaged(_) => None,
+        }
+    }
+
+    /// The run's id.
+    pub fn id(&self) -> &str {
+        match self {
+            Self::Report(report) => report.id.as_str(),
+            Self::Damaged(run) => &run.id,
+        }
+    }
+}
+
+/// The readable columns of a run whose report does not read back (`GET /api/runs` lists it
+/// with `damaged` set rather than leave it out).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DamagedRun {
+    /// Run id.
+    pub id: String,
+    /// Robot name, if readable.
+    pub robot: Option<String>,
+    /// Mission id, if readable.
+    pub mission_id: Option<i64>,
+    /// Outcome as stored, if readable.
+    pub outcome: Option<String>,
+    /// Start, Unix ms, if readable.
+    pub started_at_ms: Option<i64>,
+    /// End, Unix ms, if readable.
+    pub ended_at_ms: Option<i64>,
+    /// Why the report does not read back.
+    pub damaged: String,
 }
 
 fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
@@ -92,7 +141,10 @@ impl Database {
             tx.commit()?;
             tracing::info!(version = index + 1, "database migrated");
         }
-        Ok(Self { db })
+        Ok(Self {
+            db,
+            damaged: HashSet::new(),
+        })
     }
 
     /// Stores a finished run.
@@ -115,50 +167,89 @@ impl Database {
         Ok(())
     }
 
+    /// The runs `sql` selects (`id, robot, mission_id, outcome, started_at_ms, ended_at_ms,
+    /// report`); a row whose report does not read back comes as [`StoredRun::Damaged`], is
+    /// remembered (see [`Self::damaged_runs`]) and warned of.
     fn reports(
-        &self,
+        &mut self,
         sql: &str,
         args: &[&dyn rusqlite::ToSql],
-    ) -> Result<Vec<RunReport>, StoreError> {
+    ) -> Result<Vec<StoredRun>, StoreError> {
         let mut statement = self.db.prepare(sql)?;
         let rows = statement.query_map(args, |row| {
-            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
+            let text = |i| row.get::<_, Option<String>>(i).ok().flatten();
+            let number = |i| row.get::<_, Option<i64>>(i).ok().flatten();
+            let damaged = DamagedRun {
+                id: text(0).unwrap_or_default(),
+                robot: text(1),
+                mission_id: number(2),
+                outcome: text(3),
+                started_at_ms: number(4),
+                ended_at_ms: number(5),
+                damaged: String::new(),
+            };
+            let report = match row.get::<_, String>(6) {
+                Ok(json) => serde_json::from_str::<RunReport>(&json).map_err(|e| e.to_string()),
+                Err(e) => Err(e.to_string()),
+            };
+            Ok((damaged, report))
         })?;
-        rows.map(|row| {
-            let (id, json) = row?;
-            serde_json::from_str(&json).map_err(|e| corrupt(&format!("run {id}"), e))
-        })
-        .collect()
+        let mut runs = Vec::new();
+        for row in rows {
+            let (mut damaged, report) = row?;
+            match report {
+                Ok(report) => {
+                    self.damaged.remove(report.id.as_str());
+                    runs.push(StoredRun::Report(Box::new(report)));
+                }
+                Err(reason) => {
+                    tracing::warn!(run = %damaged.id, %reason, "a stored run report does not read back");
+                    self.damaged.insert(damaged.id.clone());
+                    damaged.damaged = format!("the stored report does not read back: {reason}");
+                    runs.push(StoredRun::Damaged(damaged));
+                }
+            }
+        }
+        Ok(runs)
     }
 
     /// Every run, oldest first, optionally of one robot.
-    pub fn runs(&self, robot: Option<&str>) -> Result<Vec<RunReport>, StoreError> {
+    pub fn runs(&mut self, robot: Option<&str>) -> Result<Vec<StoredRun>, StoreError> {
+        const ALL: &str =
+            "SELECT id, robot, mission_id, outcome, started_at_ms, ended_at_ms, report FROM runs";
         match robot {
             Some(name) => self.reports(
-                "SELECT id, report FROM runs WHERE robot = ?1 ORDER BY started_at_ms, id",
+                &format!("{ALL} WHERE robot = ?1 ORDER BY started_at_ms, id"),
                 &[&name],
             ),
-            None => self.reports(
-                "SELECT id, report FROM runs ORDER BY started_at_ms, id",
-                &[],
-            ),
+            None => self.reports(&format!("{ALL} ORDER BY started_at_ms, id"), &[]),
         }
     }
 
     /// One run.
-    pub fn run(&self, id: &str) -> Result<Option<RunReport>, StoreError> {
+    pub fn run(&mut self, id: &str) -> Result<Option<StoredRun>, StoreError> {
         Ok(self
-            .reports("SELECT id, report FROM runs WHERE id = ?1", &[&id])?
+            .reports(
+                "SELECT id, robot, mission_id, outcome, started_at_ms, ended_at_ms, report FROM runs WHERE id = ?1",
+                &[&id],
+            )?
             .pop())
     }
 
-    /// Deletes a run; the deleted report, if there was one.
-    pub fn delete_run(&mut self, id: &str) -> Result<Option<RunReport>, StoreError> {
-        let Some(report) = self.run(id)? else {
+    /// Deletes a run; the deleted run, if there was one.
+    pub fn delete_run(&mut self, id: &str) -> Result<Option<StoredRun>, StoreError> {
+        let Some(run) = self.run(id)? else {
             return Ok(None);
         };
         self.db.execute("DELETE FROM runs WHERE id = ?1", [id])?;
-        Ok(Some(report))
+        self.damaged.remove(id);
+        Ok(Some(run))
+    }
+
+    /// Damaged runs found by the reads since the database was opened (and not deleted or
+    /// read back whole since).
+    pub fn damaged_runs(&self) -> usize {
+        self.damaged.len()
     }
 
     /// Number of stored runs.
@@ -331,7 +422,12 @@ mod tests {
         assert_eq!(db.runs(Some("emu")).unwrap().len(), 1);
         assert!(db.runs(Some("other")).unwrap().is_empty());
         assert_eq!(
-            db.run(id.as_str()).unwrap().unwrap().mission_id,
+            db.run(id.as_str())
+                .unwrap()
+                .unwrap()
+                .report()
+                .unwrap()
+                .mission_id,
             mission.mission_id
         );
         assert_eq!(db.mission(mission.mission_id).unwrap(), Some(mission));
@@ -382,18 +478,28 @@ mod tests {
     }
 
     #[test]
-    fn a_damaged_report_is_an_error_not_a_missing_run() {
+    fn a_damaged_report_is_listed_as_damaged_with_its_readable_columns() {
         let dir = temp();
         std::fs::create_dir_all(&dir).unwrap();
-        let db = Database::open(&dir).unwrap();
+        let mut db = Database::open(&dir).unwrap();
         db.db
             .execute(
-                "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 0, 0, '{broken')",
+                "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 5, 6, '{broken')",
                 [],
             )
             .unwrap();
-        let error = db.runs(None).unwrap_err().to_string();
-        assert!(error.contains("run r1"), "{error}");
+        let runs = db.runs(None).unwrap();
+        let [StoredRun::Damaged(run)] = &runs[..] else {
+            panic!("{runs:?}")
+        };
+        assert_eq!(
+            (run.id.as_str(), run.robot.as_deref(), run.started_at_ms),
+            ("r1", Some("emu"), Some(5))
+        );
+        assert!(run.damaged.contains("does not read back"), "{run:?}");
+        assert_eq!(db.damaged_runs(), 1);
+        assert!(db.delete_run("r1").unwrap().is_some());
+        assert_eq!(db.damaged_runs(), 0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

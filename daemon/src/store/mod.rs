@@ -27,9 +27,8 @@ use tokio::sync::{mpsc, oneshot, watch};
 use crate::ids::{MissionId, RunId};
 use crate::mission::StoredMission;
 use crate::recording::{Recorder, RecordingError};
-use crate::runs::RunReport;
 use crate::session::effect::{Persist, RecordEntry, UploadRecord};
-use db::Database;
+use db::{Database, StoredRun};
 
 /// Why the store failed. The messages name no path: they reach API clients.
 #[derive(Debug, thiserror::Error)]
@@ -95,6 +94,13 @@ pub struct StoreStats {
     pub write_errors: AtomicU64,
     /// Recording samples dropped because the writer was behind.
     pub dropped_records: AtomicU64,
+    /// Stored runs whose report does not read back, among those read since the start.
+    pub damaged_runs: AtomicU64,
+}
+
+/// The file name of run `run`'s recording in the recordings folder.
+fn recording_name(run: &str) -> String {
+    format!("{run}.mcap")
 }
 
 /// The store: a handle to the writer thread. Cheap to clone.
@@ -210,22 +216,26 @@ impl Store {
             .map_err(|_| StoreError::Busy)?
     }
 
-    /// Every run, oldest first, optionally of one robot.
-    pub async fn runs(&self, robot: Option<String>) -> Result<Vec<RunReport>, StoreError> {
+    /// Every run, oldest first, optionally of one robot; damaged rows marked as such.
+    pub async fn runs(&self, robot: Option<String>) -> Result<Vec<StoredRun>, StoreError> {
         self.call(move |db| db.runs(robot.as_deref())).await
     }
 
     /// One run.
-    pub async fn run(&self, id: String) -> Result<Option<RunReport>, StoreError> {
+    pub async fn run(&self, id: String) -> Result<Option<StoredRun>, StoreError> {
         self.call(move |db| db.run(&id)).await
     }
 
     /// Deletes a run and its recording; false if there was none.
     pub async fn delete_run(&self, id: String) -> Result<bool, StoreError> {
-        let Some(report) = self.call(move |db| db.delete_run(&id)).await? else {
+        let Some(run) = self.call(move |db| db.delete_run(&id)).await? else {
             return Ok(false);
         };
-        if let Some(file) = report.recording {
+        let file = match &run {
+            StoredRun::Report(report) => report.recording.clone(),
+            StoredRun::Damaged(damaged) => Some(recording_name(&damaged.id)),
+        };
+        if let Some(file) = file {
             match tokio::fs::remove_file(self.recordings.join(&file)).await {
                 Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
                     tracing::warn!(%file, %error, "cannot delete the recording of a deleted run");
@@ -286,7 +296,12 @@ impl Writer {
                         tracing::error!(%error, "store write failed");
                     }
                 }
-                Op::Call(call) => call(&mut self.db),
+                Op::Call(call) => {
+                    call(&mut self.db);
+                    self.stats
+                        .damaged_runs
+                        .store(self.db.damaged_runs() as u64, Ordering::Relaxed);
+                }
             }
         }
     }
@@ -310,7 +325,7 @@ impl Writer {
                 hello,
                 at_ns,
             } => {
-                let file = self.recordings.join(format!("{run}.mcap"));
+                let file = self.recordings.join(recording_name(run.as_str()));
                 let recorder = Recorder::create(&file, &robot, &mission, hello.as_deref(), at_ns)?;
                 self.open.insert(run, recorder);
                 Ok(())
