@@ -65,6 +65,9 @@ pub enum ConfigError {
     /// The link timeout is out of range.
     #[error("link timeout {0} ms is outside 100 ms to 10 min")]
     LinkTimeout(u32),
+    /// The database size limit is out of range.
+    #[error("database size limit {0} MiB is outside 1 to 1048576 MiB")]
+    DatabaseLimit(u64),
 }
 
 /// The configuration file.
@@ -81,6 +84,8 @@ pub struct FileConfig {
     pub link_timeout_ms: Option<u32>,
     /// Live Foxglove WebSocket server address (feature `foxglove`).
     pub foxglove: Option<SocketAddr>,
+    /// Largest size of the run history database, MiB.
+    pub database_max_mib: Option<u64>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -113,6 +118,9 @@ pub struct Settings {
     pub link_timeout_ms: u32,
     /// Live Foxglove WebSocket server address, if it is to run.
     pub foxglove: Option<SocketAddr>,
+    /// Largest size of the run history database, bytes: past it a write fails as on a full
+    /// disk (finished runs are then kept in memory and retried).
+    pub database_max_bytes: Option<u64>,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
 }
@@ -142,6 +150,8 @@ pub struct Overrides {
     pub link_timeout_ms: Option<u32>,
     /// `--foxglove`.
     pub foxglove: Option<SocketAddr>,
+    /// `--database-max-mib`.
+    pub database_max_mib: Option<u64>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
 }
@@ -216,6 +226,12 @@ impl Settings {
         if !(100..=600_000).contains(&link_timeout_ms) {
             return Err(ConfigError::LinkTimeout(link_timeout_ms));
         }
+        let database_max_mib = flags.database_max_mib.or(file.database_max_mib);
+        if let Some(mib) = database_max_mib
+            && !(1..=1 << 20).contains(&mib)
+        {
+            return Err(ConfigError::DatabaseLimit(mib));
+        }
         Ok(Self {
             listen,
             data_dir: flags
@@ -225,6 +241,7 @@ impl Settings {
             token,
             link_timeout_ms,
             foxglove,
+            database_max_bytes: database_max_mib.map(|mib| mib << 20),
             robots,
         })
     }

@@ -43,6 +43,10 @@ struct Cli {
     /// needs the `foxglove` feature; off by default).
     #[arg(long, value_name = "ADDR")]
     foxglove: Option<std::net::SocketAddr>,
+    /// Largest size of the run history database, MiB (1 to 1048576; no limit by default).
+    /// Past it writes fail as on a full disk: finished runs are kept in memory and retried.
+    #[arg(long, value_name = "MIB")]
+    database_max_mib: Option<u64>,
     /// Log to standard error as text (coloured only on a terminal) or as one JSON object a
     /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
@@ -114,6 +118,7 @@ async fn run(cli: Cli) -> Result<()> {
         token: cli.token,
         link_timeout_ms: cli.link_timeout,
         foxglove: cli.foxglove,
+        database_max_mib: cli.database_max_mib,
         robots: cli.robots,
     };
     let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())?;

@@ -65,8 +65,8 @@ impl Daemon {
     /// Opens the store and starts every robot's session (and the live Foxglove server if
     /// `settings` ask for it).
     pub async fn start(settings: &Settings) -> Result<Self, ServerError> {
-        let dir = settings.data_dir.clone();
-        let opened = tokio::task::spawn_blocking(move || Store::open(&dir))
+        let (dir, limit) = (settings.data_dir.clone(), settings.database_max_bytes);
+        let opened = tokio::task::spawn_blocking(move || Store::open(&dir, limit))
             .await
             .unwrap_or_else(|_| Err(StoreError::Closed));
         let store = opened.map_err(|source| ServerError::Store {

@@ -272,7 +272,7 @@ fn an_unanswered_command_times_out_after_its_retries() {
 #[tokio::test(start_paused = true)]
 async fn a_failing_link_is_retried_with_capped_backoff() {
     let dir = common::TempDir::new("backoff");
-    let store = Store::open(&dir.0).unwrap();
+    let store = Store::open(&dir.0, None).unwrap();
     let (_stop, stop_rx) = watch::channel(false);
     let address = Address::parse("serial:/dev/waylink-does-not-exist").unwrap();
     let (session, _task) =
@@ -315,7 +315,7 @@ async fn a_failing_link_is_retried_with_capped_backoff() {
 #[tokio::test]
 async fn a_killed_link_is_noticed_and_the_session_recovers_when_it_returns() {
     let dir = common::TempDir::new("recover");
-    let store = Store::open(&dir.0).unwrap();
+    let store = Store::open(&dir.0, None).unwrap();
     let serve = |port: u16, boot_id: u32| async move {
         let listener = tokio::net::TcpListener::bind(("127.0.0.1", port))
             .await

@@ -194,3 +194,123 @@ async fn a_damaged_run_is_listed_marked_damaged_and_counted() {
     );
     assert_eq!(d.get("/api/runs/r1").await.0, StatusCode::NOT_FOUND);
 }
+
+#[tokio::test]
+async fn an_empty_database_file_is_refused_at_start() {
+    let dir = temp_dir("empty-db");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("waylink.db"), b"").unwrap();
+    let error = waylinkd::server::Daemon::start(&settings(&[], &dir, None))
+        .await
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(error.contains("waylink.db is empty (0 bytes)"), "{error}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn a_missing_database_beside_recordings_is_reported_degraded() {
+    let dir = temp_dir("lost-db");
+    std::fs::create_dir_all(dir.join("recordings")).unwrap();
+    std::fs::write(dir.join("recordings").join("r1.mcap"), b"old run").unwrap();
+    let d = TestDaemon::start_in(dir, &[("emu", "emulator:")], None, |_| {}).await;
+    let (code, health) = d.get("/healthz").await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(health["status"], "degraded", "{health}");
+    let reason = health["reasons"][0].as_str().unwrap();
+    assert!(reason.contains("1 recording"), "{reason}");
+}
+
+/// Waits (at most 10 s) until `/healthz` says `status`.
+async fn health_becomes(d: &TestDaemon, status: &str) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let (_, health) = d.get("/healthz").await;
+        if health["status"] == status {
+            return health;
+        }
+        assert!(Instant::now() < deadline, "health is still {health}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_run_finished_on_a_full_disk_is_shown_not_saved_and_saved_on_retry() {
+    let d = TestDaemon::start_with(&[("emu", "emulator:speed=20,telemetry_hz=200")], |s| {
+        s.database_max_bytes = Some(1 << 20)
+    })
+    .await;
+    d.connected("emu").await;
+    let (code, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    // Another program fills the database up to its limit while the robot drives.
+    let filler = rusqlite::Connection::open(d.dir.join("waylink.db")).unwrap();
+    filler
+        .execute_batch(
+            "CREATE TABLE filler (b BLOB); INSERT INTO filler VALUES (zeroblob(2097152));",
+        )
+        .unwrap();
+    assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
+    let run = d
+        .wait_for("emu", 10, "running", |s| s.run_id.is_some())
+        .await
+        .run_id
+        .unwrap()
+        .to_string();
+    d.wait_for("emu", 30, "completed", |s| {
+        s.mission.state == MissionStateView::Completed && s.run_id.is_none()
+    })
+    .await;
+    let (code, runs) = d.get("/api/runs").await;
+    assert_eq!(code, StatusCode::OK, "{runs}");
+    let listed = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"] == run.as_str())
+        .unwrap_or_else(|| panic!("run {run} is listed: {runs}"));
+    assert_eq!(listed["saved"], false, "{listed}");
+    let reason = listed["not_saved"].as_str().unwrap();
+    assert!(reason.contains("full"), "{reason}");
+    let (code, report) = d.get(&format!("/api/runs/{run}")).await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(
+        (report["saved"].clone(), report["outcome"].clone()),
+        (json!(false), json!("completed"))
+    );
+    let health = health_becomes(&d, "degraded").await;
+    assert!(
+        health["reasons"][0]
+            .as_str()
+            .unwrap()
+            .contains("1 finished run(s) not saved"),
+        "{health}"
+    );
+    let (_, metrics) = d.get("/metrics").await;
+    assert!(
+        metrics
+            .as_str()
+            .unwrap()
+            .contains("waylink_store_unsaved_runs 1"),
+        "{metrics}"
+    );
+    // Room again: the writer's retry stores the report.
+    filler.execute_batch("DELETE FROM filler").unwrap();
+    health_becomes(&d, "ok").await;
+    let (code, report) = d.get(&format!("/api/runs/{run}")).await;
+    assert_eq!(code, StatusCode::OK);
+    assert!(report.get("saved").is_none(), "{report}");
+    assert_eq!(report["recording"], format!("{run}.mcap"));
+    let stored = rusqlite::Connection::open(d.dir.join("waylink.db"))
+        .unwrap()
+        .query_row("SELECT COUNT(*) FROM runs WHERE id = ?1", [&run], |row| {
+            row.get::<_, i64>(0)
+        })
+        .unwrap();
+    assert_eq!(stored, 1, "the report is in the database");
+}

@@ -152,5 +152,10 @@ pub async fn prometheus(State(state): State<AppState>) -> impl IntoResponse {
         "# HELP waylink_store_damaged_runs Stored runs whose report does not read back, among those read since the start.\n# TYPE waylink_store_damaged_runs gauge\nwaylink_store_damaged_runs {}",
         stats.damaged_runs.load(Ordering::Relaxed)
     );
+    let _ = writeln!(
+        out,
+        "# HELP waylink_store_unsaved_runs Finished runs the database refused, kept in memory and retried.\n# TYPE waylink_store_unsaved_runs gauge\nwaylink_store_unsaved_runs {}",
+        state.store.unsaved_count()
+    );
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out)
 }

@@ -97,8 +97,15 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// `GET /healthz`: 200 while the daemon serves, with `status` `ok`, or `degraded` and the
+/// `reasons` (a history found damaged at start, finished runs not saved yet). Degraded is not
+/// 503: a supervisor restarting the daemon would lose the runs it holds in memory.
 async fn healthz(State(state): State<AppState>) -> axum::Json<serde_json::Value> {
-    axum::Json(serde_json::json!({ "status": "ok", "robots": state.sessions.len() }))
+    let reasons = state.store.problems();
+    let status = if reasons.is_empty() { "ok" } else { "degraded" };
+    axum::Json(
+        serde_json::json!({ "status": status, "robots": state.sessions.len(), "reasons": reasons }),
+    )
 }
 
 async fn not_found() -> ApiError {

@@ -17,7 +17,15 @@ fn listed(run: &StoredRun) -> Value {
     match run {
         StoredRun::Report(report) => json!(report.summary()),
         StoredRun::Damaged(damaged) => json!(damaged),
+        StoredRun::Unsaved { report, reason } => not_saved(json!(report.summary()), reason),
     }
+}
+
+/// `value` marked as not saved yet, with the reason.
+fn not_saved(mut value: Value, reason: &str) -> Value {
+    value["saved"] = json!(false);
+    value["not_saved"] = json!(reason);
+    value
 }
 
 fn summaries(runs: &[StoredRun]) -> Json<Value> {
@@ -50,6 +58,7 @@ pub async fn get(
     match state.store.run(id.clone()).await? {
         Some(StoredRun::Report(report)) => Ok(Json(json!(report))),
         Some(StoredRun::Damaged(damaged)) => Ok(Json(json!(damaged))),
+        Some(StoredRun::Unsaved { report, reason }) => Ok(Json(not_saved(json!(report), &reason))),
         None => Err(no_run(&id)),
     }
 }

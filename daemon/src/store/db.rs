@@ -74,21 +74,38 @@ pub enum StoredRun {
     Report(Box<RunReport>),
     /// A row whose report is damaged.
     Damaged(DamagedRun),
+    /// A finished run the database refused (a full disk): kept in memory and retried.
+    Unsaved {
+        /// The report.
+        report: Box<RunReport>,
+        /// Why it is not saved yet.
+        reason: String,
+    },
 }
 
 impl StoredRun {
     /// The report, unless the row is damaged.
     pub fn report(&self) -> Option<&RunReport> {
         match self {
-            Self::Report(report) => Some(report),
+            Self::Report(report) | Self::Unsaved { report, .. } => Some(report),
             Self::Damaged(_) => None,
+        }
+    }
+
+    /// The run's start, Unix ms, if known.
+    pub fn started_at_ms(&self) -> Option<i64> {
+        match self {
+            Self::Report(report) | Self::Unsaved { report, .. } => {
+                Some(report.started_at_ms as i64)
+            }
+            Self::Damaged(run) => run.started_at_ms,
         }
     }
 
     /// The run's id.
     pub fn id(&self) -> &str {
         match self {
-            Self::Report(report) => report.id.as_str(),
+            Self::Report(report) | Self::Unsaved { report, .. } => report.id.as_str(),
             Self::Damaged(run) => &run.id,
         }
     }
@@ -120,9 +137,18 @@ fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
 
 impl Database {
     /// Opens (creating if needed) [`DATABASE_FILE`] in the data directory `root`, migrates it
-    /// and checks its integrity.
-    pub fn open(root: &Path) -> Result<Self, StoreError> {
+    /// and checks its integrity; refuses a file that exists but is empty (SQLite would take it
+    /// for a new database). `max_bytes` caps the database's size: a write past it fails as on a
+    /// full disk.
+    pub fn open(root: &Path, max_bytes: Option<u64>) -> Result<Self, StoreError> {
         let path = root.join(DATABASE_FILE);
+        let len = |path: &Path| std::fs::metadata(path).map(|m| m.len()).ok();
+        let wal = root.join(format!("{DATABASE_FILE}-wal"));
+        if len(&path) == Some(0) && len(&wal).unwrap_or(0) == 0 {
+            return Err(StoreError::Corrupt(format!(
+                "{DATABASE_FILE} is empty (0 bytes) where a run history was expected; move it away to start a new history"
+            )));
+        }
         let mut db = Connection::open(&path)?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "FULL")?;
@@ -140,6 +166,10 @@ impl Database {
             tx.pragma_update(None, "user_version", index + 1)?;
             tx.commit()?;
             tracing::info!(version = index + 1, "database migrated");
+        }
+        if let Some(bytes) = max_bytes {
+            let page: u64 = db.query_row("PRAGMA page_size", [], |row| row.get(0))?;
+            db.pragma_update(None, "max_page_count", (bytes / page).max(1))?;
         }
         Ok(Self {
             db,
@@ -391,7 +421,7 @@ mod tests {
         let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
         let mission = StoredMission::new(MissionId::new(0xdead_beef), &path);
         let id = {
-            let mut db = Database::open(&dir).unwrap();
+            let mut db = Database::open(&dir, None).unwrap();
             db.add_mission(&mission, 1).unwrap();
             let report = RunScorer::new(
                 RunId::new(5, 1),
@@ -418,7 +448,7 @@ mod tests {
                 .unwrap();
             report.id
         };
-        let mut db = Database::open(&dir).unwrap();
+        let mut db = Database::open(&dir, None).unwrap();
         assert_eq!(db.runs(Some("emu")).unwrap().len(), 1);
         assert!(db.runs(Some("other")).unwrap().is_empty());
         assert_eq!(
@@ -451,14 +481,14 @@ mod tests {
     fn the_schema_is_versioned_and_migrated_once() {
         let dir = temp();
         std::fs::create_dir_all(&dir).unwrap();
-        drop(Database::open(&dir).unwrap());
+        drop(Database::open(&dir, None).unwrap());
         let db = Connection::open(dir.join(DATABASE_FILE)).unwrap();
         let version: usize = db
             .query_row("PRAGMA user_version", [], |row| row.get(0))
             .unwrap();
         assert_eq!(version, SCHEMA_VERSION);
         drop(db);
-        drop(Database::open(&dir).unwrap());
+        drop(Database::open(&dir, None).unwrap());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -471,9 +501,30 @@ mod tests {
             b"this is not a database, just sixteen+ bytes of junk",
         )
         .unwrap();
-        let error = Database::open(&dir).err().expect("refused").to_string();
+        let error = Database::open(&dir, None)
+            .err()
+            .expect("refused")
+            .to_string();
         assert!(error.contains("not a database"), "{error}");
         assert!(!error.contains(&*dir.to_string_lossy()), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_empty_database_file_is_refused() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(DATABASE_FILE), b"").unwrap();
+        let error = Database::open(&dir, None)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(error.contains("waylink.db is empty (0 bytes)"), "{error}");
+        assert_eq!(
+            std::fs::metadata(dir.join(DATABASE_FILE)).unwrap().len(),
+            0,
+            "the file is left as found"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -481,7 +532,7 @@ mod tests {
     fn a_damaged_report_is_listed_as_damaged_with_its_readable_columns() {
         let dir = temp();
         std::fs::create_dir_all(&dir).unwrap();
-        let mut db = Database::open(&dir).unwrap();
+        let mut db = Database::open(&dir, None).unwrap();
         db.db
             .execute(
                 "INSERT INTO runs VALUES ('r1', 'emu', 1, 'completed', 5, 6, '{broken')",

@@ -16,10 +16,10 @@
 
 pub mod db;
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tokio::sync::{mpsc, oneshot, watch};
@@ -27,6 +27,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use crate::ids::{MissionId, RunId};
 use crate::mission::StoredMission;
 use crate::recording::{Recorder, RecordingError};
+use crate::runs::RunReport;
 use crate::session::effect::{Persist, RecordEntry, UploadRecord};
 use db::{Database, StoredRun};
 
@@ -85,6 +86,24 @@ type Call = Box<dyn FnOnce(&mut Database) + Send>;
 enum Op {
     Persist(Persist),
     Call(Call),
+    /// Try again to store the runs the database refused.
+    Retry,
+}
+
+/// How often the writer tries again to store the runs the database refused.
+pub const RETRY_EVERY: Duration = Duration::from_secs(2);
+
+/// Refused runs kept in memory at most; past that the oldest is dropped (and logged).
+pub const MAX_UNSAVED: usize = 64;
+
+/// Finished runs the database refused, oldest first, each with the reason: kept in memory,
+/// listed by the API and retried every [`RETRY_EVERY`] until they are stored.
+type Unsaved = Arc<Mutex<VecDeque<(RunReport, String)>>>;
+
+fn lock(unsaved: &Unsaved) -> std::sync::MutexGuard<'_, VecDeque<(RunReport, String)>> {
+    unsaved
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// Counters of the writer, for `/metrics`.
@@ -110,6 +129,8 @@ pub struct Store {
     recordings: Arc<PathBuf>,
     stats: Arc<StoreStats>,
     stopped: watch::Receiver<bool>,
+    unsaved: Unsaved,
+    notes: Arc<Vec<String>>,
 }
 
 /// Room for one write in the writer's queue.
@@ -124,22 +145,46 @@ impl WritePermit<'_> {
 
 impl Store {
     /// Opens the data directory `root` (creating it and its recordings folder if needed),
-    /// opens and checks the database, and starts the writer thread.
-    pub fn open(root: &Path) -> Result<Self, StoreError> {
+    /// opens and checks the database (at most `max_database_bytes` large, if set), and starts
+    /// the writer thread. A database missing beside recordings is warned of and reported by
+    /// [`Self::problems`].
+    pub fn open(root: &Path, max_database_bytes: Option<u64>) -> Result<Self, StoreError> {
         let recordings = root.join(RECORDINGS_DIR);
+        let new_history = !root.join(db::DATABASE_FILE).exists();
         std::fs::create_dir_all(&recordings).map_err(|source| StoreError::Io {
             what: "cannot create the data directory",
             source,
         })?;
-        let db = Database::open(root)?;
+        let mut notes = Vec::new();
+        if new_history {
+            let orphans = std::fs::read_dir(&recordings)
+                .map_err(|source| StoreError::Io {
+                    what: "cannot read the recordings folder",
+                    source,
+                })?
+                .filter_map(Result::ok)
+                .filter(|entry| entry.path().extension().is_some_and(|e| e == "mcap"))
+                .count();
+            if orphans > 0 {
+                let note = format!(
+                    "no run history database ({}) was found, but the recordings folder holds {orphans} recording(s): a new, empty history was started and the reports of those runs are not in it",
+                    db::DATABASE_FILE
+                );
+                tracing::warn!("{note}");
+                notes.push(note);
+            }
+        }
+        let db = Database::open(root, max_database_bytes)?;
         let (queue, ops) = mpsc::channel(QUEUE_CAPACITY);
         let (stopped_tx, stopped) = watch::channel(false);
         let stats = Arc::new(StoreStats::default());
+        let unsaved = Unsaved::default();
         let writer = Writer {
             db,
             recordings: recordings.clone(),
             open: HashMap::new(),
             stats: stats.clone(),
+            unsaved: unsaved.clone(),
         };
         std::thread::Builder::new()
             .name("waylink-store".into())
@@ -151,12 +196,50 @@ impl Store {
                 what: "cannot start the store's writer thread",
                 source,
             })?;
+        let ticker = queue.downgrade();
+        std::thread::Builder::new()
+            .name("waylink-store-retry".into())
+            .spawn(move || {
+                loop {
+                    std::thread::sleep(RETRY_EVERY);
+                    let Some(queue) = ticker.upgrade() else {
+                        return;
+                    };
+                    let _ = queue.try_send(Op::Retry);
+                }
+            })
+            .map_err(|source| StoreError::Io {
+                what: "cannot start the store's retry thread",
+                source,
+            })?;
         Ok(Self {
             queue,
             recordings: Arc::new(recordings),
             stats,
             stopped,
+            unsaved,
+            notes: Arc::new(notes),
         })
+    }
+
+    /// What is wrong with the history, in sentences, for `/healthz` (empty when all is well):
+    /// what was found at start, and finished runs not saved yet.
+    pub fn problems(&self) -> Vec<String> {
+        let mut problems = (*self.notes).clone();
+        let unsaved = lock(&self.unsaved);
+        if let Some((_, reason)) = unsaved.back() {
+            problems.push(format!(
+                "{} finished run(s) not saved, kept in memory and retried every {} s: {reason}",
+                unsaved.len(),
+                RETRY_EVERY.as_secs()
+            ));
+        }
+        problems
+    }
+
+    /// Finished runs not saved yet.
+    pub fn unsaved_count(&self) -> usize {
+        lock(&self.unsaved).len()
     }
 
     /// The folder of the runs' MCAP recordings.
@@ -175,7 +258,7 @@ impl Store {
             .try_send(Op::Persist(write))
             .map_err(|error| match error.into_inner() {
                 Op::Persist(write) => write,
-                Op::Call(_) => unreachable!("a persist was sent"),
+                Op::Call(_) | Op::Retry => unreachable!("a persist was sent"),
             })
     }
 
@@ -216,23 +299,69 @@ impl Store {
             .map_err(|_| StoreError::Busy)?
     }
 
-    /// Every run, oldest first, optionally of one robot; damaged rows marked as such.
+    /// Every run, oldest first, optionally of one robot; damaged rows marked as such, and the
+    /// runs not saved yet among them.
     pub async fn runs(&self, robot: Option<String>) -> Result<Vec<StoredRun>, StoreError> {
-        self.call(move |db| db.runs(robot.as_deref())).await
+        let unsaved = self.unsaved.clone();
+        self.call(move |db| {
+            let mut runs = db.runs(robot.as_deref())?;
+            runs.extend(
+                lock(&unsaved)
+                    .iter()
+                    .filter(|(report, _)| robot.as_ref().is_none_or(|r| *r == report.robot))
+                    .map(|(report, reason)| StoredRun::Unsaved {
+                        report: Box::new(report.clone()),
+                        reason: reason.clone(),
+                    }),
+            );
+            runs.sort_by_key(StoredRun::started_at_ms);
+            Ok(runs)
+        })
+        .await
     }
 
-    /// One run.
+    /// One run, stored or not saved yet.
     pub async fn run(&self, id: String) -> Result<Option<StoredRun>, StoreError> {
-        self.call(move |db| db.run(&id)).await
+        let unsaved = self.unsaved.clone();
+        self.call(move |db| match db.run(&id)? {
+            Some(run) => Ok(Some(run)),
+            None => Ok(lock(&unsaved)
+                .iter()
+                .find(|(report, _)| report.id.as_str() == id)
+                .map(|(report, reason)| StoredRun::Unsaved {
+                    report: Box::new(report.clone()),
+                    reason: reason.clone(),
+                })),
+        })
+        .await
     }
 
-    /// Deletes a run and its recording; false if there was none.
+    /// Deletes a run (stored or not saved yet) and its recording; false if there was none.
     pub async fn delete_run(&self, id: String) -> Result<bool, StoreError> {
-        let Some(run) = self.call(move |db| db.delete_run(&id)).await? else {
+        let unsaved = self.unsaved.clone();
+        let deleted = self
+            .call(move |db| match db.delete_run(&id)? {
+                Some(run) => Ok(Some(run)),
+                None => {
+                    let mut unsaved = lock(&unsaved);
+                    Ok(unsaved
+                        .iter()
+                        .position(|(report, _)| report.id.as_str() == id)
+                        .and_then(|i| unsaved.remove(i))
+                        .map(|(report, reason)| StoredRun::Unsaved {
+                            report: Box::new(report),
+                            reason,
+                        }))
+                }
+            })
+            .await?;
+        let Some(run) = deleted else {
             return Ok(false);
         };
         let file = match &run {
-            StoredRun::Report(report) => report.recording.clone(),
+            StoredRun::Report(report) | StoredRun::Unsaved { report, .. } => {
+                report.recording.clone()
+            }
             StoredRun::Damaged(damaged) => Some(recording_name(&damaged.id)),
         };
         if let Some(file) = file {
@@ -284,6 +413,7 @@ struct Writer {
     recordings: PathBuf,
     open: HashMap<RunId, Recorder>,
     stats: Arc<StoreStats>,
+    unsaved: Unsaved,
 }
 
 impl Writer {
@@ -301,6 +431,45 @@ impl Writer {
                     self.stats
                         .damaged_runs
                         .store(self.db.damaged_runs() as u64, Ordering::Relaxed);
+                }
+                Op::Retry => self.retry_unsaved(),
+            }
+        }
+        self.retry_unsaved();
+        for (report, reason) in lock(&self.unsaved).drain(..) {
+            tracing::error!(run = %report.id, %reason, "the daemon stops with a finished run not saved");
+        }
+    }
+
+    /// Stores `report`; if the database refuses it, keeps it to retry.
+    fn save_run(&mut self, report: RunReport) -> Result<(), StoreError> {
+        let Err(error) = self.db.add_run(&report) else {
+            return Ok(());
+        };
+        let mut unsaved = lock(&self.unsaved);
+        if unsaved.len() >= MAX_UNSAVED
+            && let Some((dropped, _)) = unsaved.pop_front()
+        {
+            self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(run = %dropped.id, "too many runs not saved: the oldest is given up");
+        }
+        tracing::error!(run = %report.id, %error, "run not saved: kept in memory and retried");
+        unsaved.push_back((report, error.to_string()));
+        Err(error)
+    }
+
+    /// Tries again to store the runs the database refused, oldest first, until one fails.
+    fn retry_unsaved(&mut self) {
+        let mut unsaved = lock(&self.unsaved);
+        while let Some((report, reason)) = unsaved.front_mut() {
+            match self.db.add_run(report) {
+                Ok(()) => {
+                    tracing::info!(run = %report.id, "run saved on retry");
+                    unsaved.pop_front();
+                }
+                Err(error) => {
+                    *reason = error.to_string();
+                    return;
                 }
             }
         }
@@ -349,7 +518,7 @@ impl Writer {
                         }
                     }
                 }
-                self.db.add_run(&report)
+                self.save_run(*report)
             }
         }
     }

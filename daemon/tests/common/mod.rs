@@ -59,8 +59,23 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 impl TestDaemon {
     /// One robot per `(name, address)`; `token` protects the API when set.
     pub async fn start(robots: &[(&str, &str)], token: Option<&str>) -> Self {
-        let dir = temp_dir("test");
-        let daemon = Daemon::start(&settings(robots, &dir, token)).await.unwrap();
+        Self::start_in(temp_dir("test"), robots, token, |_| {}).await
+    }
+
+    /// Like [`Self::start`] without a token, with the settings changed by `change`.
+    pub async fn start_with(robots: &[(&str, &str)], change: impl FnOnce(&mut Settings)) -> Self {
+        Self::start_in(temp_dir("test"), robots, None, change).await
+    }
+
+    pub async fn start_in(
+        dir: PathBuf,
+        robots: &[(&str, &str)],
+        token: Option<&str>,
+        change: impl FnOnce(&mut Settings),
+    ) -> Self {
+        let mut settings = settings(robots, &dir, token);
+        change(&mut settings);
+        let daemon = Daemon::start(&settings).await.unwrap();
         let state = daemon.state().clone();
         let sessions = robots
             .iter()
