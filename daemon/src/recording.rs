@@ -5,6 +5,11 @@
 //!
 //! The writer finishes a chunk every second, so a recording cut short by a crash stays
 //! readable up to its last chunk; the run's end finishes and indexes the file.
+//!
+//! A recording is bounded ([`RecordingLimits`]): poses, raw bytes and other messages per
+//! second of wall time, and its total size. What is over a limit is dropped and counted; the
+//! first drop of each kind is said on `/events`, and the file's `waylink.limits` metadata
+//! record and the run report's `recording_limited` say what was dropped.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -27,6 +32,77 @@ pub struct RecordingError {
     pub message: String,
 }
 
+/// What a recording keeps at most.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordingLimits {
+    /// Pose samples a second (the robot sends 200 at most; the rest of a flood is dropped).
+    pub poses_per_s: u32,
+    /// Raw link bytes a second, each direction (a 115200-baud link carries 11 520).
+    pub raw_bytes_per_s: u64,
+    /// Other messages (events, link statistics) a second.
+    pub messages_per_s: u32,
+    /// Size of the recording's messages in all; past it the recording is truncated (its
+    /// track and metadata are still written at the end).
+    pub total_bytes: u64,
+}
+
+impl Default for RecordingLimits {
+    fn default() -> Self {
+        Self {
+            poses_per_s: 250,
+            raw_bytes_per_s: 64 * 1024,
+            messages_per_s: 100,
+            total_bytes: 512 * 1024 * 1024,
+        }
+    }
+}
+
+/// Driven track points a recording keeps at most: past that every other point is dropped.
+const MAX_TRACK_POINTS: usize = 20_000;
+
+/// Bytes a message costs beyond its data (record header and index entry), roughly.
+const MESSAGE_OVERHEAD: u64 = 40;
+
+/// What may still be written in the current second.
+#[derive(Debug, Default)]
+struct Budget {
+    second: u64,
+    poses: u32,
+    rx: u64,
+    tx: u64,
+    messages: u32,
+}
+
+/// What was dropped.
+#[derive(Debug, Default)]
+struct Dropped {
+    poses: u64,
+    rx_bytes: u64,
+    tx_bytes: u64,
+    messages: u64,
+    truncated: Option<u64>,
+}
+
+/// The kinds of message a limit applies to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Pose,
+    Rx,
+    Tx,
+    Message,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Pose => "poses",
+            Kind::Rx => "received bytes",
+            Kind::Tx => "sent bytes",
+            Kind::Message => "other messages",
+        }
+    }
+}
+
 /// An MCAP recording being written.
 pub struct Recorder {
     path: PathBuf,
@@ -35,18 +111,26 @@ pub struct Recorder {
     sequence: u32,
     last_flush_ns: u64,
     track: Vec<[f64; 2]>,
+    track_every: usize,
+    track_seen: usize,
+    limits: RecordingLimits,
+    budget: Budget,
+    dropped: Dropped,
+    written: u64,
+    noted: Vec<Kind>,
 }
 
 impl Recorder {
     /// Creates `path` for the run of robot `robot` on `mission` starting at `now_ns` (Unix
-    /// ns). `hello`, the robot's hello as a wire frame, opens the raw received bytes, so a replay
-    /// starts with a handshake.
+    /// ns), bounded by `limits`. `hello`, the robot's hello as a wire frame, opens the raw
+    /// received bytes, so a replay starts with a handshake.
     pub fn create(
         path: &Path,
         robot: &str,
         mission: &StoredMission,
         hello: Option<&[u8]>,
         now_ns: u64,
+        limits: RecordingLimits,
     ) -> Result<Self, RecordingError> {
         let fail = |message: String| RecordingError {
             path: path.to_path_buf(),
@@ -85,6 +169,13 @@ impl Recorder {
             sequence: 0,
             last_flush_ns: now_ns,
             track: Vec::new(),
+            track_every: 1,
+            track_seen: 0,
+            limits,
+            budget: Budget::default(),
+            dropped: Dropped::default(),
+            written: 0,
+            noted: Vec::new(),
         };
         recorder.json(
             topics::MISSION,
@@ -104,10 +195,107 @@ impl Recorder {
         &self.path
     }
 
+    /// True if a message of `kind` and `size` bytes at `now_ns` is within the limits; counts
+    /// it as written if so and as dropped if not (and says so on `/events` the first time).
+    fn admit(&mut self, kind: Kind, now_ns: u64, size: u64) -> bool {
+        if self.dropped.truncated.is_some() {
+            self.dropped.truncated = self.dropped.truncated.map(|n| n + 1);
+            return false;
+        }
+        let second = now_ns / 1_000_000_000;
+        if second != self.budget.second {
+            self.budget = Budget {
+                second,
+                ..Budget::default()
+            };
+        }
+        let (limits, budget) = (self.limits, &self.budget);
+        let within = match kind {
+            Kind::Pose => budget.poses < limits.poses_per_s,
+            Kind::Rx => budget.rx + size <= limits.raw_bytes_per_s,
+            Kind::Tx => budget.tx + size <= limits.raw_bytes_per_s,
+            Kind::Message => budget.messages < limits.messages_per_s,
+        };
+        if !within {
+            match kind {
+                Kind::Pose => self.dropped.poses += 1,
+                Kind::Rx => self.dropped.rx_bytes += size,
+                Kind::Tx => self.dropped.tx_bytes += size,
+                Kind::Message => self.dropped.messages += 1,
+            }
+            if !self.noted.contains(&kind) {
+                self.noted.push(kind);
+                let note = serde_json::json!({
+                    "type": "recording", "event": "decimated", "what": kind.name(),
+                    "limit": self.limit_text(kind),
+                });
+                self.json(topics::EVENTS, now_ns, &note);
+            }
+            return false;
+        }
+        if self.written + size > limits.total_bytes {
+            self.dropped.truncated = Some(1);
+            let note = serde_json::json!({
+                "type": "recording", "event": "truncated", "limit_bytes": limits.total_bytes,
+            });
+            self.json(topics::EVENTS, now_ns, &note);
+            return false;
+        }
+        let budget = &mut self.budget;
+        match kind {
+            Kind::Pose => budget.poses += 1,
+            Kind::Rx => budget.rx += size,
+            Kind::Tx => budget.tx += size,
+            Kind::Message => budget.messages += 1,
+        }
+        true
+    }
+
+    fn limit_text(&self, kind: Kind) -> String {
+        match kind {
+            Kind::Pose => format!("{}/s", self.limits.poses_per_s),
+            Kind::Rx | Kind::Tx => format!("{} KiB/s", self.limits.raw_bytes_per_s / 1024),
+            Kind::Message => format!("{}/s", self.limits.messages_per_s),
+        }
+    }
+
+    /// What the limits dropped, in words; `None` if nothing was.
+    pub fn limited(&self) -> Option<String> {
+        let d = &self.dropped;
+        let mut parts = Vec::new();
+        for (kind, count) in [
+            (Kind::Pose, d.poses),
+            (Kind::Rx, d.rx_bytes),
+            (Kind::Tx, d.tx_bytes),
+            (Kind::Message, d.messages),
+        ] {
+            if count > 0 {
+                parts.push(format!(
+                    "{count} {} over {} dropped",
+                    kind.name(),
+                    self.limit_text(kind)
+                ));
+            }
+        }
+        if let Some(n) = d.truncated {
+            let total = self.limits.total_bytes;
+            let size = if total >= 1 << 20 && total.is_multiple_of(1 << 20) {
+                format!("{} MiB", total >> 20)
+            } else {
+                format!("{total} bytes")
+            };
+            parts.push(format!(
+                "truncated at {size}: the last {n} messages dropped"
+            ));
+        }
+        (!parts.is_empty()).then(|| parts.join("; "))
+    }
+
     fn write(&mut self, topic: &str, now_ns: u64, data: &[u8]) {
         let Some(&channel_id) = self.channels.get(topic) else {
             return;
         };
+        self.written += data.len() as u64 + MESSAGE_OVERHEAD;
         self.sequence += 1;
         let header = MessageHeader {
             channel_id,
@@ -135,43 +323,95 @@ impl Recorder {
         self.write(topic, now_ns, value.to_string().as_bytes());
     }
 
-    /// Records a pose sample with its metrics.
+    /// Records a pose sample with its metrics, within the limits.
     pub fn pose(&mut self, now_ns: u64, pose: &PoseView) {
-        for (topic, message) in topics::pose_messages(now_ns, "base_link", pose) {
-            self.json(topic, now_ns, &message);
+        let messages: Vec<(&str, String)> = topics::pose_messages(now_ns, "base_link", pose)
+            .into_iter()
+            .map(|(topic, message)| (topic, message.to_string()))
+            .collect();
+        let size = messages
+            .iter()
+            .map(|(_, m)| m.len() as u64 + MESSAGE_OVERHEAD)
+            .sum();
+        if !self.admit(Kind::Pose, now_ns, size) {
+            return;
         }
-        self.track.push([pose.x, pose.y]);
+        for (topic, message) in messages {
+            self.write(topic, now_ns, message.as_bytes());
+        }
+        self.track_point([pose.x, pose.y]);
     }
 
-    /// Records an event (mission, link, command, upload).
+    /// Keeps a point of the driven track: every `track_every`-th pose, halving the points
+    /// (and doubling the step) when they reach [`MAX_TRACK_POINTS`].
+    fn track_point(&mut self, point: [f64; 2]) {
+        self.track_seen += 1;
+        if !(self.track_seen - 1).is_multiple_of(self.track_every) {
+            return;
+        }
+        if self.track.len() >= MAX_TRACK_POINTS {
+            let mut i = 0;
+            self.track.retain(|_| {
+                i += 1;
+                i % 2 == 1
+            });
+            self.track_every *= 2;
+        }
+        self.track.push(point);
+    }
+
+    /// Records an event (mission, link, command, upload), within the limits.
     pub fn event(&mut self, now_ns: u64, event: &Value) {
-        self.json(topics::EVENTS, now_ns, event);
+        self.limited_json(topics::EVENTS, now_ns, event);
     }
 
-    /// Records link statistics.
+    /// Records link statistics, within the limits.
     pub fn link_stats(&mut self, now_ns: u64, stats: &Value) {
-        self.json(topics::LINK, now_ns, stats);
+        self.limited_json(topics::LINK, now_ns, stats);
     }
 
-    /// Records bytes received from the robot.
+    fn limited_json(&mut self, topic: &str, now_ns: u64, value: &Value) {
+        let text = value.to_string();
+        if self.admit(Kind::Message, now_ns, text.len() as u64 + MESSAGE_OVERHEAD) {
+            self.write(topic, now_ns, text.as_bytes());
+        }
+    }
+
+    /// Records bytes received from the robot, within the limits.
     pub fn rx(&mut self, now_ns: u64, bytes: &[u8]) {
-        self.write(topics::RX, now_ns, bytes);
+        if self.admit(Kind::Rx, now_ns, bytes.len() as u64) {
+            self.write(topics::RX, now_ns, bytes);
+        }
     }
 
-    /// Records a frame sent to the robot.
+    /// Records a frame sent to the robot, within the limits.
     pub fn tx(&mut self, now_ns: u64, bytes: &[u8]) {
-        self.write(topics::TX, now_ns, bytes);
+        if self.admit(Kind::Tx, now_ns, bytes.len() as u64) {
+            self.write(topics::TX, now_ns, bytes);
+        }
     }
 
-    /// Writes the driven track, then finishes and indexes the file.
-    pub fn finish(mut self, now_ns: u64) -> Result<PathBuf, RecordingError> {
+    /// Writes the driven track and, if the limits dropped anything, a `waylink.limits`
+    /// metadata record saying what; then finishes and indexes the file. Answers the file and
+    /// what the limits dropped ([`Self::limited`]).
+    pub fn finish(mut self, now_ns: u64) -> Result<(PathBuf, Option<String>), RecordingError> {
         let track = topics::path(now_ns, self.track.iter().map(|p| (p[0], p[1])));
         self.json(topics::TRACK, now_ns, &track);
-        self.writer.finish().map_err(|e| RecordingError {
-            path: self.path.clone(),
+        let limited = self.limited();
+        let path = self.path.clone();
+        let fail = |e: mcap::McapError| RecordingError {
+            path: path.clone(),
             message: e.to_string(),
-        })?;
-        Ok(self.path)
+        };
+        if let Some(text) = &limited {
+            let metadata = mcap::records::Metadata {
+                name: "waylink.limits".into(),
+                metadata: BTreeMap::from([("dropped".to_string(), text.clone())]),
+            };
+            self.writer.write_metadata(&metadata).map_err(fail)?;
+        }
+        self.writer.finish().map_err(fail)?;
+        Ok((path, limited))
     }
 }
 
@@ -213,4 +453,52 @@ pub fn read_replay(path: &Path) -> Result<Replay, RecordingError> {
         return Err(fail("no received bytes to replay".into()));
     }
     Ok(replay)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ids::MissionId;
+    use waylink_robot::control::Point;
+
+    #[test]
+    fn a_recording_past_its_total_size_is_truncated_and_says_so() {
+        let dir = std::env::temp_dir().join(format!(
+            "waylink-rec-{}-{}",
+            std::process::id(),
+            rand::random::<u64>()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let mission = StoredMission::new(
+            MissionId::new(1),
+            &[Point { x: 0.0, y: 0.0 }, Point { x: 1.0, y: 0.0 }],
+        );
+        let limits = RecordingLimits {
+            total_bytes: 10_000,
+            ..RecordingLimits::default()
+        };
+        let mut recorder = Recorder::create(&path, "emu", &mission, None, 0, limits).unwrap();
+        // 100 bytes every 10 ms, under the rate limit: the total stops it after ~10 KB.
+        for i in 0..1000u64 {
+            recorder.rx(i * 10_000_000, &[0u8; 100]);
+        }
+        let (file, limited) = recorder.finish(10_000_000_000).unwrap();
+        let limited = limited.expect("truncated");
+        assert!(limited.starts_with("truncated at 10000 bytes"), "{limited}");
+        let bytes = std::fs::read(&file).unwrap();
+        let mut kept = 0;
+        let mut truncated = false;
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            match message.channel.topic.as_str() {
+                topics::RX => kept += message.data.len(),
+                topics::EVENTS => truncated |= message.data.windows(9).any(|w| w == b"truncated"),
+                _ => {}
+            }
+        }
+        assert!(kept <= 10_000 && kept > 5_000, "{kept} bytes kept");
+        assert!(truncated, "the truncation is an event of the recording");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

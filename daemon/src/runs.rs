@@ -74,6 +74,9 @@ pub struct RunReport {
     /// File name of the run's MCAP recording, if it was recorded.
     #[serde(default)]
     pub recording: Option<String>,
+    /// What the recording's limits dropped (decimated or truncated), if anything.
+    #[serde(default)]
+    pub recording_limited: Option<String>,
 }
 
 /// A run summary for lists: the report without the mission and track.
@@ -275,6 +278,7 @@ impl RunScorer {
             mission: self.path,
             track: self.track,
             recording: None,
+            recording_limited: None,
         }
     }
 }

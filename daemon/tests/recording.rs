@@ -219,3 +219,114 @@ async fn a_replayed_recording_gives_the_same_run_report() {
     assert_eq!(replayed["duration_s"], original["duration_s"]);
     assert_eq!(replayed["waypoints_reached"], original["waypoints_reached"]);
 }
+
+#[tokio::test]
+async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
+    use std::sync::Arc;
+    use waylink_robot::control::Point;
+    use waylinkd::ids::{MissionId, RunId};
+    use waylinkd::mission::StoredMission;
+    use waylinkd::runs::{RunOutcome, RunScorer};
+    use waylinkd::session::effect::{Persist, RecordEntry};
+    use waylinkd::session::status::PoseView;
+    use waylinkd::store::Store;
+
+    let dir = TempDir::new("flood");
+    let store = Store::open(&dir.0, None).unwrap();
+    let path = [Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
+    let mission = Arc::new(StoredMission::new(MissionId::new(1), &path));
+    let run = RunId::new(1_000, 1);
+    let start_ns = 1_000_000_000_000;
+    let send = |write: Persist| {
+        let store = store.clone();
+        async move { store.reserve().await.unwrap().send(write) }
+    };
+    send(Persist::OpenRecording {
+        run: run.clone(),
+        robot: "emu".into(),
+        mission: mission.clone(),
+        hello: None,
+        at_ns: start_ns,
+    })
+    .await;
+    // Three seconds of a flood: 1000 poses and 100 KiB of received bytes a second.
+    for i in 0..3000u64 {
+        let at_ns = start_ns + i * 1_000_000;
+        let pose = PoseView {
+            t_ms: i as u32,
+            x: i as f64 / 30.0,
+            y: 0.0,
+            theta: 0.0,
+            v_cmd: 40.0,
+            omega_cmd: 0.0,
+            v_meas: 40.0,
+            omega_meas: 0.0,
+            target: 1,
+            cross_track_error_mm: Some(0.0),
+        };
+        for entry in [
+            RecordEntry::Pose(Box::new(pose)),
+            RecordEntry::Rx(vec![0x55; 100]),
+        ] {
+            send(Persist::Record {
+                run: run.clone(),
+                at_ns,
+                entry,
+            })
+            .await;
+        }
+    }
+    let report = RunScorer::new(
+        run.clone(),
+        "emu",
+        mission.mission_id,
+        path.to_vec(),
+        40.0,
+        1,
+    )
+    .finish(RunOutcome::Completed, None, 4_000);
+    send(Persist::FinishRun {
+        report: Box::new(report),
+        at_ns: start_ns + 3_000_000_000,
+    })
+    .await;
+    let stored = store.run(run.to_string()).await.unwrap().unwrap();
+    let report = stored.report().unwrap();
+    let bytes = std::fs::read(dir.0.join("recordings").join(format!("{run}.mcap"))).unwrap();
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut rx_bytes = 0;
+    let mut notes = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        *counts.entry(message.channel.topic.clone()).or_default() += 1;
+        match message.channel.topic.as_str() {
+            "/raw/rx" => rx_bytes += message.data.len(),
+            "/events" => notes.push(serde_json::from_slice::<Value>(&message.data).unwrap()),
+            _ => {}
+        }
+    }
+    assert_eq!(counts["/pose"], 3 * 250, "{counts:?}");
+    assert!(rx_bytes <= 3 * 64 * 1024, "{rx_bytes} received bytes kept");
+    assert!(
+        notes
+            .iter()
+            .any(|n| n["event"] == "decimated" && n["what"] == "poses" && n["limit"] == "250/s"),
+        "{notes:?}"
+    );
+    let limited = report
+        .recording_limited
+        .as_deref()
+        .expect("the report says so");
+    assert!(
+        limited.contains("2250 poses over 250/s dropped"),
+        "{limited}"
+    );
+    assert!(
+        limited.contains("received bytes over 64 KiB/s dropped"),
+        "{limited}"
+    );
+    let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
+    let metadata = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+    assert_eq!(metadata.name, "waylink.limits");
+    assert_eq!(metadata.metadata["dropped"], limited);
+}

@@ -26,7 +26,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use crate::ids::{MissionId, RunId};
 use crate::mission::StoredMission;
-use crate::recording::{Recorder, RecordingError};
+use crate::recording::{Recorder, RecordingError, RecordingLimits};
 use crate::runs::RunReport;
 use crate::session::effect::{Persist, RecordEntry, UploadRecord};
 use db::{Database, StoredRun};
@@ -495,7 +495,14 @@ impl Writer {
                 at_ns,
             } => {
                 let file = self.recordings.join(recording_name(run.as_str()));
-                let recorder = Recorder::create(&file, &robot, &mission, hello.as_deref(), at_ns)?;
+                let recorder = Recorder::create(
+                    &file,
+                    &robot,
+                    &mission,
+                    hello.as_deref(),
+                    at_ns,
+                    RecordingLimits::default(),
+                )?;
                 self.open.insert(run, recorder);
                 Ok(())
             }
@@ -508,9 +515,10 @@ impl Writer {
             Persist::FinishRun { mut report, at_ns } => {
                 if let Some(recorder) = self.open.remove(&report.id) {
                     match recorder.finish(at_ns) {
-                        Ok(path) => {
+                        Ok((path, limited)) => {
                             report.recording =
-                                path.file_name().map(|f| f.to_string_lossy().into_owned())
+                                path.file_name().map(|f| f.to_string_lossy().into_owned());
+                            report.recording_limited = limited;
                         }
                         Err(error) => {
                             self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
