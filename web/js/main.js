@@ -151,13 +151,16 @@ async function loadRuns() {
     body.replaceChildren(...runs.slice().reverse().map((r) => {
       const tr = document.createElement('tr');
       tr.dataset.run = r.id;
-      const cells = [
-        new Date(r.ended_at_ms).toLocaleTimeString(), r.waypoints, r.metrics.avg_cross_track_error_mm.toFixed(2),
-        r.metrics.avg_velocity_error_mm_s.toFixed(2), r.duration_s.toFixed(1), r.outcome,
+      const ended = r.ended_at_ms == null ? '?' : new Date(r.ended_at_ms).toLocaleTimeString();
+      // A damaged row has only its readable columns; a run not saved yet is marked.
+      const cells = r.damaged ? [ended, '—', '—', '—', '—', 'damaged'] : [
+        ended, r.waypoints, r.metrics.avg_cross_track_error_mm.toFixed(2),
+        r.metrics.avg_velocity_error_mm_s.toFixed(2), r.duration_s.toFixed(1),
+        r.saved === false ? `${r.outcome} (not saved)` : r.outcome,
       ];
       for (const c of cells) { const td = document.createElement('td'); td.textContent = c; tr.append(td); }
-      tr.title = r.reason || r.outcome;
-      tr.onclick = () => showRun(r.id, tr);
+      tr.title = r.damaged || r.not_saved || r.reason || r.outcome;
+      if (!r.damaged) tr.onclick = () => showRun(r.id, tr);
       return tr;
     }));
   } catch (error) {
