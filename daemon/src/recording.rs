@@ -32,7 +32,9 @@ pub struct RecordingError {
     pub message: String,
 }
 
-/// What a recording keeps at most.
+/// What a recording keeps at most. The rates are token buckets holding [`BURST_S`] seconds
+/// of their rate, so a burst after a stall (frames queued while the daemon was busy) is kept
+/// while a sustained flood is cut to the rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecordingLimits {
     /// Pose samples a second (the robot sends 200 at most; the rest of a flood is dropped).
@@ -63,14 +65,45 @@ const MAX_TRACK_POINTS: usize = 20_000;
 /// Bytes a message costs beyond its data (record header and index entry), roughly.
 const MESSAGE_OVERHEAD: u64 = 40;
 
-/// What may still be written in the current second.
-#[derive(Debug, Default)]
+/// Seconds of its rate a limit's bucket holds.
+pub const BURST_S: f64 = 2.0;
+
+/// A token bucket: what may still be written, refilled at the limit's rate.
+#[derive(Debug)]
+struct Bucket {
+    tokens: f64,
+    last_ns: u64,
+}
+
+impl Bucket {
+    fn full(rate: f64, now_ns: u64) -> Self {
+        Self {
+            tokens: rate * BURST_S,
+            last_ns: now_ns,
+        }
+    }
+
+    /// Takes `amount` if the bucket holds it, after refilling it at `rate` for the time since
+    /// the last call.
+    fn take(&mut self, now_ns: u64, rate: f64, amount: f64) -> bool {
+        let elapsed = now_ns.saturating_sub(self.last_ns) as f64 / 1e9;
+        self.last_ns = self.last_ns.max(now_ns);
+        self.tokens = (self.tokens + elapsed * rate).min(rate * BURST_S);
+        let within = self.tokens >= amount;
+        if within {
+            self.tokens -= amount;
+        }
+        within
+    }
+}
+
+/// The buckets of the rate limits.
+#[derive(Debug)]
 struct Budget {
-    second: u64,
-    poses: u32,
-    rx: u64,
-    tx: u64,
-    messages: u32,
+    poses: Bucket,
+    rx: Bucket,
+    tx: Bucket,
+    messages: Bucket,
 }
 
 /// What was dropped.
@@ -172,7 +205,12 @@ impl Recorder {
             track_every: 1,
             track_seen: 0,
             limits,
-            budget: Budget::default(),
+            budget: Budget {
+                poses: Bucket::full(f64::from(limits.poses_per_s), now_ns),
+                rx: Bucket::full(limits.raw_bytes_per_s as f64, now_ns),
+                tx: Bucket::full(limits.raw_bytes_per_s as f64, now_ns),
+                messages: Bucket::full(f64::from(limits.messages_per_s), now_ns),
+            },
             dropped: Dropped::default(),
             written: 0,
             noted: Vec::new(),
@@ -195,26 +233,37 @@ impl Recorder {
         &self.path
     }
 
-    /// True if a message of `kind` and `size` bytes at `now_ns` is within the limits; counts
-    /// it as written if so and as dropped if not (and says so on `/events` the first time).
+    /// True if a message of `kind` and `size` bytes at `now_ns` is within the limits (taken
+    /// from its bucket if so); counts it as dropped if not (and says so on `/events` the
+    /// first time of its kind, or when the total size is reached).
     fn admit(&mut self, kind: Kind, now_ns: u64, size: u64) -> bool {
         if self.dropped.truncated.is_some() {
             self.dropped.truncated = self.dropped.truncated.map(|n| n + 1);
             return false;
         }
-        let second = now_ns / 1_000_000_000;
-        if second != self.budget.second {
-            self.budget = Budget {
-                second,
-                ..Budget::default()
-            };
+        let limits = self.limits;
+        if self.written + size > limits.total_bytes {
+            self.dropped.truncated = Some(1);
+            let note = serde_json::json!({
+                "type": "recording", "event": "truncated", "limit_bytes": limits.total_bytes,
+            });
+            self.json(topics::EVENTS, now_ns, &note);
+            return false;
         }
-        let (limits, budget) = (self.limits, &self.budget);
+        let budget = &mut self.budget;
         let within = match kind {
-            Kind::Pose => budget.poses < limits.poses_per_s,
-            Kind::Rx => budget.rx + size <= limits.raw_bytes_per_s,
-            Kind::Tx => budget.tx + size <= limits.raw_bytes_per_s,
-            Kind::Message => budget.messages < limits.messages_per_s,
+            Kind::Pose => budget
+                .poses
+                .take(now_ns, f64::from(limits.poses_per_s), 1.0),
+            Kind::Rx => budget
+                .rx
+                .take(now_ns, limits.raw_bytes_per_s as f64, size as f64),
+            Kind::Tx => budget
+                .tx
+                .take(now_ns, limits.raw_bytes_per_s as f64, size as f64),
+            Kind::Message => budget
+                .messages
+                .take(now_ns, f64::from(limits.messages_per_s), 1.0),
         };
         if !within {
             match kind {
@@ -232,21 +281,6 @@ impl Recorder {
                 self.json(topics::EVENTS, now_ns, &note);
             }
             return false;
-        }
-        if self.written + size > limits.total_bytes {
-            self.dropped.truncated = Some(1);
-            let note = serde_json::json!({
-                "type": "recording", "event": "truncated", "limit_bytes": limits.total_bytes,
-            });
-            self.json(topics::EVENTS, now_ns, &note);
-            return false;
-        }
-        let budget = &mut self.budget;
-        match kind {
-            Kind::Pose => budget.poses += 1,
-            Kind::Rx => budget.rx += size,
-            Kind::Tx => budget.tx += size,
-            Kind::Message => budget.messages += 1,
         }
         true
     }
@@ -479,7 +513,7 @@ mod tests {
             ..RecordingLimits::default()
         };
         let mut recorder = Recorder::create(&path, "emu", &mission, None, 0, limits).unwrap();
-        // 100 bytes every 10 ms, under the rate limit: the total stops it after ~10 KB.
+        // 100 bytes every 10 ms, within the rate: the total stops it after ~10 KB.
         for i in 0..1000u64 {
             recorder.rx(i * 10_000_000, &[0u8; 100]);
         }

@@ -249,7 +249,7 @@ async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
         at_ns: start_ns,
     })
     .await;
-    // Three seconds of a flood: 1000 poses and 100 KiB of received bytes a second.
+    // Three seconds of a flood: 1000 poses and 200 KB of received bytes a second.
     for i in 0..3000u64 {
         let at_ns = start_ns + i * 1_000_000;
         let pose = PoseView {
@@ -266,7 +266,7 @@ async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
         };
         for entry in [
             RecordEntry::Pose(Box::new(pose)),
-            RecordEntry::Rx(vec![0x55; 100]),
+            RecordEntry::Rx(vec![0x55; 200]),
         ] {
             send(Persist::Record {
                 run: run.clone(),
@@ -305,8 +305,9 @@ async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
             _ => {}
         }
     }
-    assert_eq!(counts["/pose"], 3 * 250, "{counts:?}");
-    assert!(rx_bytes <= 3 * 64 * 1024, "{rx_bytes} received bytes kept");
+    // A burst of 2 s of the rate, then the rate: 500 + 3 × 250 poses, not 3000.
+    assert!((1240..=1250).contains(&counts["/pose"]), "{counts:?}");
+    assert!(rx_bytes <= 5 * 64 * 1024, "{rx_bytes} received bytes kept");
     assert!(
         notes
             .iter()
@@ -318,7 +319,10 @@ async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
         .as_deref()
         .expect("the report says so");
     assert!(
-        limited.contains("2250 poses over 250/s dropped"),
+        limited.contains(&format!(
+            "{} poses over 250/s dropped",
+            3000 - counts["/pose"]
+        )),
         "{limited}"
     );
     assert!(
