@@ -68,6 +68,9 @@ pub enum ConfigError {
     /// The start distance is out of range.
     #[error("start distance {0} mm is outside 1 mm to {MAX_START_DISTANCE_MM} mm")]
     StartDistance(f32),
+    /// The database size limit is out of range.
+    #[error("database size limit {0} MiB is outside 1 to 1048576 MiB")]
+    DatabaseLimit(u64),
 }
 
 /// Largest start distance the settings accept, mm.
@@ -89,6 +92,8 @@ pub struct FileConfig {
     pub foxglove: Option<SocketAddr>,
     /// Farthest a robot may stand from a mission's first waypoint for `start`, mm.
     pub start_distance_mm: Option<f32>,
+    /// Largest size of the run history database, MiB.
+    pub database_max_mib: Option<u64>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -124,6 +129,9 @@ pub struct Settings {
     /// Farthest a robot may stand from a mission's first waypoint for `start`, mm; `None`:
     /// the controller's d_T.
     pub start_distance_mm: Option<f32>,
+    /// Largest size of the run history database, bytes: past it a write fails as on a full
+    /// disk (finished runs are then kept in memory and retried).
+    pub database_max_bytes: Option<u64>,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
 }
@@ -155,6 +163,8 @@ pub struct Overrides {
     pub foxglove: Option<SocketAddr>,
     /// `--start-distance`.
     pub start_distance_mm: Option<f32>,
+    /// `--database-max-mib`.
+    pub database_max_mib: Option<u64>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
 }
@@ -235,6 +245,12 @@ impl Settings {
         {
             return Err(ConfigError::StartDistance(mm));
         }
+        let database_max_mib = flags.database_max_mib.or(file.database_max_mib);
+        if let Some(mib) = database_max_mib
+            && !(1..=1 << 20).contains(&mib)
+        {
+            return Err(ConfigError::DatabaseLimit(mib));
+        }
         Ok(Self {
             listen,
             data_dir: flags
@@ -245,6 +261,7 @@ impl Settings {
             link_timeout_ms,
             foxglove,
             start_distance_mm,
+            database_max_bytes: database_max_mib.map(|mib| mib << 20),
             robots,
         })
     }

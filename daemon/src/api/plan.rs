@@ -12,7 +12,8 @@ use super::error::ApiError;
 use super::robots::{body, json_body, session};
 use crate::plan::{Plan, PlanError, PlanRequest, plan};
 
-/// Plans a path; 422 with the reason when there is none. A request naming a robot
+/// Plans a path whose answer holds at most [`crate::plan::DEFAULT_MAX_WAYPOINTS`] (the emulated
+/// robot's default capacity); 422 with the reason when there is none. A request naming a robot
 /// (`"robot": "emu"`) without a `start` starts at that robot's position.
 pub async fn post(
     State(state): State<AppState>,
@@ -48,12 +49,22 @@ pub async fn post(
             )
         })?;
     planned.map(Json).map_err(|error| {
-        let kind = match error {
-            PlanError::Invalid(_) => "invalid",
-            PlanError::Blocked { .. } => "blocked",
-            PlanError::NoPath { .. } => "no_path",
+        let detail = match error {
+            PlanError::Invalid(_) => serde_json::json!({ "kind": "invalid" }),
+            PlanError::Blocked { .. } => serde_json::json!({ "kind": "blocked" }),
+            PlanError::NoPath { .. } => serde_json::json!({ "kind": "no_path" }),
+            PlanError::TooManyWaypoints {
+                needed,
+                limit,
+                min_spacing,
+                ..
+            } => serde_json::json!({
+                "kind": "too_many_waypoints",
+                "needed": needed,
+                "limit": limit,
+                "min_spacing": min_spacing,
+            }),
         };
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error.to_string())
-            .with_detail(serde_json::json!({ "kind": kind }))
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error.to_string()).with_detail(detail)
     })
 }

@@ -13,12 +13,26 @@ use tokio_util::io::ReaderStream;
 use super::AppState;
 use super::error::ApiError;
 use super::robots::session;
-use crate::runs::RunReport;
+use crate::store::db::StoredRun;
 
-fn summaries(runs: &[RunReport]) -> Json<Value> {
-    Json(json!(
-        runs.iter().map(RunReport::summary).collect::<Vec<_>>()
-    ))
+/// The list form of a run: its summary, or the readable columns of a damaged row.
+fn listed(run: &StoredRun) -> Value {
+    match run {
+        StoredRun::Report(report) => json!(report.summary()),
+        StoredRun::Damaged(damaged) => json!(damaged),
+        StoredRun::Unsaved { report, reason } => not_saved(json!(report.summary()), reason),
+    }
+}
+
+/// `value` marked as not saved yet, with the reason.
+fn not_saved(mut value: Value, reason: &str) -> Value {
+    value["saved"] = json!(false);
+    value["not_saved"] = json!(reason);
+    value
+}
+
+fn summaries(runs: &[StoredRun]) -> Json<Value> {
+    Json(Value::Array(runs.iter().map(listed).collect()))
 }
 
 fn no_run(id: &str) -> ApiError {
@@ -39,13 +53,15 @@ pub async fn all(State(state): State<AppState>) -> Result<Json<Value>, ApiError>
     Ok(summaries(&state.store.runs(None).await?))
 }
 
-/// `GET /api/runs/{id}`
+/// `GET /api/runs/{id}`: the report, or for a damaged row its readable columns and `damaged`.
 pub async fn get(
     State(state): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Json<RunReport>, ApiError> {
+) -> Result<Json<Value>, ApiError> {
     match state.store.run(id.clone()).await? {
-        Some(report) => Ok(Json(report)),
+        Some(StoredRun::Report(report)) => Ok(Json(json!(report))),
+        Some(StoredRun::Damaged(damaged)) => Ok(Json(json!(damaged))),
+        Some(StoredRun::Unsaved { report, reason }) => Ok(Json(not_saved(json!(report), &reason))),
         None => Err(no_run(&id)),
     }
 }
@@ -67,17 +83,20 @@ pub async fn recording(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let report = state
+    let run = state
         .store
         .run(id.clone())
         .await?
         .ok_or_else(|| no_run(&id))?;
-    let file = report.recording.ok_or_else(|| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            format!("run `{id}` has no recording"),
-        )
-    })?;
+    let file = run
+        .report()
+        .and_then(|r| r.recording.clone())
+        .ok_or_else(|| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("run `{id}` has no recording"),
+            )
+        })?;
     let opened = tokio::fs::File::open(state.store.recordings_dir().join(&file))
         .await
         .map_err(|e| {
