@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::access::{AllowedHost, InvalidHost};
 use crate::address::Address;
 
 /// Default HTTP listen address.
@@ -65,7 +66,29 @@ pub enum ConfigError {
     /// The link timeout is out of range.
     #[error("link timeout {0} ms is outside 100 ms to 10 min")]
     LinkTimeout(u32),
+    /// An `--allowed-host` (or `allowed_hosts` entry) is not a host name.
+    #[error("allowed host {0}")]
+    AllowedHost(#[from] InvalidHost),
+    /// A connection limit or timeout is out of range.
+    #[error("{name} = {value} is outside {min} to {max}")]
+    Limit {
+        /// The setting.
+        name: &'static str,
+        /// The value given.
+        value: u64,
+        /// Smallest allowed.
+        min: u64,
+        /// Largest allowed.
+        max: u64,
+    },
 }
+
+/// Default `max_connections`: HTTP connections served at once.
+pub const DEFAULT_MAX_CONNECTIONS: usize = 512;
+/// Default `header_timeout_ms`: time to send a request head (and to wait between requests).
+pub const DEFAULT_HEADER_TIMEOUT_MS: u64 = 10_000;
+/// Default `idle_timeout_ms`: a connection that moves no byte for this long is closed.
+pub const DEFAULT_IDLE_TIMEOUT_MS: u64 = 60_000;
 
 /// The configuration file.
 #[derive(Debug, Default, Deserialize)]
@@ -81,6 +104,15 @@ pub struct FileConfig {
     pub link_timeout_ms: Option<u32>,
     /// Live Foxglove WebSocket server address (feature `foxglove`).
     pub foxglove: Option<SocketAddr>,
+    /// Extra names (`NAME` or `NAME:PORT`) the daemon answers to.
+    #[serde(default)]
+    pub allowed_hosts: Vec<String>,
+    /// HTTP connections served at once.
+    pub max_connections: Option<usize>,
+    /// Time a client has to send a request head, ms.
+    pub header_timeout_ms: Option<u64>,
+    /// Time a connection may move no byte, ms.
+    pub idle_timeout_ms: Option<u64>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -113,6 +145,14 @@ pub struct Settings {
     pub link_timeout_ms: u32,
     /// Live Foxglove WebSocket server address, if it is to run.
     pub foxglove: Option<SocketAddr>,
+    /// Extra names the daemon answers to (besides the loopback names or the listen address).
+    pub allowed_hosts: Vec<AllowedHost>,
+    /// HTTP connections served at once; more are answered 503 and closed.
+    pub max_connections: usize,
+    /// Time a client has to send a request head (also the keep-alive wait), ms.
+    pub header_timeout_ms: u64,
+    /// Time a connection (a WebSocket too) may move no byte before it is closed, ms.
+    pub idle_timeout_ms: u64,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
 }
@@ -142,8 +182,23 @@ pub struct Overrides {
     pub link_timeout_ms: Option<u32>,
     /// `--foxglove`.
     pub foxglove: Option<SocketAddr>,
+    /// `--allowed-host NAME`, added to the file's.
+    pub allowed_hosts: Vec<String>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
+}
+
+fn limit(name: &'static str, value: u64, min: u64, max: u64) -> Result<u64, ConfigError> {
+    if (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(ConfigError::Limit {
+            name,
+            value,
+            min,
+            max,
+        })
+    }
 }
 
 fn valid_name(name: &str) -> bool {
@@ -216,6 +271,30 @@ impl Settings {
         if !(100..=600_000).contains(&link_timeout_ms) {
             return Err(ConfigError::LinkTimeout(link_timeout_ms));
         }
+        let allowed_hosts = file
+            .allowed_hosts
+            .iter()
+            .chain(&flags.allowed_hosts)
+            .map(|host| host.parse())
+            .collect::<Result<Vec<AllowedHost>, _>>()?;
+        let max_connections = limit(
+            "max_connections",
+            file.max_connections.unwrap_or(DEFAULT_MAX_CONNECTIONS) as u64,
+            1,
+            65_536,
+        )? as usize;
+        let header_timeout_ms = limit(
+            "header_timeout_ms",
+            file.header_timeout_ms.unwrap_or(DEFAULT_HEADER_TIMEOUT_MS),
+            10,
+            600_000,
+        )?;
+        let idle_timeout_ms = limit(
+            "idle_timeout_ms",
+            file.idle_timeout_ms.unwrap_or(DEFAULT_IDLE_TIMEOUT_MS),
+            10,
+            3_600_000,
+        )?;
         Ok(Self {
             listen,
             data_dir: flags
@@ -225,6 +304,10 @@ impl Settings {
             token,
             link_timeout_ms,
             foxglove,
+            allowed_hosts,
+            max_connections,
+            header_timeout_ms,
+            idle_timeout_ms,
             robots,
         })
     }
@@ -331,5 +414,36 @@ mod tests {
                 .contains("NAME=ADDRESS")
         );
         assert!(toml::from_str::<FileConfig>("lisen = 1").is_err());
+        let flags = Overrides {
+            allowed_hosts: vec!["robot.lan/x".into()],
+            ..Overrides::default()
+        };
+        let error = Settings::resolve(FileConfig::default(), flags, None)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("`robot.lan/x` is not NAME"), "{error}");
+        let file: FileConfig = toml::from_str("max_connections = 0").unwrap();
+        let error = Settings::resolve(file, Overrides::default(), None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(error, "max_connections = 0 is outside 1 to 65536");
+    }
+
+    #[test]
+    fn allowed_hosts_come_from_the_file_and_the_flags() {
+        let file: FileConfig = toml::from_str("allowed_hosts = [\"robot.lan\"]").unwrap();
+        let flags = Overrides {
+            allowed_hosts: vec!["proxy.example:443".into()],
+            ..Overrides::default()
+        };
+        let s = Settings::resolve(file, flags, None).unwrap();
+        assert_eq!(
+            s.allowed_hosts,
+            [
+                "robot.lan".parse().unwrap(),
+                "proxy.example:443".parse().unwrap()
+            ]
+        );
+        assert_eq!(s.max_connections, DEFAULT_MAX_CONNECTIONS);
     }
 }

@@ -11,6 +11,7 @@
 //! ```
 //!
 //! - [`server`]: the daemon assembled, and [`server::run`], which serves it.
+//! - [`access`]: the `Host`, `Origin` and token rules of the API and the Foxglove gate.
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`clock`]: the wall clock for outgoing timestamps.
@@ -25,6 +26,7 @@
 //! - [`store`]: the data directory behind its writer thread.
 //! - [`topics`]: the Foxglove channels of recordings and the live server.
 
+pub mod access;
 pub mod address;
 pub mod api;
 pub mod clock;

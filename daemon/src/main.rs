@@ -36,6 +36,10 @@ struct Cli {
     /// Bearer token required on every API request (also from WAYLINK_TOKEN).
     #[arg(long)]
     token: Option<String>,
+    /// Another name (NAME or NAME:PORT) the daemon answers to, besides localhost, 127.0.0.1 and
+    /// [::1] (or the listen address) (repeatable; also `allowed_hosts` in the config file).
+    #[arg(long = "allowed-host", value_name = "NAME")]
+    allowed_hosts: Vec<String>,
     /// Silence after which a robot's link counts as lost, ms [default: 3000].
     #[arg(long, value_name = "MS")]
     link_timeout: Option<u32>,
@@ -114,6 +118,7 @@ async fn run(cli: Cli) -> Result<()> {
         token: cli.token,
         link_timeout_ms: cli.link_timeout,
         foxglove: cli.foxglove,
+        allowed_hosts: cli.allowed_hosts,
         robots: cli.robots,
     };
     let settings = Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok())?;

@@ -13,6 +13,7 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
+use crate::access::HostRules;
 use crate::api::{AppState, router};
 use crate::config::Settings;
 use crate::session::core::SessionConfig;
@@ -102,6 +103,7 @@ impl Daemon {
                 crate::live::LiveServer::start(
                     address,
                     settings.token.as_deref().map(Arc::from),
+                    &settings.allowed_hosts,
                     &sessions,
                 )
                 .await?,
@@ -109,7 +111,12 @@ impl Daemon {
             None => None,
         };
         Ok(Self {
-            state: AppState::new(sessions, store, settings.token.clone()),
+            state: AppState::new(
+                sessions,
+                store,
+                settings.token.clone(),
+                HostRules::new(settings.listen, &settings.allowed_hosts),
+            ),
             tasks,
             stop: Arc::new(stop),
             #[cfg(feature = "foxglove")]
@@ -122,7 +129,7 @@ impl Daemon {
         &self.state
     }
 
-    /// The HTTP router.
+    /// The HTTP router (its `Host` and `Origin` rules name `settings.listen`).
     pub fn router(&self) -> Router {
         router(self.state.clone())
     }
@@ -165,14 +172,16 @@ impl Daemon {
     }
 }
 
-/// Serves `settings` on `listener` until `shutdown` resolves, then stops cleanly.
+/// Serves `settings` on `listener` (whose address is the one the daemon answers to, whatever
+/// `settings.listen` says) until `shutdown` resolves, then stops cleanly.
 pub async fn run(
     listener: TcpListener,
-    settings: Settings,
+    mut settings: Settings,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
+    settings.listen = listener.local_addr().map_err(ServerError::Serve)?;
     let daemon = Daemon::start(&settings).await?;
-    let local = listener.local_addr().map_err(ServerError::Serve)?;
+    let local = settings.listen;
     tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
     #[cfg(feature = "foxglove")]
     if let Some(address) = daemon.foxglove_addr() {

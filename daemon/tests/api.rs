@@ -453,6 +453,7 @@ async fn a_token_protects_the_api_but_not_health() {
     assert_eq!(d.get("/metrics").await.0, StatusCode::UNAUTHORIZED);
     assert_eq!(d.get("/healthz").await.0, StatusCode::OK);
     let request = axum::http::Request::get("/api/robots")
+        .header("host", d.addr.to_string())
         .header("authorization", "Bearer s3cret")
         .body(Body::empty())
         .unwrap();
@@ -460,7 +461,6 @@ async fn a_token_protects_the_api_but_not_health() {
         .await
         .unwrap();
     assert_eq!(response.status(), StatusCode::OK);
-    assert_eq!(d.get("/api/robots?token=s3cret").await.0, StatusCode::OK);
 }
 
 #[tokio::test]

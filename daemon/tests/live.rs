@@ -36,7 +36,7 @@ async fn a_run_is_published_live_on_foxglove_channels() {
     )
     .await;
     d.connected("emu").await;
-    let live = LiveServer::start("127.0.0.1:0".parse().unwrap(), None, &d.sessions)
+    let live = LiveServer::start("127.0.0.1:0".parse().unwrap(), None, &[], &d.sessions)
         .await
         .unwrap();
     let mut socket = connect(&format!("ws://{}/", live.local_addr()))
@@ -206,6 +206,7 @@ async fn the_token_is_checked_at_the_door() {
     let live = LiveServer::start(
         "127.0.0.1:0".parse().unwrap(),
         Some("s3cret".into()),
+        &[],
         &d.sessions,
     )
     .await

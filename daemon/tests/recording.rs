@@ -21,6 +21,7 @@ async fn download(d: &TestDaemon, uri: &str) -> (StatusCode, Vec<u8>) {
             Request::builder()
                 .method(Method::GET)
                 .uri(uri)
+                .header("host", d.addr.to_string())
                 .body(Body::empty())
                 .unwrap(),
         )

@@ -12,10 +12,7 @@ use serde_json::Value;
 use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
 
 async fn serve(d: &TestDaemon) -> std::net::SocketAddr {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(axum::serve(listener, d.router.clone()).into_future());
-    addr
+    d.serve()
 }
 
 type Socket =

@@ -66,6 +66,15 @@ impl From<Refusal> for ApiError {
     }
 }
 
+impl From<crate::access::Denied> for ApiError {
+    /// 400 for a missing or malformed `Host`, 421 for a foreign one, 403 for a foreign origin,
+    /// 401 for a missing or wrong token.
+    fn from(denied: crate::access::Denied) -> Self {
+        let status = StatusCode::from_u16(denied.status()).unwrap_or(StatusCode::FORBIDDEN);
+        Self::new(status, denied.to_string())
+    }
+}
+
 impl From<StoreError> for ApiError {
     /// 507 when the disk is full, 503 when the store is stalled or closed, 500 otherwise; the
     /// message says what failed and names no path.

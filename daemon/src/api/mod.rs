@@ -15,15 +15,19 @@ use std::sync::atomic::AtomicUsize;
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::{HeaderMap, HeaderName, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::Response;
 use axum::routing::{get, post};
 
 use error::ApiError;
 
+use crate::access::{self, Denied, HostRules};
 use crate::session::task::SessionHandle;
 use crate::store::Store;
+
+/// The `Sec-Fetch-Site` request header browsers send.
+const SEC_FETCH_SITE: HeaderName = HeaderName::from_static("sec-fetch-site");
 
 /// Largest request body accepted, bytes.
 pub const BODY_LIMIT: usize = 1024 * 1024;
@@ -37,6 +41,8 @@ pub struct AppState {
     pub store: Store,
     /// Bearer token every API request must carry, when set.
     pub token: Option<Arc<str>>,
+    /// The names and origins this daemon answers to.
+    pub hosts: Arc<HostRules>,
     /// Open WebSocket connections.
     pub ws_clients: Arc<AtomicUsize>,
     /// Upload and run outcome counters for `/metrics`.
@@ -45,7 +51,12 @@ pub struct AppState {
 
 impl AppState {
     /// State for these sessions; starts the tasks that count their outcomes.
-    pub fn new(sessions: Vec<SessionHandle>, store: Store, token: Option<String>) -> Self {
+    pub fn new(
+        sessions: Vec<SessionHandle>,
+        store: Store,
+        token: Option<String>,
+        hosts: HostRules,
+    ) -> Self {
         let counters = Arc::new(metrics::Counters::default());
         for session in &sessions {
             tokio::spawn(metrics::count_outcomes(session.clone(), counters.clone()));
@@ -54,13 +65,15 @@ impl AppState {
             sessions: Arc::new(sessions.into_iter().map(|s| (s.name.clone(), s)).collect()),
             store,
             token: token.map(Arc::from),
+            hosts: Arc::new(hosts),
             ws_clients: Arc::new(AtomicUsize::new(0)),
             counters,
         }
     }
 }
 
-/// The router with every route, the body limit, authentication and the WebSocket origin check.
+/// The router with every route, the body limit, the `Host` and `Origin` checks and
+/// authentication.
 pub fn router(state: AppState) -> Router {
     let api = Router::new()
         .route("/api/robots", get(robots::list))
@@ -94,6 +107,7 @@ pub fn router(state: AppState) -> Router {
         .merge(api)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .layer(middleware::from_fn_with_state(state.clone(), check_request))
         .with_state(state)
 }
 
@@ -105,59 +119,65 @@ async fn not_found() -> ApiError {
     ApiError::new(StatusCode::NOT_FOUND, "no such route (see docs/API.md)")
 }
 
-fn token_of(request: &Request) -> Option<String> {
+/// The request's token: `Authorization: Bearer`, or on a WebSocket upgrade (browsers cannot
+/// set headers there) `?token=`, percent-decoded.
+fn token_of(request: &Request, upgrade: bool) -> Option<String> {
     let bearer = request
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(str::to_string);
-    // Browsers cannot set headers on WebSocket upgrades: accept `?token=` there.
     bearer.or_else(|| {
-        request
-            .uri()
-            .query()?
-            .split('&')
-            .find_map(|pair| pair.strip_prefix("token=").map(str::to_string))
+        upgrade
+            .then(|| request.uri().query().and_then(access::query_token))
+            .flatten()
     })
 }
 
-/// Same-origin check for WebSocket upgrades: an `Origin` (sent by browsers) must name the host
-/// the request was sent to.
-fn origin_allowed(headers: &HeaderMap) -> bool {
-    let Some(origin) = headers.get(header::ORIGIN).and_then(|v| v.to_str().ok()) else {
-        return true;
-    };
-    let host = headers
-        .get(header::HOST)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
-    let origin_host = origin.split_once("://").map_or(origin, |(_, rest)| rest);
-    !host.is_empty() && origin_host.eq_ignore_ascii_case(host)
+fn is_upgrade(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::UPGRADE)
+        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"websocket"))
 }
 
+fn header_str<'a>(headers: &'a HeaderMap, name: &header::HeaderName) -> Option<&'a str> {
+    headers.get(name).and_then(|v| v.to_str().ok())
+}
+
+/// Every request: its `Host` must name this daemon; a state-changing one (not GET, HEAD or
+/// OPTIONS, or a WebSocket upgrade) must not come from a page of another origin.
+async fn check_request(
+    State(state): State<AppState>,
+    request: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    let headers = request.headers();
+    state.hosts.check_host(header_str(headers, &header::HOST))?;
+    let safe = matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    );
+    if !safe || is_upgrade(headers) {
+        state.hosts.check_origin(
+            header_str(headers, &header::ORIGIN),
+            header_str(headers, &SEC_FETCH_SITE),
+        )?;
+    }
+    Ok(next.run(request).await)
+}
+
+/// `/api` and `/metrics`: the bearer token, when one is set.
 async fn guard(
     State(state): State<AppState>,
     request: Request,
     next: Next,
 ) -> Result<Response, ApiError> {
-    if let Some(expected) = &state.token
-        && token_of(&request).as_deref() != Some(expected)
-    {
-        return Err(ApiError::new(
-            StatusCode::UNAUTHORIZED,
-            "missing or wrong bearer token",
-        ));
-    }
-    let upgrade = request
-        .headers()
-        .get(header::UPGRADE)
-        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"websocket"));
-    if upgrade && !origin_allowed(request.headers()) {
-        return Err(ApiError::new(
-            StatusCode::FORBIDDEN,
-            "WebSocket Origin does not match the host",
-        ));
+    if let Some(expected) = &state.token {
+        let given = token_of(&request, is_upgrade(request.headers()));
+        if !given.is_some_and(|given| access::token_matches(expected, &given)) {
+            return Err(Denied::Token.into());
+        }
     }
     Ok(next.run(request).await)
 }

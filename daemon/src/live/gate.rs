@@ -1,10 +1,13 @@
 //! The door of the live server: listens on the `--foxglove` address, reads each client's HTTP
-//! upgrade request, checks the bearer token when one is set, and relays the admitted connection
+//! upgrade request, checks its `Host` (as the API does, against DNS rebinding) and the bearer
+//! token when one is set (in constant time), and relays the admitted connection
 //! byte for byte to the SDK's server on its loopback port (the handshake included, so the
 //! WebSocket subprotocol is negotiated with the SDK itself).
 //!
 //! Foxglove's app opens a WebSocket from the browser, which cannot set headers: the token comes
-//! as `?token=` in the URL, or as `Authorization: Bearer` from other clients.
+//! as `?token=` in the URL (percent-decoded), or as `Authorization: Bearer` from other clients.
+//! `Origin` is not checked: Foxglove's app is a page of its own site, and the server only
+//! publishes (a token keeps other pages out).
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -13,6 +16,8 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::Semaphore;
+
+use crate::access::{self, HostRules};
 
 /// Longest request head accepted, bytes.
 pub const MAX_HEAD: usize = 8 * 1024;
@@ -44,6 +49,7 @@ impl Refusal {
         let reason = match self.status {
             400 => "Bad Request",
             401 => "Unauthorized",
+            421 => "Misdirected Request",
             408 => "Request Timeout",
             431 => "Request Header Fields Too Large",
             _ => "Service Unavailable",
@@ -62,9 +68,10 @@ pub fn head_len(buf: &[u8]) -> Option<usize> {
     buf.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4)
 }
 
-/// Checks a complete request head: it must parse as HTTP/1.1 and, when `token` is set, carry
-/// it as `Authorization: Bearer` or as `token=` in the query.
-pub fn admit(head: &[u8], token: Option<&str>) -> Result<(), Refusal> {
+/// Checks a complete request head: it must parse as HTTP/1.1, name this server in `Host`
+/// (`hosts`) and, when `token` is set, carry it as `Authorization: Bearer` or as `token=` in
+/// the query.
+pub fn admit(head: &[u8], token: Option<&str>, hosts: &HostRules) -> Result<(), Refusal> {
     let mut headers = [httparse::EMPTY_HEADER; 64];
     let mut request = httparse::Request::new(&mut headers);
     match request.parse(head) {
@@ -72,24 +79,30 @@ pub fn admit(head: &[u8], token: Option<&str>) -> Result<(), Refusal> {
         Ok(httparse::Status::Partial) => return Err(Refusal::new(400, "incomplete request head")),
         Err(error) => return Err(Refusal::new(400, format!("malformed request: {error}"))),
     }
+    let header = |name: &str| {
+        request
+            .headers
+            .iter()
+            .find(|h| h.name.eq_ignore_ascii_case(name))
+            .and_then(|h| std::str::from_utf8(h.value).ok())
+    };
+    hosts
+        .check_host(header("host"))
+        .map_err(|denied| Refusal::new(denied.status(), denied.to_string()))?;
     let Some(expected) = token else {
         return Ok(());
     };
-    let bearer = request
-        .headers
-        .iter()
-        .find(|h| h.name.eq_ignore_ascii_case("authorization"))
-        .and_then(|h| std::str::from_utf8(h.value).ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
+    let bearer = header("authorization")
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::to_string);
     let query = request
         .path
         .and_then(|path| path.split_once('?'))
-        .and_then(|(_, query)| {
-            query
-                .split('&')
-                .find_map(|pair| pair.strip_prefix("token="))
-        });
-    if bearer.or(query) == Some(expected) {
+        .and_then(|(_, query)| access::query_token(query));
+    if bearer
+        .or(query)
+        .is_some_and(|given| access::token_matches(expected, &given))
+    {
         Ok(())
     } else {
         Err(Refusal::new(
@@ -99,8 +112,14 @@ pub fn admit(head: &[u8], token: Option<&str>) -> Result<(), Refusal> {
     }
 }
 
-/// Accepts clients on `listener` and relays those admitted to `upstream`, until dropped.
-pub async fn serve(listener: TcpListener, upstream: SocketAddr, token: Option<Arc<str>>) {
+/// Accepts clients on `listener` and relays those admitted (by `token` and `hosts`) to
+/// `upstream`, until dropped.
+pub async fn serve(
+    listener: TcpListener,
+    upstream: SocketAddr,
+    token: Option<Arc<str>>,
+    hosts: Arc<HostRules>,
+) {
     let slots = Arc::new(Semaphore::new(MAX_CLIENTS));
     loop {
         let (client, peer) = match listener.accept().await {
@@ -113,9 +132,10 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, token: Option<Ar
         };
         let slot = slots.clone().try_acquire_owned();
         let token = token.clone();
+        let hosts = hosts.clone();
         tokio::spawn(async move {
             let result = match slot {
-                Ok(_slot) => relay(client, upstream, token.as_deref()).await,
+                Ok(_slot) => relay(client, upstream, token.as_deref(), &hosts).await,
                 Err(_) => {
                     refuse(
                         client,
@@ -188,9 +208,10 @@ async fn relay(
     mut client: TcpStream,
     upstream: SocketAddr,
     token: Option<&str>,
+    hosts: &HostRules,
 ) -> Result<(), RelayError> {
     let admitted = read_head(&mut client).await.and_then(|(head, end)| {
-        admit(&head[..end], token).map_err(RelayError::Refused)?;
+        admit(&head[..end], token, hosts).map_err(RelayError::Refused)?;
         Ok(head)
     });
     let head = match admitted {
@@ -210,37 +231,45 @@ async fn relay(
 mod tests {
     use super::*;
 
+    fn hosts() -> HostRules {
+        HostRules::new("127.0.0.1:8765".parse().unwrap(), &[])
+    }
+
     const UPGRADE: &str = "GET /?token=s3cret HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n";
 
     #[test]
     fn the_head_ends_at_the_blank_line() {
-        assert_eq!(head_len(b"GET / HTTP/1.1\r\nHost: x\r\n"), None);
+        assert_eq!(
+            head_len(b"GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n"),
+            None
+        );
         assert_eq!(head_len(b"GET / HTTP/1.1\r\n\r\nrest"), Some(18));
     }
 
     #[test]
     fn without_a_token_any_well_formed_request_is_admitted() {
-        assert_eq!(admit(UPGRADE.as_bytes(), None), Ok(()));
+        assert_eq!(admit(UPGRADE.as_bytes(), None, &hosts()), Ok(()));
     }
 
     #[test]
     fn the_token_is_taken_from_the_query_or_the_bearer_header() {
-        assert_eq!(admit(UPGRADE.as_bytes(), Some("s3cret")), Ok(()));
-        let bearer = "GET / HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer s3cret\r\n\r\n";
-        assert_eq!(admit(bearer.as_bytes(), Some("s3cret")), Ok(()));
-        let other = "GET /?a=1&token=s3cret&b=2 HTTP/1.1\r\nHost: x\r\n\r\n";
-        assert_eq!(admit(other.as_bytes(), Some("s3cret")), Ok(()));
+        assert_eq!(admit(UPGRADE.as_bytes(), Some("s3cret"), &hosts()), Ok(()));
+        let bearer =
+            "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nAuthorization: Bearer s3cret\r\n\r\n";
+        assert_eq!(admit(bearer.as_bytes(), Some("s3cret"), &hosts()), Ok(()));
+        let other = "GET /?a=1&token=s3cret&b=2 HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
+        assert_eq!(admit(other.as_bytes(), Some("s3cret"), &hosts()), Ok(()));
     }
 
     #[test]
     fn a_missing_or_wrong_token_is_refused_with_401() {
         for head in [
-            "GET / HTTP/1.1\r\nHost: x\r\n\r\n",
-            "GET /?token=guess HTTP/1.1\r\nHost: x\r\n\r\n",
-            "GET /?token=s3cretX HTTP/1.1\r\nHost: x\r\n\r\n",
-            "GET / HTTP/1.1\r\nAuthorization: Basic s3cret\r\n\r\n",
+            "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n",
+            "GET /?token=guess HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n",
+            "GET /?token=s3cretX HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n",
+            "GET / HTTP/1.1\r\nHost: localhost:8765\r\nAuthorization: Basic s3cret\r\n\r\n",
         ] {
-            let refusal = admit(head.as_bytes(), Some("s3cret")).unwrap_err();
+            let refusal = admit(head.as_bytes(), Some("s3cret"), &hosts()).unwrap_err();
             assert_eq!(refusal.status, 401, "{head:?}");
             assert!(
                 refusal
@@ -252,8 +281,40 @@ mod tests {
     }
 
     #[test]
+    fn a_percent_encoded_token_is_decoded() {
+        let token = "a+b/c= d";
+        let head = "GET /?token=a%2Bb%2Fc%3D%20d HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
+        assert_eq!(admit(head.as_bytes(), Some(token), &hosts()), Ok(()));
+        let plus = "GET /?token=a+b/c=+d HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
+        assert_eq!(
+            admit(plus.as_bytes(), Some(token), &hosts())
+                .unwrap_err()
+                .status,
+            401
+        );
+    }
+
+    #[test]
+    fn a_foreign_host_is_refused_with_421() {
+        let head = "GET /?token=s3cret HTTP/1.1\r\nHost: evil.example:8765\r\n\r\n";
+        let refusal = admit(head.as_bytes(), Some("s3cret"), &hosts()).unwrap_err();
+        assert_eq!(refusal.status, 421);
+        assert!(
+            refusal
+                .response()
+                .starts_with("HTTP/1.1 421 Misdirected Request\r\n")
+        );
+        assert!(refusal.message.contains("--allowed-host"), "{refusal}");
+        let head = "GET / HTTP/1.1\r\n\r\n";
+        assert_eq!(
+            admit(head.as_bytes(), None, &hosts()).unwrap_err().status,
+            400
+        );
+    }
+
+    #[test]
     fn garbage_is_refused_with_400_and_the_reason() {
-        let refusal = admit(b"\x16\x03\x01 not http\r\n\r\n", None).unwrap_err();
+        let refusal = admit(b"\x16\x03\x01 not http\r\n\r\n", None, &hosts()).unwrap_err();
         assert_eq!(refusal.status, 400);
         assert!(
             refusal.message.starts_with("malformed request"),

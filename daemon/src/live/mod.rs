@@ -7,7 +7,7 @@
 //! ```text
 //! session ──poses, events, status──▶ publisher (one per robot) ──▶ SDK server (loopback, ephemeral)
 //!                                                                      ▲ relayed bytes
-//! Foxglove ──ws://ADDR/?token=…──▶ gate (ADDR: token check) ───────────┘
+//! Foxglove ──ws://ADDR/?token=…──▶ gate (ADDR: Host and token check) ──┘
 //! ```
 //!
 //! Poses are published as they arrive (the newest wins if the publisher falls behind); the
@@ -28,6 +28,7 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::task::JoinHandle;
 
+use crate::access::{AllowedHost, HostRules};
 use crate::ids::MissionId;
 use crate::session::status::{MissionEventKind, SessionEvent};
 use crate::session::task::{PoseSample, SessionHandle};
@@ -59,11 +60,13 @@ pub struct LiveServer {
 }
 
 impl LiveServer {
-    /// Starts the server on `address` for `sessions`; clients must present `token` when it is
-    /// set. Mission waypoints for the reference paths come from the sessions.
+    /// Starts the server on `address` for `sessions`; clients must name it in `Host` (its
+    /// address's names, or `allowed_hosts`) and present `token` when it is set. Mission
+    /// waypoints for the reference paths come from the sessions.
     pub async fn start(
         address: SocketAddr,
         token: Option<Arc<str>>,
+        allowed_hosts: &[AllowedHost],
         sessions: &[SessionHandle],
     ) -> Result<Self, LiveError> {
         let listener = tokio::net::TcpListener::bind(address)
@@ -80,7 +83,8 @@ impl LiveServer {
             .start()
             .await?;
         let upstream = SocketAddr::from(([127, 0, 0, 1], server.port()));
-        let mut tasks = vec![tokio::spawn(gate::serve(listener, upstream, token))];
+        let hosts = Arc::new(HostRules::new(address, allowed_hosts));
+        let mut tasks = vec![tokio::spawn(gate::serve(listener, upstream, token, hosts))];
         for session in sessions {
             let channels = RobotChannels::new(&context, &session.name)?;
             tasks.push(tokio::spawn(publish(session.clone(), channels)));

@@ -23,6 +23,10 @@ use waylinkd::store::Store;
 
 pub struct TestDaemon {
     pub router: Router,
+    /// The loopback address the daemon's settings name (its `Host` rules use it); [`Self::serve`]
+    /// serves the router there.
+    pub addr: std::net::SocketAddr,
+    listener: std::sync::Mutex<Option<tokio::net::TcpListener>>,
     pub state: AppState,
     pub sessions: Vec<SessionHandle>,
     pub store: Store,
@@ -59,8 +63,22 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 impl TestDaemon {
     /// One robot per `(name, address)`; `token` protects the API when set.
     pub async fn start(robots: &[(&str, &str)], token: Option<&str>) -> Self {
+        Self::start_with(robots, token, |_| {}).await
+    }
+
+    /// As [`Self::start`], with the settings changed by `change` first.
+    pub async fn start_with(
+        robots: &[(&str, &str)],
+        token: Option<&str>,
+        change: impl FnOnce(&mut Settings),
+    ) -> Self {
         let dir = temp_dir("test");
-        let daemon = Daemon::start(&settings(robots, &dir, token)).await.unwrap();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut settings = settings(robots, &dir, token);
+        settings.listen = addr;
+        change(&mut settings);
+        let daemon = Daemon::start(&settings).await.unwrap();
         let state = daemon.state().clone();
         let sessions = robots
             .iter()
@@ -68,6 +86,8 @@ impl TestDaemon {
             .collect();
         Self {
             router: daemon.router(),
+            addr,
+            listener: std::sync::Mutex::new(Some(listener)),
             store: daemon.store().clone(),
             state,
             sessions,
@@ -81,11 +101,19 @@ impl TestDaemon {
         Self::start(&[("emu", "emulator:speed=20,telemetry_hz=200")], None).await
     }
 
+    /// Serves the router on [`Self::addr`] over real loopback TCP (once).
+    pub fn serve(&self) -> std::net::SocketAddr {
+        let listener = self.listener.lock().unwrap().take().expect("served once");
+        tokio::spawn(axum::serve(listener, self.router.clone()).into_future());
+        self.addr
+    }
+
     pub fn session(&self, name: &str) -> &SessionHandle {
         self.sessions.iter().find(|s| s.name == name).unwrap()
     }
 
-    /// Calls a route; returns the status and the body as JSON (or as a JSON string if not JSON).
+    /// Calls a route with `Host` naming the daemon; returns the status and the body as JSON (or
+    /// as a JSON string if not JSON).
     pub async fn call(
         &self,
         method: Method,
@@ -93,9 +121,31 @@ impl TestDaemon {
         content_type: Option<&str>,
         body: impl Into<Body>,
     ) -> (StatusCode, Value) {
+        let headers: &[(&str, &str)] = match content_type {
+            Some(ct) => &[("content-type", ct)],
+            None => &[],
+        };
+        self.call_with(method, uri, headers, body).await
+    }
+
+    /// Calls a route with these headers (and `Host` naming the daemon unless they hold one, or
+    /// one named `host` with an empty value, which means none).
+    pub async fn call_with(
+        &self,
+        method: Method,
+        uri: &str,
+        headers: &[(&str, &str)],
+        body: impl Into<Body>,
+    ) -> (StatusCode, Value) {
         let mut request = Request::builder().method(method).uri(uri);
-        if let Some(ct) = content_type {
-            request = request.header("content-type", ct);
+        if !headers
+            .iter()
+            .any(|(name, _)| name.eq_ignore_ascii_case("host"))
+        {
+            request = request.header("host", self.addr.to_string());
+        }
+        for (name, value) in headers.iter().filter(|(_, value)| !value.is_empty()) {
+            request = request.header(*name, *value);
         }
         let response = self
             .router
