@@ -16,6 +16,7 @@
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
+//! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
 //! - [`ids`]: mission and run ids, their hex form, and where new ones come from.
 //! - `live` (feature `foxglove`): the live Foxglove WebSocket server.
 //! - [`mission`]: missions as the daemon keeps them.
@@ -31,6 +32,7 @@ pub mod address;
 pub mod api;
 pub mod clock;
 pub mod config;
+pub mod connections;
 pub mod ids;
 #[cfg(feature = "foxglove")]
 pub mod live;

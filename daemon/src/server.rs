@@ -16,6 +16,7 @@ use tokio::task::JoinHandle;
 use crate::access::HostRules;
 use crate::api::{AppState, router};
 use crate::config::Settings;
+use crate::connections::Limits;
 use crate::session::core::SessionConfig;
 use crate::session::task::{SessionError, SessionHandle, spawn_session};
 use crate::store::{Store, StoreError};
@@ -192,14 +193,18 @@ pub async fn run(
         tracing::info!("Foxglove live server ready: open {url} in Foxglove");
     }
     let stop = daemon.stop.clone();
-    let served = axum::serve(listener, daemon.router())
-        .with_graceful_shutdown(async move {
+    crate::connections::serve(
+        listener,
+        daemon.router(),
+        Limits::of(&settings),
+        async move {
             shutdown.await;
             tracing::info!("shutting down");
             stop.send_replace(true);
-        })
-        .await;
+        },
+    )
+    .await;
     daemon.stop().await;
     tracing::info!("stopped");
-    served.map_err(ServerError::Serve)
+    Ok(())
 }

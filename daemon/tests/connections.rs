@@ -1,0 +1,158 @@
+//! Slow and idle clients over real loopback sockets, against `server::run`: the connection
+//! limit answers new connections `503` without touching the open ones, and a client that never
+//! finishes its request head (or its body) is closed after the timeouts.
+
+mod common;
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use common::*;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, timeout};
+use waylinkd::config::Settings;
+use waylinkd::server::{self, ServerError};
+
+struct Server {
+    addr: SocketAddr,
+    stop: oneshot::Sender<()>,
+    task: JoinHandle<Result<(), ServerError>>,
+    _dir: TempDir,
+}
+
+async fn start(change: impl FnOnce(&mut Settings)) -> Server {
+    let dir = TempDir::new("connections");
+    let mut settings = settings(&[("emu", "emulator:")], &dir.0, None);
+    change(&mut settings);
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = oneshot::channel::<()>();
+    let task = tokio::spawn(server::run(listener, settings, async move {
+        let _ = stopped.await;
+    }));
+    Server {
+        addr,
+        stop,
+        task,
+        _dir: dir,
+    }
+}
+
+impl Server {
+    async fn shutdown(self) {
+        self.stop.send(()).unwrap();
+        timeout(Duration::from_secs(10), self.task)
+            .await
+            .expect("server stopped within 10 s")
+            .unwrap()
+            .unwrap();
+    }
+}
+
+/// Reads one answer: the status and the body (by its content-length).
+async fn answer(stream: &mut TcpStream) -> (u16, String) {
+    let read = async {
+        let mut buf = Vec::new();
+        let mut byte = [0u8; 1];
+        while !buf.ends_with(b"\r\n\r\n") {
+            assert_eq!(stream.read(&mut byte).await.unwrap(), 1, "{buf:?}");
+            buf.push(byte[0]);
+        }
+        let head = String::from_utf8(buf).unwrap();
+        let status = head[9..12].parse().unwrap();
+        let length: usize = head
+            .lines()
+            .find_map(|line| {
+                let (name, value) = line.split_once(':')?;
+                name.eq_ignore_ascii_case("content-length")
+                    .then(|| value.trim().parse().unwrap())
+            })
+            .unwrap();
+        let mut body = vec![0u8; length];
+        stream.read_exact(&mut body).await.unwrap();
+        (status, String::from_utf8(body).unwrap())
+    };
+    timeout(Duration::from_secs(5), read)
+        .await
+        .expect("an answer within 5 s")
+}
+
+async fn get(stream: &mut TcpStream, addr: SocketAddr, path: &str) -> (u16, String) {
+    let request = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n");
+    stream.write_all(request.as_bytes()).await.unwrap();
+    answer(stream).await
+}
+
+/// Waits for the server to close `stream`; returns how long that took.
+async fn closed(stream: &mut TcpStream) -> Duration {
+    let begun = Instant::now();
+    let mut rest = Vec::new();
+    let _ = timeout(Duration::from_secs(5), stream.read_to_end(&mut rest))
+        .await
+        .expect("closed within 5 s");
+    begun.elapsed()
+}
+
+#[tokio::test]
+async fn past_the_limit_new_connections_get_503_and_the_open_ones_keep_working() {
+    let server = start(|s| {
+        s.max_connections = 3;
+        s.header_timeout_ms = 30_000;
+    })
+    .await;
+    let addr = server.addr;
+    let mut first = TcpStream::connect(addr).await.unwrap();
+    assert_eq!(get(&mut first, addr, "/healthz").await.0, 200);
+    let _idle = [
+        TcpStream::connect(addr).await.unwrap(),
+        TcpStream::connect(addr).await.unwrap(),
+    ];
+    let mut over = TcpStream::connect(addr).await.unwrap();
+    let (status, body) = get(&mut over, addr, "/healthz").await;
+    assert_eq!(status, 503, "{body}");
+    assert!(body.contains("too many connections: 3 at most"), "{body}");
+    closed(&mut over).await;
+    // The open connection is untouched: the robot's session and health answer on it.
+    let (status, body) = get(&mut first, addr, "/api/robots/emu").await;
+    assert_eq!(status, 200, "{body}");
+    assert!(body.contains("\"name\":\"emu\""), "{body}");
+    assert_eq!(get(&mut first, addr, "/healthz").await.0, 200);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn idle_half_open_and_stalled_connections_are_closed_after_the_timeouts() {
+    let server = start(|s| {
+        s.max_connections = 2;
+        s.header_timeout_ms = 300;
+        s.idle_timeout_ms = 400;
+    })
+    .await;
+    let addr = server.addr;
+    // One connection sends nothing, the other half a request head; together they hold every
+    // slot until the header timeout closes them.
+    let mut silent = TcpStream::connect(addr).await.unwrap();
+    let mut half = TcpStream::connect(addr).await.unwrap();
+    half.write_all(format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\n").as_bytes())
+        .await
+        .unwrap();
+    assert!(closed(&mut silent).await >= Duration::from_millis(250));
+    closed(&mut half).await;
+    // Their slots are free again: health answers on a new connection.
+    let mut fresh = TcpStream::connect(addr).await.unwrap();
+    let request = format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
+    fresh.write_all(request.as_bytes()).await.unwrap();
+    assert_eq!(answer(&mut fresh).await.0, 200);
+    closed(&mut fresh).await;
+    // A body that never comes: closed after the idle timeout.
+    let mut stalled = TcpStream::connect(addr).await.unwrap();
+    let head = format!(
+        "POST /api/plan HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{{"
+    );
+    stalled.write_all(head.as_bytes()).await.unwrap();
+    assert!(closed(&mut stalled).await >= Duration::from_millis(300));
+    server.shutdown().await;
+}
