@@ -11,10 +11,12 @@
 //! ```
 //!
 //! - [`server`]: the daemon assembled, and [`server::run`], which serves it.
+//! - [`access`]: the `Host`, `Origin` and token rules of the API and the Foxglove gate.
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
+//! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
 //! - [`ids`]: mission and run ids, their hex form, and where new ones come from.
 //! - `live` (feature `foxglove`): the live Foxglove WebSocket server.
 //! - [`mission`]: missions as the daemon keeps them.
@@ -25,10 +27,12 @@
 //! - [`store`]: the data directory behind its writer thread.
 //! - [`topics`]: the Foxglove channels of recordings and the live server.
 
+pub mod access;
 pub mod address;
 pub mod api;
 pub mod clock;
 pub mod config;
+pub mod connections;
 pub mod ids;
 #[cfg(feature = "foxglove")]
 pub mod live;

@@ -36,6 +36,10 @@ struct Cli {
     /// Bearer token required on every API request (also from WAYLINK_TOKEN).
     #[arg(long)]
     token: Option<String>,
+    /// Another name (NAME or NAME:PORT) the daemon answers to, besides localhost, 127.0.0.1 and
+    /// [::1] (or the listen address) (repeatable; also `allowed_hosts` in the config file).
+    #[arg(long = "allowed-host", value_name = "NAME")]
+    allowed_hosts: Vec<String>,
     /// Silence after which a robot's link counts as lost, ms [default: 3000].
     #[arg(long, value_name = "MS")]
     link_timeout: Option<u32>,
@@ -133,6 +137,7 @@ fn resolve_settings(cli: Cli) -> Result<Settings> {
         foxglove: cli.foxglove,
         start_distance_mm: cli.start_distance,
         database_max_mib: cli.database_max_mib,
+        allowed_hosts: cli.allowed_hosts,
         robots: cli.robots,
     };
     let settings =

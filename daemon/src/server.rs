@@ -13,8 +13,10 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
+use crate::access::HostRules;
 use crate::api::{AppState, router};
 use crate::config::Settings;
+use crate::connections::Limits;
 use crate::session::core::SessionConfig;
 use crate::session::task::{SessionError, SessionHandle, spawn_session};
 use crate::store::{Store, StoreError};
@@ -108,6 +110,7 @@ impl Daemon {
                 crate::live::LiveServer::start(
                     address,
                     settings.token.as_deref().map(Arc::from),
+                    &settings.allowed_hosts,
                     &sessions,
                 )
                 .await?,
@@ -115,7 +118,12 @@ impl Daemon {
             None => None,
         };
         Ok(Self {
-            state: AppState::new(sessions, store, settings.token.clone()),
+            state: AppState::new(
+                sessions,
+                store,
+                settings.token.clone(),
+                HostRules::new(settings.listen, &settings.allowed_hosts),
+            ),
             tasks,
             stop: Arc::new(stop),
             #[cfg(feature = "foxglove")]
@@ -128,7 +136,7 @@ impl Daemon {
         &self.state
     }
 
-    /// The HTTP router.
+    /// The HTTP router (its `Host` and `Origin` rules name `settings.listen`).
     pub fn router(&self) -> Router {
         router(self.state.clone())
     }
@@ -172,14 +180,16 @@ impl Daemon {
     }
 }
 
-/// Serves `settings` on `listener` until `shutdown` resolves, then stops cleanly.
+/// Serves `settings` on `listener` (whose address is the one the daemon answers to, whatever
+/// `settings.listen` says) until `shutdown` resolves, then stops cleanly.
 pub async fn run(
     listener: TcpListener,
-    settings: Settings,
+    mut settings: Settings,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
+    settings.listen = listener.local_addr().map_err(ServerError::Serve)?;
     let daemon = Daemon::start(&settings).await?;
-    let local = listener.local_addr().map_err(ServerError::Serve)?;
+    let local = settings.listen;
     tracing::info!("waylinkd ready: open http://{local}/ (API under http://{local}/api/robots)");
     #[cfg(feature = "foxglove")]
     if let Some(address) = daemon.foxglove_addr() {
@@ -190,14 +200,18 @@ pub async fn run(
         tracing::info!("Foxglove live server ready: open {url} in Foxglove");
     }
     let stop = daemon.stop.clone();
-    let served = axum::serve(listener, daemon.router())
-        .with_graceful_shutdown(async move {
+    crate::connections::serve(
+        listener,
+        daemon.router(),
+        Limits::of(&settings),
+        async move {
             shutdown.await;
             tracing::info!("shutting down");
             stop.send_replace(true);
-        })
-        .await;
+        },
+    )
+    .await;
     daemon.stop().await;
     tracing::info!("stopped");
-    served.map_err(ServerError::Serve)
+    Ok(())
 }

@@ -310,9 +310,11 @@ async fn a_stalled_store_holds_writes_and_the_events_behind_them_in_order() {
 
 #[tokio::test]
 async fn a_run_finished_on_a_full_disk_is_shown_not_saved_and_saved_on_retry() {
-    let d = TestDaemon::start_with(&[("emu", "emulator:speed=20,telemetry_hz=200")], |s| {
-        s.database_max_bytes = Some(1 << 20)
-    })
+    let d = TestDaemon::start_with(
+        &[("emu", "emulator:speed=20,telemetry_hz=200")],
+        None,
+        |s| s.database_max_bytes = Some(1 << 20),
+    )
     .await;
     d.connected("emu").await;
     let (code, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
