@@ -307,6 +307,17 @@ mod tests {
         }
     }
 
+    fn scorer(path: Vec<Point>) -> RunScorer {
+        RunScorer::new(
+            RunId::new(1000, 1),
+            "emu",
+            MissionId::new(1),
+            path,
+            40.0,
+            1000,
+        )
+    }
+
     #[test]
     fn scores_samples_and_ignores_repeats() {
         let path = vec![
@@ -314,14 +325,7 @@ mod tests {
             Point { x: 100.0, y: 0.0 },
             Point { x: 100.0, y: 100.0 },
         ];
-        let mut run = RunScorer::new(
-            RunId::new(1000, 1),
-            "emu",
-            MissionId::new(1),
-            path,
-            40.0,
-            1000,
-        );
+        let mut run = scorer(path);
         run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
         run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
         run.on_telemetry(&sample(500, 30.0, -4.0, 1, 38.0));
@@ -342,14 +346,7 @@ mod tests {
     #[test]
     fn non_finite_telemetry_is_skipped_so_the_report_reads_back() {
         let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
-        let mut run = RunScorer::new(
-            RunId::new(1000, 1),
-            "emu",
-            MissionId::new(1),
-            path,
-            40.0,
-            1000,
-        );
+        let mut run = scorer(path);
         run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
         run.on_telemetry(&sample(100, f32::NAN, f32::INFINITY, 1, 40.0));
         run.on_telemetry(&sample(200, 20.0, 2.0, 1, f32::NAN));

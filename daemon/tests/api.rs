@@ -572,14 +572,18 @@ async fn oversized_plans_are_refused_with_the_limit_named() {
         json!({"arena": {"width": size, "height": size}, "start": {"x": 100, "y": 100},
             "goal": {"x": size - 100.0, "y": size - 100.0}, "samples": 1, "spacing": 1})
     };
-    let (code, answer) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            request(1e8).to_string(),
-        )
-        .await;
+    let daemon = &d;
+    let plan = |body: Value| async move {
+        daemon
+            .call(
+                Method::POST,
+                "/api/plan",
+                Some("application/json"),
+                body.to_string(),
+            )
+            .await
+    };
+    let (code, answer) = plan(request(1e8)).await;
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
     assert_eq!(answer["detail"]["kind"], "invalid");
     assert!(
@@ -589,14 +593,7 @@ async fn oversized_plans_are_refused_with_the_limit_named() {
             .contains("at most 100000 mm"),
         "{answer}"
     );
-    let (code, answer) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            request(1e5).to_string(),
-        )
-        .await;
+    let (code, answer) = plan(request(1e5)).await;
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
     assert_eq!(answer["detail"]["kind"], "too_many_waypoints");
     assert_eq!(answer["detail"]["limit"], 1024);

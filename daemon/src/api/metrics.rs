@@ -131,31 +131,44 @@ pub async fn prometheus(State(state): State<AppState>) -> impl IntoResponse {
             }
         }
     }
-    let _ = writeln!(
-        out,
-        "# HELP waylink_websocket_clients Open WebSocket connections.\n# TYPE waylink_websocket_clients gauge\nwaylink_websocket_clients {}",
-        state.ws_clients.load(Ordering::Relaxed)
-    );
     let stats = state.store.stats();
-    let _ = writeln!(
-        out,
-        "# HELP waylink_store_write_errors_total Store writes that failed or were dropped.\n# TYPE waylink_store_write_errors_total counter\nwaylink_store_write_errors_total {}",
-        stats.write_errors.load(Ordering::Relaxed)
-    );
-    let _ = writeln!(
-        out,
-        "# HELP waylink_recording_samples_dropped_total Recording samples dropped while the store was behind.\n# TYPE waylink_recording_samples_dropped_total counter\nwaylink_recording_samples_dropped_total {}",
-        stats.dropped_records.load(Ordering::Relaxed)
-    );
-    let _ = writeln!(
-        out,
-        "# HELP waylink_store_damaged_runs Stored runs whose report does not read back, among those read since the start.\n# TYPE waylink_store_damaged_runs gauge\nwaylink_store_damaged_runs {}",
-        stats.damaged_runs.load(Ordering::Relaxed)
-    );
-    let _ = writeln!(
-        out,
-        "# HELP waylink_store_unsaved_runs Finished runs the database refused, kept in memory and retried.\n# TYPE waylink_store_unsaved_runs gauge\nwaylink_store_unsaved_runs {}",
-        state.store.unsaved_count()
-    );
+    let singles: [(&str, &str, &str, u64); 5] = [
+        (
+            "waylink_websocket_clients",
+            "gauge",
+            "Open WebSocket connections.",
+            state.ws_clients.load(Ordering::Relaxed) as u64,
+        ),
+        (
+            "waylink_store_write_errors_total",
+            "counter",
+            "Store writes that failed or were dropped.",
+            stats.write_errors.load(Ordering::Relaxed),
+        ),
+        (
+            "waylink_recording_samples_dropped_total",
+            "counter",
+            "Recording samples dropped while the store was behind.",
+            stats.dropped_records.load(Ordering::Relaxed),
+        ),
+        (
+            "waylink_store_damaged_runs",
+            "gauge",
+            "Stored runs whose report does not read back, among those read since the start.",
+            stats.damaged_runs.load(Ordering::Relaxed),
+        ),
+        (
+            "waylink_store_unsaved_runs",
+            "gauge",
+            "Finished runs the database refused, kept in memory and retried.",
+            state.store.unsaved_count() as u64,
+        ),
+    ];
+    for (metric, kind, help, value) in singles {
+        let _ = writeln!(
+            out,
+            "# HELP {metric} {help}\n# TYPE {metric} {kind}\n{metric} {value}"
+        );
+    }
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out)
 }
