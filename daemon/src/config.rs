@@ -69,9 +69,6 @@ pub enum ConfigError {
     /// The start distance is out of range.
     #[error("start distance {0} mm is outside 1 mm to {MAX_START_DISTANCE_MM} mm")]
     StartDistance(f32),
-    /// The database size limit is out of range.
-    #[error("database size limit {0} MiB is outside 1 to 1048576 MiB")]
-    DatabaseLimit(u64),
     /// An `--allowed-host` (or `allowed_hosts` entry) is not a host name.
     #[error("allowed host {0}")]
     AllowedHost(#[from] InvalidHost),
@@ -300,12 +297,11 @@ impl Settings {
         {
             return Err(ConfigError::StartDistance(mm));
         }
-        let database_max_mib = flags.database_max_mib.or(file.database_max_mib);
-        if let Some(mib) = database_max_mib
-            && !(1..=1 << 20).contains(&mib)
-        {
-            return Err(ConfigError::DatabaseLimit(mib));
-        }
+        let database_max_mib = flags
+            .database_max_mib
+            .or(file.database_max_mib)
+            .map(|mib| limit("database_max_mib", mib, 1, 1 << 20))
+            .transpose()?;
         let allowed_hosts = file
             .allowed_hosts
             .iter()

@@ -509,14 +509,7 @@ async fn plans_over_http_with_the_same_json_as_the_cli() {
     let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
     let request: Value =
         serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
-    let (code, planned) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            request.to_string(),
-        )
-        .await;
+    let (code, planned) = d.post_json("/api/plan", &request).await;
     assert_eq!(code, StatusCode::OK, "{planned}");
     let waypoints = planned["waypoints"].as_array().unwrap();
     assert_eq!(waypoints.first().unwrap(), &json!({"x": 200.0, "y": 200.0}));
@@ -536,14 +529,7 @@ async fn plans_over_http_with_the_same_json_as_the_cli() {
     );
     let mut blocked = request.clone();
     blocked["start"] = json!({"x": 330, "y": 520});
-    let (code, answer) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            blocked.to_string(),
-        )
-        .await;
+    let (code, answer) = d.post_json("/api/plan", &blocked).await;
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY);
     assert_eq!(answer["detail"]["kind"], "blocked");
     assert!(
@@ -572,18 +558,7 @@ async fn oversized_plans_are_refused_with_the_limit_named() {
         json!({"arena": {"width": size, "height": size}, "start": {"x": 100, "y": 100},
             "goal": {"x": size - 100.0, "y": size - 100.0}, "samples": 1, "spacing": 1})
     };
-    let daemon = &d;
-    let plan = |body: Value| async move {
-        daemon
-            .call(
-                Method::POST,
-                "/api/plan",
-                Some("application/json"),
-                body.to_string(),
-            )
-            .await
-    };
-    let (code, answer) = plan(request(1e8)).await;
+    let (code, answer) = d.post_json("/api/plan", &request(1e8)).await;
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
     assert_eq!(answer["detail"]["kind"], "invalid");
     assert!(
@@ -593,7 +568,7 @@ async fn oversized_plans_are_refused_with_the_limit_named() {
             .contains("at most 100000 mm"),
         "{answer}"
     );
-    let (code, answer) = plan(request(1e5)).await;
+    let (code, answer) = d.post_json("/api/plan", &request(1e5)).await;
     assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
     assert_eq!(answer["detail"]["kind"], "too_many_waypoints");
     assert_eq!(answer["detail"]["limit"], 1024);
@@ -810,24 +785,10 @@ async fn a_plan_naming_a_robot_starts_at_its_pose() {
         serde_json::from_str(include_str!("../../examples/plan-paper.json")).unwrap();
     request.as_object_mut().unwrap().remove("start");
     request["robot"] = json!("emu");
-    let (code, planned) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            request.to_string(),
-        )
-        .await;
+    let (code, planned) = d.post_json("/api/plan", &request).await;
     assert_eq!(code, StatusCode::OK, "{planned}");
     assert_eq!(planned["waypoints"][0], json!({"x": 300.0, "y": 250.0}));
     request["robot"] = json!("nobody");
-    let (code, _) = d
-        .call(
-            Method::POST,
-            "/api/plan",
-            Some("application/json"),
-            request.to_string(),
-        )
-        .await;
+    let (code, _) = d.post_json("/api/plan", &request).await;
     assert_eq!(code, StatusCode::NOT_FOUND);
 }

@@ -177,6 +177,16 @@ impl TestDaemon {
         self.call(Method::POST, uri, None, Body::empty()).await
     }
 
+    pub async fn post_json(&self, uri: &str, body: &Value) -> (StatusCode, Value) {
+        self.call(
+            Method::POST,
+            uri,
+            Some("application/json"),
+            body.to_string(),
+        )
+        .await
+    }
+
     pub async fn put_json(&self, uri: &str, body: &Value) -> (StatusCode, Value) {
         self.call(Method::PUT, uri, Some("application/json"), body.to_string())
             .await
