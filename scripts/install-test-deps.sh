@@ -9,6 +9,9 @@ need() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok ins
 # The browser tests drive Debian's Chromium through chromedriver.
 need chromium
 need chromium-driver
+# The fleet tests start their own MQTT broker; mosquitto_pub/_sub are for the README's tour.
+need mosquitto
+need mosquitto-clients
 
 if ((${#packages[@]})); then
   sudo_cmd=()

@@ -1,6 +1,7 @@
 //! Helpers for the end-to-end tests: locating and starting the real `waylinkd` and
 //! `robot-emulator` binaries as processes (killed when dropped, even when a test fails), a
-//! small HTTP client, and waiting on conditions with deadlines.
+//! small HTTP client, and waiting on conditions with deadlines; a real MQTT broker
+//! ([`broker`]) and the VDA 5050 message checks ([`vda5050`]) for the fleet tests.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -9,6 +10,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+
+pub mod broker;
+pub mod vda5050;
 
 /// The target directory this program runs from (`target/<profile>`): tests live in its
 /// `deps/`, binaries such as the soak run in it directly.

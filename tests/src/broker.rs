@@ -1,0 +1,208 @@
+//! A real MQTT broker for the tests: Debian's `mosquitto` on a free 127.0.0.1 port, with a
+//! generated configuration in its own directory, stopped when dropped. Without mosquitto a
+//! test says so loudly and passes, except in CI (`CI=true`), where that is a failure.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use crate::{Process, TempDir, free_port, wait_until};
+
+/// Where mosquitto may be: `$MOSQUITTO`, then the `PATH`, then the `sbin` folders Debian
+/// installs it to (often not on a user's `PATH`).
+fn mosquitto_binary() -> Option<PathBuf> {
+    if let Some(path) = std::env::var_os("MOSQUITTO") {
+        return Some(PathBuf::from(path));
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .chain(["/usr/sbin", "/usr/local/sbin"].map(PathBuf::from))
+        .map(|dir| dir.join("mosquitto"))
+        .find(|candidate| candidate.is_file())
+}
+
+/// A user the broker knows, and the topics it may use.
+pub struct User<'a> {
+    /// User name.
+    pub name: &'a str,
+    /// Password.
+    pub password: &'a str,
+    /// Mosquitto ACL lines for this user (`topic read …`, `topic write …`, `topic readwrite …`).
+    pub acl: &'a [&'a str],
+}
+
+/// A running mosquitto.
+pub struct Broker {
+    binary: PathBuf,
+    dir: TempDir,
+    port: u16,
+    process: Option<Process>,
+    starts: u32,
+}
+
+impl Broker {
+    /// Starts a broker open to anonymous clients, or `None` (after a loud message) when
+    /// mosquitto is not installed.
+    pub fn start(tag: &str) -> Option<Self> {
+        Self::start_with_users(tag, &[])
+    }
+
+    /// Starts a broker that admits only `users` (none: anonymous clients are admitted), each
+    /// limited to its ACL; `None` when mosquitto is not installed.
+    pub fn start_with_users(tag: &str, users: &[User]) -> Option<Self> {
+        let Some(binary) = mosquitto_binary() else {
+            let message =
+                "mosquitto is missing (run scripts/install-test-deps.sh): MQTT tests NOT RUN";
+            assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
+            eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+            return None;
+        };
+        let dir = TempDir::new(&format!("mqtt-{tag}"));
+        let port = free_port();
+        write_config(&dir.0, port, users);
+        let mut broker = Self {
+            binary,
+            dir,
+            port,
+            process: None,
+            starts: 0,
+        };
+        broker.launch();
+        Some(broker)
+    }
+
+    /// `mqtt://127.0.0.1:PORT`.
+    pub fn url(&self) -> String {
+        format!("mqtt://127.0.0.1:{}", self.port)
+    }
+
+    /// The port it listens on.
+    pub fn port(&self) -> u16 {
+        self.port
+    }
+
+    /// The broker's process id, while it runs.
+    pub fn pid(&self) -> Option<u32> {
+        self.process.as_ref().map(|p| p.0.id())
+    }
+
+    /// Stops it the way a service manager does (SIGTERM), so that it saves its retained
+    /// messages and persistent sessions, and waits until it has exited.
+    pub fn stop(&mut self) {
+        if let Some(mut process) = self.process.take() {
+            process.signal(15);
+            wait_until(Duration::from_secs(10), "mosquitto to exit", || {
+                process.0.try_wait().ok().flatten().map(|_| ())
+            });
+        }
+    }
+
+    /// Stops it and starts it again on the same port with the same saved state.
+    pub fn restart(&mut self) {
+        self.stop();
+        self.launch();
+    }
+
+    fn launch(&mut self) {
+        self.starts += 1;
+        let log = std::fs::File::create(self.dir.0.join(format!("mosquitto-{}.log", self.starts)))
+            .unwrap();
+        let child = Command::new(&self.binary)
+            .arg("-c")
+            .arg(self.dir.0.join("mosquitto.conf"))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {}: {e}", self.binary.display()));
+        let mut process = Process(child);
+        let port = self.port;
+        wait_until(
+            Duration::from_secs(10),
+            "mosquitto to accept connections",
+            || {
+                if let Ok(Some(status)) = process.0.try_wait() {
+                    panic!(
+                        "mosquitto exited at start ({status}); see its log in the test's directory"
+                    );
+                }
+                std::net::TcpStream::connect(("127.0.0.1", port))
+                    .ok()
+                    .map(|_| ())
+            },
+        );
+        self.process = Some(process);
+    }
+}
+
+impl Drop for Broker {
+    fn drop(&mut self) {
+        if let Some(mut process) = self.process.take() {
+            process.kill();
+        }
+    }
+}
+
+fn write_config(dir: &Path, port: u16, users: &[User]) {
+    let mut config = format!(
+        "listener {port} 127.0.0.1\n\
+         persistence true\n\
+         persistence_location {}/\n\
+         log_dest stderr\n\
+         log_type error\n\
+         log_type warning\n\
+         log_type notice\n\
+         max_queued_messages 10000\n",
+        dir.display()
+    );
+    // Started as root, mosquitto would switch to its own user, which cannot use this folder.
+    if running_as_root() {
+        config.push_str("user root\n");
+    }
+    if users.is_empty() {
+        config.push_str("allow_anonymous true\n");
+    } else {
+        let passwords = dir.join("passwords");
+        let mut acl = String::new();
+        for user in users {
+            let mut command = Command::new("mosquitto_passwd");
+            if !passwords.exists() {
+                command.arg("-c");
+            }
+            let status = command
+                .arg("-b")
+                .arg(&passwords)
+                .args([user.name, user.password])
+                .stdout(Stdio::null())
+                .status()
+                .expect("mosquitto_passwd (Debian's mosquitto package)");
+            assert!(
+                status.success(),
+                "mosquitto_passwd failed for {}",
+                user.name
+            );
+            acl.push_str(&format!("user {}\n", user.name));
+            for line in user.acl {
+                acl.push_str(line);
+                acl.push('\n');
+            }
+        }
+        std::fs::write(dir.join("acl"), acl).unwrap();
+        config.push_str(&format!(
+            "allow_anonymous false\npassword_file {}\nacl_file {}\n",
+            passwords.display(),
+            dir.join("acl").display()
+        ));
+    }
+    std::fs::write(dir.join("mosquitto.conf"), config).unwrap();
+}
+
+fn running_as_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|status| {
+            let uids = status.lines().find(|l| l.starts_with("Uid:"))?.to_string();
+            Some(uids.split_whitespace().nth(2) == Some("0"))
+        })
+        .unwrap_or(false)
+}
