@@ -200,6 +200,54 @@ async fn a_run_is_published_live_on_foxglove_channels() {
 }
 
 #[tokio::test]
+async fn a_client_offering_only_foxglove_websocket_v1_gets_every_channel() {
+    let d = TestDaemon::emulated().await;
+    d.connected("emu").await;
+    let live = LiveServer::start("127.0.0.1:0".parse().unwrap(), None, &[], &d.sessions)
+        .await
+        .unwrap();
+    let url = format!("ws://{}/", live.local_addr());
+    // As `@foxglove/ws-protocol` and Lichtblick connect: the older name alone.
+    let (mut socket, accepted) = connect_offering(&url, "foxglove.websocket.v1")
+        .await
+        .unwrap();
+    assert_eq!(accepted, "foxglove.websocket.v1");
+    let channels = advertised(&mut socket, ROBOT_TOPICS.len()).await;
+    assert!(
+        ROBOT_TOPICS.iter().all(|t| channels.contains_key(*t)),
+        "{:?}",
+        channels.keys()
+    );
+    assert_eq!(channels["/emu/pose"].schema_name, "foxglove.PoseInFrame");
+    // Subscribed, it receives the robot's poses in the same frames.
+    subscribe(&mut socket, &channels, &["/emu/pose"]).await;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    let pose = loop {
+        let message = tokio::time::timeout_at(deadline, socket.next())
+            .await
+            .expect("a pose within 10 s")
+            .unwrap()
+            .unwrap();
+        if let Message::Binary(bytes) = message
+            && let Some((0, _, value)) = message_data(&bytes)
+        {
+            break value;
+        }
+    };
+    assert_eq!(pose["frame_id"], "map");
+    // Offering both, a client gets the SDK's name, as before; offering neither, a 400.
+    let (_, accepted) = connect_offering(&url, "foxglove.websocket.v1, foxglove.sdk.v1")
+        .await
+        .unwrap();
+    assert_eq!(accepted, "foxglove.sdk.v1");
+    match connect_offering(&url, "other.v1").await {
+        Err(tungstenite::Error::Http(response)) => assert_eq!(response.status(), 400),
+        other => panic!("expected 400, got {other:?}"),
+    }
+    live.stop().await;
+}
+
+#[tokio::test]
 async fn the_token_is_checked_at_the_door() {
     let d = TestDaemon::emulated().await;
     let live = LiveServer::start(

@@ -4,6 +4,12 @@
 //! byte for byte to the SDK's server on its loopback port (the handshake included, so the
 //! WebSocket subprotocol is negotiated with the SDK itself).
 //!
+//! The SDK speaks the Foxglove WebSocket protocol under the names `foxglove.sdk.v1` and
+//! `foxglove.sdk.v1.1`; older clients (the `@foxglove/ws-protocol` library, Lichtblick) offer
+//! only its first name, [`LEGACY_SUBPROTOCOL`], for the same messages. For a client offering
+//! that one alone, the gate asks the SDK for `foxglove.sdk.v1` and answers the client with the
+//! name it offered ([`translate_offer`], [`translate_answer`]).
+//!
 //! Foxglove's app opens a WebSocket from the browser, which cannot set headers: the token comes
 //! as `?token=` in the URL (percent-decoded), or as `Authorization: Bearer` from other clients.
 //! `Origin` is not checked: Foxglove's app is a page of its own site, and the server only
@@ -25,6 +31,12 @@ pub const MAX_HEAD: usize = 8 * 1024;
 pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
 /// Connections relayed at once; more are refused with 503.
 pub const MAX_CLIENTS: usize = 64;
+/// The Foxglove WebSocket protocol's first subprotocol name, which the SDK does not know.
+pub const LEGACY_SUBPROTOCOL: &str = "foxglove.websocket.v1";
+/// The SDK's name for the same protocol.
+pub const SDK_SUBPROTOCOL: &str = "foxglove.sdk.v1";
+/// Longest response head read from the SDK, bytes.
+const MAX_ANSWER_HEAD: usize = 4 * 1024;
 
 /// Why a request was not admitted, as an HTTP status and a sentence.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -109,6 +121,61 @@ pub fn admit(head: &[u8], token: Option<&str>, hosts: &HostRules) -> Result<(), 
             401,
             "missing or wrong token: connect to ws://HOST:PORT/?token=TOKEN",
         ))
+    }
+}
+
+/// True for a `Sec-WebSocket-Protocol` header line (any case).
+fn is_protocol_line(line: &[u8]) -> bool {
+    const NAME: &[u8] = b"sec-websocket-protocol:";
+    line.len() >= NAME.len() && line[..NAME.len()].eq_ignore_ascii_case(NAME)
+}
+
+/// The subprotocols offered in request head `head` (every `Sec-WebSocket-Protocol` line,
+/// comma-separated, trimmed).
+fn offered(head: &[u8]) -> Vec<String> {
+    head.split(|&b| b == b'\n')
+        .filter(|line| is_protocol_line(line))
+        .filter_map(|line| std::str::from_utf8(line).ok())
+        .filter_map(|line| line.split_once(':'))
+        .flat_map(|(_, value)| value.split(','))
+        .map(|name| name.trim().to_string())
+        .filter(|name| !name.is_empty())
+        .collect()
+}
+
+/// `head` with its `Sec-WebSocket-Protocol` lines replaced by one offering `name`.
+fn replace_protocol(head: &[u8], name: &str) -> Vec<u8> {
+    let mut out = Vec::with_capacity(head.len() + 32);
+    let mut replaced = false;
+    for line in head.split_inclusive(|&b| b == b'\n') {
+        if is_protocol_line(line) {
+            if !replaced {
+                out.extend_from_slice(format!("Sec-WebSocket-Protocol: {name}\r\n").as_bytes());
+                replaced = true;
+            }
+        } else {
+            out.extend_from_slice(line);
+        }
+    }
+    out
+}
+
+/// For a request head offering [`LEGACY_SUBPROTOCOL`] and none of the SDK's names: the head
+/// to send the SDK instead, offering [`SDK_SUBPROTOCOL`]. `None` when the head goes as it is.
+pub fn translate_offer(head: &[u8]) -> Option<Vec<u8>> {
+    let offered = offered(head);
+    let legacy = offered.iter().any(|p| p == LEGACY_SUBPROTOCOL);
+    let sdk = offered.iter().any(|p| p.starts_with("foxglove.sdk."));
+    (legacy && !sdk).then(|| replace_protocol(head, SDK_SUBPROTOCOL))
+}
+
+/// The SDK's response head `head` to a translated offer, as the client expects it: the
+/// subprotocol it accepted named [`LEGACY_SUBPROTOCOL`].
+pub fn translate_answer(head: &[u8]) -> Vec<u8> {
+    if offered(head).iter().any(|p| p == SDK_SUBPROTOCOL) {
+        replace_protocol(head, LEGACY_SUBPROTOCOL)
+    } else {
+        head.to_vec()
     }
 }
 
@@ -212,9 +279,9 @@ async fn relay(
 ) -> Result<(), RelayError> {
     let admitted = read_head(&mut client).await.and_then(|(head, end)| {
         admit(&head[..end], token, hosts).map_err(RelayError::Refused)?;
-        Ok(head)
+        Ok((head, end))
     });
-    let head = match admitted {
+    let (head, end) = match admitted {
         Ok(head) => head,
         Err(RelayError::Refused(refusal)) => return refuse(client, &refusal).await,
         Err(error) => return Err(error),
@@ -222,9 +289,39 @@ async fn relay(
     let mut server = TcpStream::connect(upstream).await?;
     client.set_nodelay(true)?;
     server.set_nodelay(true)?;
-    server.write_all(&head).await?;
+    match translate_offer(&head[..end]) {
+        None => server.write_all(&head).await?,
+        Some(translated) => {
+            server.write_all(&translated).await?;
+            server.write_all(&head[end..]).await?;
+            let (answer, answer_end) = read_answer(&mut server).await?;
+            client
+                .write_all(&translate_answer(&answer[..answer_end]))
+                .await?;
+            client.write_all(&answer[answer_end..]).await?;
+        }
+    }
     tokio::io::copy_bidirectional(&mut client, &mut server).await?;
     Ok(())
+}
+
+/// Reads the SDK's response head (the SDK is local: no timeout beyond its own).
+async fn read_answer(server: &mut TcpStream) -> Result<(Vec<u8>, usize), RelayError> {
+    let mut buf = Vec::with_capacity(512);
+    let mut chunk = [0u8; 512];
+    loop {
+        if let Some(end) = head_len(&buf) {
+            return Ok((buf, end));
+        }
+        if buf.len() >= MAX_ANSWER_HEAD {
+            return Err(std::io::Error::other("the SDK's response head is too long").into());
+        }
+        let n = server.read(&mut chunk).await?;
+        if n == 0 {
+            return Err(std::io::Error::from(std::io::ErrorKind::UnexpectedEof).into());
+        }
+        buf.extend_from_slice(&chunk[..n]);
+    }
 }
 
 #[cfg(test)]
@@ -310,6 +407,35 @@ mod tests {
             admit(head.as_bytes(), None, &hosts()).unwrap_err().status,
             400
         );
+    }
+
+    #[test]
+    fn an_offer_of_the_legacy_subprotocol_alone_is_translated_both_ways() {
+        let legacy = UPGRADE.replace("foxglove.sdk.v1", "foxglove.websocket.v1");
+        let translated = translate_offer(legacy.as_bytes()).expect("translated");
+        assert_eq!(String::from_utf8(translated).unwrap(), UPGRADE);
+        // Listed with others, or in lower case, on two lines: one line offering the SDK's name.
+        let mixed = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nsec-websocket-protocol: x.v2, foxglove.websocket.v1\r\nSec-WebSocket-Protocol: y\r\n\r\n";
+        assert_eq!(
+            String::from_utf8(translate_offer(mixed.as_bytes()).unwrap()).unwrap(),
+            "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+        );
+        let answer = "HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\nupgrade: websocket\r\n\r\n";
+        assert_eq!(
+            String::from_utf8(translate_answer(answer.as_bytes())).unwrap(),
+            "HTTP/1.1 101 Switching Protocols\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\nupgrade: websocket\r\n\r\n"
+        );
+        let refused = "HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n";
+        assert_eq!(translate_answer(refused.as_bytes()), refused.as_bytes());
+    }
+
+    #[test]
+    fn an_offer_naming_the_sdk_goes_as_it_is() {
+        assert_eq!(translate_offer(UPGRADE.as_bytes()), None);
+        let both = UPGRADE.replace("foxglove.sdk.v1", "foxglove.websocket.v1, foxglove.sdk.v1.1");
+        assert_eq!(translate_offer(both.as_bytes()), None);
+        let none = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
+        assert_eq!(translate_offer(none.as_bytes()), None);
     }
 
     #[test]

@@ -15,13 +15,29 @@ pub type Socket =
 
 /// Connects to `url` offering the `foxglove.sdk.v1` subprotocol.
 pub async fn connect(url: &str) -> Result<Socket, tungstenite::Error> {
+    connect_offering(url, "foxglove.sdk.v1")
+        .await
+        .map(|(socket, _)| socket)
+}
+
+/// Connects to `url` offering `subprotocols` (comma-separated); answers the socket and the
+/// subprotocol the server accepted.
+pub async fn connect_offering(
+    url: &str,
+    subprotocols: &str,
+) -> Result<(Socket, String), tungstenite::Error> {
     let mut request = url.into_client_request().unwrap();
     request
         .headers_mut()
-        .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
-    tokio_tungstenite::connect_async(request)
-        .await
-        .map(|(socket, _)| socket)
+        .insert("sec-websocket-protocol", subprotocols.parse().unwrap());
+    let (socket, response) = tokio_tungstenite::connect_async(request).await?;
+    let accepted = response
+        .headers()
+        .get("sec-websocket-protocol")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or_default()
+        .to_string();
+    Ok((socket, accepted))
 }
 
 /// A channel as advertised: id, schema name, encoding.
