@@ -1,5 +1,7 @@
 // Waypoint paths in the browser: the same validity rules as the API (docs/API.md),
-// Ramer–Douglas–Peucker simplification of freehand strokes, CSV and JSON import/export.
+// Ramer–Douglas–Peucker simplification of freehand strokes, CSV and JSON import/export. Pure.
+
+import { segmentDistance } from './geometry.js';
 
 export const MAX_COORDINATE_MM = 100000;
 
@@ -14,13 +16,6 @@ export function validatePath(points, capacity) {
     if (i > 0 && points[i - 1].x === p.x && points[i - 1].y === p.y) return `waypoint ${i} repeats waypoint ${i - 1} at (${p.x}, ${p.y})`;
   }
   return null;
-}
-
-function segmentDistance(p, a, b) {
-  const dx = b.x - a.x, dy = b.y - a.y;
-  const len2 = dx * dx + dy * dy;
-  const t = len2 === 0 ? 0 : Math.max(0, Math.min(1, ((p.x - a.x) * dx + (p.y - a.y) * dy) / len2));
-  return Math.hypot(p.x - (a.x + t * dx), p.y - (a.y + t * dy));
 }
 
 /** Ramer–Douglas–Peucker: the fewest points within `tolerance` mm of the stroke. */
@@ -69,10 +64,18 @@ export function parseJson(text) {
   });
 }
 
+/** True if paths `a` and `b` have the same waypoints (to 0.001 mm, the editor's rounding is
+ * 0.1 mm and the wire's f32 keeps that). */
+export function samePath(a, b) {
+  return a.length === b.length && a.every((p, i) => Math.abs(p.x - b[i].x) < 1e-3 && Math.abs(p.y - b[i].y) < 1e-3);
+}
+
+/** The path as CSV with an `x,y` header. */
 export function toCsv(points) {
   return 'x,y\n' + points.map((p) => `${p.x},${p.y}`).join('\n') + '\n';
 }
 
+/** The path as the API's JSON mission body. */
 export function toJson(points) {
   return JSON.stringify({ waypoints: points.map((p) => ({ x: p.x, y: p.y })) }, null, 1);
 }

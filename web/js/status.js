@@ -1,0 +1,76 @@
+// A robot's status as the page knows it: the full status of `GET /api/robots/{name}` (the
+// telemetry's `hello`), brought up to date by each telemetry message; and what the page says
+// about it, such as the mission state while the link is down ("last known: running, 8 s ago").
+// Pure.
+
+/** Mission states from which a loaded mission can be started. */
+export const STARTABLE = ['ready', 'completed', 'aborted', 'interrupted', 'failed', 'stalled'];
+
+/** `status` brought up to date by telemetry message `m` (a new object; `status` itself is not
+ * changed). A `hello` replaces it; messages that carry no status leave it as it is. */
+export function merge(status, m) {
+  switch (m.type) {
+    case 'hello':
+      return m.robot;
+    case 'stats': {
+      if (!status) return status;
+      const { type, ...rest } = m;
+      return { ...status, ...rest };
+    }
+    case 'link':
+      return status && { ...status, link: m.state, reason: m.reason };
+    case 'pose':
+      return status && { ...status, pose: m };
+    case 'upload':
+      return status && {
+        ...status,
+        mission: { ...status.mission, upload: m, state: m.state === 'uploading' ? 'uploading' : status.mission.state },
+      };
+    default:
+      return status;
+  }
+}
+
+/** True while the robot's link is down (its last state is old news). */
+export function isDown(status) {
+  return !status || status.link === 'lost' || status.link === 'error';
+}
+
+/** "3 s ago", "2 min ago", "1 h 5 min ago" for `ms` milliseconds. */
+export function ago(ms) {
+  const s = Math.max(0, Math.round(ms / 1000));
+  if (s < 60) return `${s} s ago`;
+  const min = Math.floor(s / 60);
+  if (min < 60) return `${min} min ago`;
+  return `${Math.floor(min / 60)} h ${min % 60} min ago`;
+}
+
+/** The mission state to show: as it is while the link is up, else "last known: STATE, N s
+ * ago" counted from `lastUpMs` (when the link was last up) to `nowMs`. */
+export function missionText(status, lastUpMs, nowMs) {
+  const state = status?.mission?.state ?? 'none';
+  if (!status || !isDown(status) || lastUpMs == null) return state;
+  return `last known: ${state}, ${ago(nowMs - lastUpMs)}`;
+}
+
+/** "waypoint 3 of 12" while a mission runs or is paused (the target, counting the start as
+ * waypoint 0, of the waypoints after the start), else ''. */
+export function progressText(status) {
+  const m = status?.mission;
+  if (!m || !['running', 'paused'].includes(m.state) || m.target == null || !m.count) return '';
+  return `waypoint ${m.target} of ${m.count - 1}`;
+}
+
+/** Which commands the mission buttons (and their keys) allow now. */
+export function allowed(status, { pathValid = false } = {}) {
+  const connected = status?.link === 'connected';
+  const state = status?.mission?.state;
+  const busy = state === 'uploading' || state === 'running' || state === 'paused';
+  return {
+    upload: connected && pathValid && !busy,
+    start: connected && STARTABLE.includes(state) && !!status?.mission?.mission_id,
+    pause: connected && state === 'running',
+    resume: connected && state === 'paused',
+    stop: connected,
+  };
+}
