@@ -489,11 +489,206 @@ pub fn read_replay(path: &Path) -> Result<Replay, RecordingError> {
     Ok(replay)
 }
 
+/// Samples [`read_samples`] answers at most: past that every other one is dropped.
+pub const MAX_SAMPLES: usize = 10_000;
+
+/// A run's telemetry samples as its recording holds them, column by column (`GET
+/// /api/runs/{id}/samples`): for the browser's replay and charts of a finished run.
+#[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
+pub struct Samples {
+    /// Every how many recorded samples one is kept (1, or a power of two past [`MAX_SAMPLES`]).
+    pub every: usize,
+    /// Robot time, ms (for a recording made before its metrics carried it: the receive time,
+    /// ms after the first sample).
+    pub t_ms: Vec<f64>,
+    /// Position, mm.
+    pub x: Vec<f64>,
+    /// Position, mm.
+    pub y: Vec<f64>,
+    /// Heading, rad.
+    pub theta: Vec<f64>,
+    /// Commanded linear velocity, mm/s.
+    pub v_cmd: Vec<f64>,
+    /// Linear velocity measured from the wheel steps, mm/s.
+    pub v_meas: Vec<f64>,
+    /// Cross-track error, mm (`null` where not scored).
+    pub cross_track_error_mm: Vec<Option<f64>>,
+    /// The waypoint the robot drove to.
+    pub target: Vec<u64>,
+}
+
+impl Samples {
+    fn push(&mut self, t_ms: f64, theta: f64, metrics: &Value) {
+        let number = |name: &str| metrics[name].as_f64().unwrap_or(f64::NAN);
+        self.t_ms.push(t_ms);
+        self.x.push(number("x_mm"));
+        self.y.push(number("y_mm"));
+        self.theta.push(theta);
+        self.v_cmd.push(number("v_cmd"));
+        self.v_meas.push(number("v_meas"));
+        self.cross_track_error_mm
+            .push(metrics["cross_track_error_mm"].as_f64());
+        self.target.push(metrics["target"].as_u64().unwrap_or(0));
+    }
+
+    /// Keeps every other sample.
+    fn halve(&mut self) {
+        fn keep_even<T>(column: &mut Vec<T>) {
+            let mut i = 0;
+            column.retain(|_| {
+                i += 1;
+                i % 2 == 1
+            });
+        }
+        keep_even(&mut self.t_ms);
+        keep_even(&mut self.x);
+        keep_even(&mut self.y);
+        keep_even(&mut self.theta);
+        keep_even(&mut self.v_cmd);
+        keep_even(&mut self.v_meas);
+        keep_even(&mut self.cross_track_error_mm);
+        keep_even(&mut self.target);
+        self.every *= 2;
+    }
+}
+
+/// Reads the pose samples of a recording: each `/metrics` message with the heading of the
+/// `/pose` before it. Reads the file a chunk at a time; keeps at most [`MAX_SAMPLES`] (evenly
+/// spaced). A recording cut short is read up to its last chunk.
+pub fn read_samples(path: &Path) -> Result<Samples, RecordingError> {
+    use mcap::records::Record;
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    use std::io::Read;
+
+    let fail = |message: String| RecordingError {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut file = File::open(path).map_err(|e| fail(e.to_string()))?;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(64 << 20),
+    );
+    let mut topics_by_id: BTreeMap<u16, String> = BTreeMap::new();
+    let mut samples = Samples {
+        every: 1,
+        ..Samples::default()
+    };
+    let (mut seen, mut theta, mut first_ns) = (0usize, 0.0, None);
+    while let Some(event) = reader.next_event() {
+        // A recording cut short ends in a partial record: what came before it stands.
+        let Ok(event) = event else { break };
+        match event {
+            LinearReadEvent::ReadRequest(need) => {
+                let read = file
+                    .read(reader.insert(need))
+                    .map_err(|e| fail(e.to_string()))?;
+                if read == 0 {
+                    break;
+                }
+                reader.notify_read(read);
+            }
+            LinearReadEvent::Record { opcode, data } => match mcap::parse_record(opcode, data) {
+                Ok(Record::Channel(channel)) => {
+                    topics_by_id.insert(channel.id, channel.topic);
+                }
+                Ok(Record::Message { header, data }) => {
+                    let topic = topics_by_id.get(&header.channel_id).map(String::as_str);
+                    if topic == Some(topics::POSE) {
+                        let pose: Value = serde_json::from_slice(&data).unwrap_or_default();
+                        let q = &pose["pose"]["orientation"];
+                        let (z, w) = (
+                            q["z"].as_f64().unwrap_or(0.0),
+                            q["w"].as_f64().unwrap_or(1.0),
+                        );
+                        theta = 2.0 * z.atan2(w);
+                    } else if topic == Some(topics::METRICS) {
+                        let first = *first_ns.get_or_insert(header.log_time);
+                        seen += 1;
+                        if !(seen - 1).is_multiple_of(samples.every) {
+                            continue;
+                        }
+                        if samples.t_ms.len() >= MAX_SAMPLES {
+                            samples.halve();
+                            if !(seen - 1).is_multiple_of(samples.every) {
+                                continue;
+                            }
+                        }
+                        let metrics: Value = serde_json::from_slice(&data).unwrap_or_default();
+                        let received_ms = header.log_time.saturating_sub(first) as f64 / 1e6;
+                        let t_ms = metrics["t_ms"].as_f64().unwrap_or(received_ms);
+                        samples.push(t_ms, theta, &metrics);
+                    }
+                }
+                _ => {}
+            },
+        }
+    }
+    Ok(samples)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::ids::MissionId;
     use waylink_firmware::Point;
+
+    #[test]
+    fn samples_past_the_limit_are_kept_evenly_spaced() {
+        let dir = std::env::temp_dir().join(format!(
+            "waylink-samples-{}-{}",
+            std::process::id(),
+            rand::random::<u64>()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let mission = StoredMission::new(
+            MissionId::new(1),
+            &[Point { x: 0.0, y: 0.0 }, Point { x: 1.0, y: 0.0 }],
+        );
+        let mut recorder =
+            Recorder::create(&path, "emu", &mission, None, 0, RecordingLimits::default()).unwrap();
+        let count = 2 * MAX_SAMPLES + 7;
+        for i in 0..count {
+            let pose = PoseView {
+                t_ms: 1000 + i as u32 * 5,
+                x: i as f64,
+                y: -1.0,
+                theta: -0.5,
+                v_cmd: 40.0,
+                omega_cmd: 0.0,
+                v_meas: 39.0,
+                omega_meas: 0.0,
+                target: 1,
+                cross_track_error_mm: (i % 2 == 0).then_some(1.5),
+            };
+            recorder.pose(i as u64 * 5_000_000, &pose);
+        }
+        recorder.finish(count as u64 * 5_000_000).unwrap();
+        let samples = read_samples(&path).unwrap();
+        assert_eq!(samples.every, 4);
+        assert_eq!(samples.t_ms.len(), count.div_ceil(4));
+        assert!(samples.t_ms.len() <= MAX_SAMPLES);
+        for (k, t) in samples.t_ms.iter().enumerate() {
+            assert_eq!(*t, 1000.0 + (k * 4 * 5) as f64);
+            assert_eq!(samples.x[k], (k * 4) as f64);
+        }
+        assert!(samples.theta.iter().all(|t| (t + 0.5).abs() < 1e-9));
+        assert_eq!(samples.cross_track_error_mm[0], Some(1.5));
+        assert_eq!(samples.v_meas[0], 39.0);
+        // Cut short, the file reads up to its last complete chunk.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let cut = read_samples(&path).unwrap();
+        let kept = cut.t_ms.len() * cut.every;
+        assert!(kept > count / 4 && kept < count, "{kept} of {count}");
+        let expected: Vec<f64> = (0..100)
+            .map(|k| 1000.0 + (k * cut.every * 5) as f64)
+            .collect();
+        assert_eq!(cut.t_ms[..100], expected[..]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_recording_past_its_total_size_is_truncated_and_says_so() {

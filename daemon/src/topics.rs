@@ -23,7 +23,7 @@ pub const MISSION: &str = "/mission";
 /// `foxglove.PosesInFrame`: the driven track (recordings: at the end; live: every second, the
 /// current or last run's, a pose every 100 ms).
 pub const TRACK: &str = "/track";
-/// JSON: cross-track error, commanded and measured velocities, target.
+/// JSON: robot time, cross-track error, commanded and measured velocities, target, position.
 pub const METRICS: &str = "/metrics";
 /// JSON: the session's events (docs/API.md, the WebSocket's `link`, `robot`, `mission`,
 /// `upload`, `command` and `run` messages).
@@ -144,7 +144,7 @@ pub fn pose_messages(ns: u64, child_frame: &str, p: &PoseView) -> [(&'static str
         ),
         (
             METRICS,
-            json!({ "cross_track_error_mm": p.cross_track_error_mm, "v_cmd": p.v_cmd, "v_meas": p.v_meas,
+            json!({ "t_ms": p.t_ms, "cross_track_error_mm": p.cross_track_error_mm, "v_cmd": p.v_cmd, "v_meas": p.v_meas,
                     "omega_cmd": p.omega_cmd, "omega_meas": p.omega_meas, "target": p.target, "x_mm": p.x, "y_mm": p.y }),
         ),
     ]
@@ -201,5 +201,6 @@ mod tests {
         assert_eq!(tf["parent_frame_id"], MAP_FRAME);
         assert_eq!(metrics["cross_track_error_mm"], 1.5);
         assert_eq!(metrics["target"], 2);
+        assert_eq!(metrics["t_ms"], 0);
     }
 }

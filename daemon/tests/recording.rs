@@ -129,6 +129,62 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
                 && (p[1] - last_track[1].as_f64().unwrap()).abs() < 0.01)
     );
 
+    // Its samples, for the browser's replay and charts: one per recorded pose, in robot time,
+    // at the recorded positions, headings and velocities.
+    let (code, got) = d.get(&format!("/api/runs/{id}/samples")).await;
+    assert_eq!(code, StatusCode::OK, "{got}");
+    assert_eq!(got["every"], 1);
+    let column = |name: &str| -> Vec<f64> {
+        got[name]
+            .as_array()
+            .unwrap_or_else(|| panic!("column {name} in {got}"))
+            .iter()
+            .map(|v| v.as_f64().unwrap_or(f64::NAN))
+            .collect()
+    };
+    let (t, x, y, theta, v_cmd) = (
+        column("t_ms"),
+        column("x"),
+        column("y"),
+        column("theta"),
+        column("v_cmd"),
+    );
+    assert_eq!(t.len(), samples);
+    assert!(
+        t.windows(2).all(|w| w[1] >= w[0]),
+        "robot time goes forward"
+    );
+    let span_s = (t[t.len() - 1] - t[0]) / 1000.0;
+    let duration = report["duration_s"].as_f64().unwrap();
+    assert!(
+        (span_s - duration).abs() < 0.05,
+        "{span_s} s against {duration} s"
+    );
+    for (i, p) in poses.iter().enumerate() {
+        assert!(
+            (x[i] - p[0]).abs() < 1e-6 && (y[i] - p[1]).abs() < 1e-6,
+            "sample {i}"
+        );
+    }
+    // The rectangle's second leg drives up (+y): the heading there is about π/2.
+    let up = (0..samples)
+        .find(|&i| (x[i] - 600.0).abs() < 3.0 && y[i] > 300.0 && y[i] < 400.0)
+        .expect("a sample on the second leg");
+    assert!(
+        (theta[up] - std::f64::consts::FRAC_PI_2).abs() < 0.2,
+        "θ {}",
+        theta[up]
+    );
+    assert!(v_cmd.iter().any(|v| *v > 30.0));
+    assert_eq!(
+        got["cross_track_error_mm"].as_array().unwrap().len(),
+        samples
+    );
+    assert_eq!(
+        d.get("/api/runs/nothing/samples").await.0,
+        StatusCode::NOT_FOUND
+    );
+
     // Cut short (as by a crash): still readable up to its last complete chunk.
     let cut = &bytes[..bytes.len() * 6 / 10];
     let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);

@@ -98,6 +98,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs", get(runs::all))
         .route("/api/runs/{id}", get(runs::get).delete(runs::delete))
         .route("/api/runs/{id}/recording.mcap", get(runs::recording))
+        .route("/api/runs/{id}/samples", get(runs::samples))
         .route("/metrics", get(metrics::prometheus))
         .route_layer(middleware::from_fn_with_state(state.clone(), guard));
     Router::new()

@@ -1,6 +1,7 @@
 //! Run history routes: the reports of finished runs, their deletion and their recordings.
 //! Every read of the history goes through the store's writer, so a run announced by a `run`
-//! event is there; a recording is streamed from its file on tokio's blocking pool.
+//! event is there; a recording is streamed from its file, and its samples read from it, on
+//! tokio's blocking pool.
 
 use axum::Json;
 use axum::body::Body;
@@ -13,6 +14,7 @@ use tokio_util::io::ReaderStream;
 use super::AppState;
 use super::error::ApiError;
 use super::robots::session;
+use crate::recording::{Samples, read_samples};
 use crate::store::db::StoredRun;
 
 /// The list form of a run: its summary, or the readable columns of a damaged row.
@@ -78,25 +80,57 @@ pub async fn delete(
     }
 }
 
-/// `GET /api/runs/{id}/recording.mcap`
-pub async fn recording(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
+/// The file name of run `id`'s recording, or 404.
+async fn recording_file(state: &AppState, id: &str) -> Result<String, ApiError> {
     let run = state
         .store
-        .run(id.clone())
+        .run(id.to_string())
         .await?
-        .ok_or_else(|| no_run(&id))?;
-    let file = run
-        .report()
+        .ok_or_else(|| no_run(id))?;
+    run.report()
         .and_then(|r| r.recording.clone())
         .ok_or_else(|| {
             ApiError::new(
                 StatusCode::NOT_FOUND,
                 format!("run `{id}` has no recording"),
             )
-        })?;
+        })
+}
+
+/// `GET /api/runs/{id}/samples`: the run's telemetry samples from its recording, read on
+/// tokio's blocking pool.
+pub async fn samples(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Samples>, ApiError> {
+    let file = recording_file(&state, &id).await?;
+    let path = state.store.recordings_dir().join(&file);
+    if !path.exists() {
+        return Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("recording of run `{id}` is missing"),
+        ));
+    }
+    let read = tokio::task::spawn_blocking(move || read_samples(&path)).await;
+    match read {
+        Ok(Ok(samples)) => Ok(Json(samples)),
+        Ok(Err(error)) => Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            error.to_string(),
+        )),
+        Err(error) => Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("reading the recording of run `{id}` failed: {error}"),
+        )),
+    }
+}
+
+/// `GET /api/runs/{id}/recording.mcap`
+pub async fn recording(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let file = recording_file(&state, &id).await?;
     let opened = tokio::fs::File::open(state.store.recordings_dir().join(&file))
         .await
         .map_err(|e| {

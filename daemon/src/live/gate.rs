@@ -432,7 +432,10 @@ mod tests {
     #[test]
     fn an_offer_naming_the_sdk_goes_as_it_is() {
         assert_eq!(translate_offer(UPGRADE.as_bytes()), None);
-        let both = UPGRADE.replace("foxglove.sdk.v1", "foxglove.websocket.v1, foxglove.sdk.v1.1");
+        let both = UPGRADE.replace(
+            "foxglove.sdk.v1",
+            "foxglove.websocket.v1, foxglove.sdk.v1.1",
+        );
         assert_eq!(translate_offer(both.as_bytes()), None);
         let none = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
         assert_eq!(translate_offer(none.as_bytes()), None);
