@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the test suite needs and this machine lacks. Safe to run repeatedly:
-# Debian packages are installed only when missing.
+# Debian packages are installed only when missing, axe-core only when its folder lacks it.
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 packages=()
 need() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed' || packages+=("$1"); }
@@ -9,12 +10,23 @@ need() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok ins
 # The browser tests drive Debian's Chromium through chromedriver.
 need chromium
 need chromium-driver
+# Node runs the browser app's unit tests (tests/web); npm installs axe-core.
+command -v node >/dev/null || need nodejs
+command -v npm >/dev/null || need npm
 
 if ((${#packages[@]})); then
   sudo_cmd=()
   [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
   "${sudo_cmd[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq "${packages[@]}"
+fi
+
+# The accessibility audit of the browser tests injects axe-core (major version 4) into the
+# page. It goes into target/ (ignored by git), with no package.json or lock file written.
+axe=target/test-deps
+if [ ! -f "$axe/node_modules/axe-core/axe.min.js" ]; then
+  mkdir -p "$axe"
+  npm install --no-save --no-package-lock --no-audit --no-fund --prefix "$axe" axe-core@4
 fi
 
 command -v cargo-nextest >/dev/null || cargo install --locked cargo-nextest

@@ -1,175 +1,284 @@
 //! The browser UI in headless Chromium (Debian's `chromium` and `chromium-driver`), driven
-//! through WebDriver against a real `waylinkd`: load the page, add waypoints by clicking the
-//! arena, upload, start, watch the robot move and the run appear in the table; import a CSV;
-//! see the error for an invalid path; plan around obstacles; see the parameters form built from
-//! the daemon's parameter table refuse, apply and reset values; see the lost-link warning when
-//! a robot's link goes away.
-//! Screenshots of each step go to `target/browser-screenshots/`. Without Chromium the test
-//! says so and passes, except in CI (`CI=true`), where a missing browser is a failure.
+//! through WebDriver against a real `waylinkd` with three robots: `emu` (emulated, 20 times
+//! real time), `second` (emulated, standing elsewhere on the arena) and `far` (an emulator
+//! process on TCP, killed and restarted to cut the link). The page is tried at 390×844,
+//! 1280×800 and 1920×1080; at each size, in one pass, every item of the operator UI:
+//!
+//! 1. the layout: the arena usable, the toolbars wrapped inside the width, help reachable, the
+//!    charts inside their row;
+//! 2. an import error still shown 3 s after it appeared (through status updates), gone at the
+//!    next edit; a planner refusal kept the same way;
+//! 3. the arena outline fitted on first load; obstacles numbered, with their clearance; one
+//!    selected on the canvas and deleted;
+//! 4. the edit marked "modified, not uploaded" against the robot's mission, no re-zoom on upload;
+//! 5. the distance to the mission's start and "Start from the robot"; Plan from the robot;
+//! 6. charts over run-relative time, series toggles, hover values, zoom;
+//! 7. a run shown over the dimmed trail with both metrics, replayed with the scrubber, cleared;
+//! 8. during an outage the last known state with its age, keys as their buttons, old errors
+//!    cleared on reconnect, the trail broken across the robot's reboot;
+//! 9. the waypoint table (a waypoint edited there moves on the canvas), insert, delete,
+//!    reorder, length and duration, progress while running, nudging, the empty-arena hint;
+//! 10. every robot drawn at once, one picked by clicking it;
+//! 11. an axe-core audit with no critical or serious violation, names and focus rings;
+//! 12. no error in the page, and one render per status message.
+//!
+//! Screenshots of each viewport go to `target/browser-screenshots/`. Without Chromium, or
+//! without axe-core (both installed by `scripts/install-test-deps.sh`), the test says so and
+//! passes, except in CI (`CI=true`), where that is a failure.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+use fantoccini::key::Key;
 use fantoccini::{Client, ClientBuilder, Locator};
-use serde_json::json;
+use serde_json::{Value, json};
 use waylink_e2e::*;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+const VIEWPORTS: [(u32, u32); 3] = [(390, 844), (1280, 800), (1920, 1080)];
+/// How long a message must stay, s.
+const MESSAGE_KEPT_S: u64 = 3;
+
+fn repo_target() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../target")
+}
+
+/// Says loudly that something the test needs is missing; fails in CI.
+fn missing(message: &str) {
+    assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
+    eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+}
 
 fn browser_available() -> bool {
     let found = Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists();
     if !found {
-        let message = "Chromium or chromedriver is missing (run scripts/install-test-deps.sh): browser tests NOT RUN";
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
-        eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+        missing(
+            "Chromium or chromedriver is missing (run scripts/install-test-deps.sh): browser tests NOT RUN",
+        );
     }
     found
 }
 
-fn screenshots_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/browser-screenshots");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// axe-core's script, installed by scripts/install-test-deps.sh.
+fn axe_source() -> Option<String> {
+    let path = repo_target().join("test-deps/node_modules/axe-core/axe.min.js");
+    let source = std::fs::read_to_string(&path).ok();
+    if source.is_none() {
+        missing("axe-core is missing (run scripts/install-test-deps.sh): browser tests NOT RUN");
+    }
+    source
 }
 
-async fn shot(client: &Client, name: &str) {
-    let png = client.screenshot().await.unwrap();
-    std::fs::write(screenshots_dir().join(format!("{name}.png")), png).unwrap();
+/// The page under test, with what the helpers need.
+struct Page {
+    client: Client,
+    daemon: Daemon,
+    shots: PathBuf,
+    prefix: String,
+    axe: String,
 }
 
-async fn text(client: &Client, css: &str) -> String {
-    client
-        .find(Locator::Css(css))
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap()
-}
+impl Page {
+    async fn js(&self, script: &str) -> Value {
+        self.client
+            .execute(script, vec![])
+            .await
+            .unwrap_or_else(|e| panic!("{script}: {e}"))
+    }
 
-/// Polls `css`'s text until `pred` holds, within `secs`.
-async fn wait_text(
-    client: &Client,
-    css: &str,
-    secs: u64,
-    what: &str,
-    pred: impl Fn(&str) -> bool,
-) -> String {
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(secs);
-    loop {
-        let t = text(client, css).await;
-        if pred(&t) {
-            return t;
+    /// Polls `script` until `pred` holds, within `secs`; answers the value.
+    async fn wait_js(
+        &self,
+        script: &str,
+        secs: u64,
+        what: &str,
+        pred: impl Fn(&Value) -> bool,
+    ) -> Value {
+        let deadline = Instant::now() + Duration::from_secs(secs);
+        loop {
+            let value = self.js(script).await;
+            if pred(&value) {
+                return value;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{}: {what}: `{script}` still gives {value} after {secs} s",
+                self.prefix
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "{what}: `{css}` still says {t:?} after {secs} s"
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
     }
-}
 
-async fn js(client: &Client, script: &str) -> serde_json::Value {
-    client.execute(script, vec![]).await.unwrap()
-}
+    async fn text(&self, css: &str) -> String {
+        let script = format!("return document.querySelector({css:?}).textContent");
+        self.js(&script)
+            .await
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    }
 
-/// Polls `script`'s result until `pred` holds, within `secs`.
-async fn wait_js(
-    client: &Client,
-    script: &str,
-    secs: u64,
-    what: &str,
-    pred: impl Fn(&serde_json::Value) -> bool,
-) -> serde_json::Value {
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(secs);
-    loop {
-        let value = js(client, script).await;
-        if pred(&value) {
-            return value;
+    async fn wait_text(
+        &self,
+        css: &str,
+        secs: u64,
+        what: &str,
+        pred: impl Fn(&str) -> bool,
+    ) -> String {
+        let script = format!("return document.querySelector({css:?}).textContent");
+        let value = self
+            .wait_js(&script, secs, what, |v| v.as_str().is_some_and(&pred))
+            .await;
+        value.as_str().unwrap().to_string()
+    }
+
+    async fn click(&self, css: &str) {
+        let element = self.client.find(Locator::Css(css)).await.unwrap();
+        element
+            .click()
+            .await
+            .unwrap_or_else(|e| panic!("{}: click {css}: {e}", self.prefix));
+    }
+
+    async fn displayed(&self, css: &str) -> bool {
+        self.client
+            .find(Locator::Css(css))
+            .await
+            .unwrap()
+            .is_displayed()
+            .await
+            .unwrap()
+    }
+
+    async fn shot(&self, name: &str) {
+        let png = self.client.screenshot().await.unwrap();
+        std::fs::write(self.shots.join(format!("{}-{name}.png", self.prefix)), png).unwrap();
+    }
+
+    /// Sets a file input to a new file holding `text`.
+    async fn import(&self, name: &str, text: &str, dir: &Path) {
+        let file = dir.join(format!("{}-{name}", self.prefix));
+        std::fs::write(&file, text).unwrap();
+        self.client
+            .find(Locator::Css("#import-file"))
+            .await
+            .unwrap()
+            .send_keys(&file.display().to_string())
+            .await
+            .unwrap();
+    }
+
+    /// Sets `css`'s value and fires `change` (and `input`), as typing and leaving the field does.
+    async fn set_value(&self, css: &str, value: &str) {
+        self.js(&format!(
+            "const e = document.querySelector({css:?}); e.focus(); e.value = {value:?}; e.dispatchEvent(new Event('input', {{bubbles: true}})); e.dispatchEvent(new Event('change', {{bubbles: true}}));"
+        ))
+        .await;
+    }
+
+    /// Where world point (x, y) mm is drawn, in CSS pixels from the arena canvas's centre (the
+    /// origin of WebDriver's element offsets).
+    async fn arena_offset(&self, x: f64, y: f64) -> (f64, f64) {
+        let v = self
+            .js(&format!(
+                "const v = window.waylink.view; const s = v.toScreen({{x: {x}, y: {y}}}); return [s.x - v.width / 2, s.y - v.height / 2];"
+            ))
+            .await;
+        (v[0].as_f64().unwrap(), v[1].as_f64().unwrap())
+    }
+
+    /// Clicks the arena at world point (x, y) mm.
+    async fn click_world(&self, x: f64, y: f64) {
+        self.js("document.getElementById('arena').scrollIntoView({block: 'center'})")
+            .await;
+        let (dx, dy) = self.arena_offset(x, y).await;
+        let canvas = self.client.find(Locator::Css("#arena")).await.unwrap();
+        let actions = MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: canvas,
+                duration: None,
+                x: dx,
+                y: dy,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            });
+        self.client.perform_actions(actions).await.unwrap();
+    }
+
+    /// Presses `key` with the focus on `css`.
+    async fn key_on(&self, css: &str, key: &str) {
+        self.js(&format!("document.querySelector({css:?}).focus()"))
+            .await;
+        self.client
+            .find(Locator::Css(css))
+            .await
+            .unwrap()
+            .send_keys(key)
+            .await
+            .unwrap();
+    }
+
+    async fn scene(&self, expression: &str) -> Value {
+        self.js(&format!(
+            "const s = window.waylink.scene; return {expression};"
+        ))
+        .await
+    }
+
+    /// Sets the page's viewport (the window's inner size) to `width` × `height`.
+    async fn viewport(&self, width: u32, height: u32) {
+        self.client.set_window_size(width, height).await.unwrap();
+        let inner = self
+            .js("return [window.innerWidth, window.innerHeight]")
+            .await;
+        let (iw, ih) = (
+            inner[0].as_u64().unwrap() as u32,
+            inner[1].as_u64().unwrap() as u32,
+        );
+        if (iw, ih) != (width, height) {
+            self.client
+                .set_window_size(2 * width - iw, 2 * height - ih)
+                .await
+                .unwrap();
         }
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "{what}: `{script}` still gives {value} after {secs} s"
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        let inner = self
+            .js("return [window.innerWidth, window.innerHeight]")
+            .await;
+        assert_eq!(inner, json!([width, height]), "the viewport");
+    }
+
+    /// Runs axe-core on the page; answers the critical and serious violations.
+    async fn audit(&self) -> Value {
+        self.client.execute(&self.axe, vec![]).await.unwrap();
+        self.client
+            .execute_async(
+                "const done = arguments[arguments.length - 1];
+                 axe.run(document, { resultTypes: ['violations'] }).then((r) => done(r.violations
+                   .filter((v) => v.impact === 'critical' || v.impact === 'serious')
+                   .map((v) => ({ id: v.id, impact: v.impact, help: v.help, nodes: v.nodes.slice(0, 5).map((n) => n.target.join(' ')) }))));",
+                vec![],
+            )
+            .await
+            .unwrap()
     }
 }
 
-/// The numbers in a JSON array (integers and floats alike).
-fn numbers(value: &serde_json::Value) -> Vec<Option<f64>> {
-    value
-        .as_array()
-        .map_or_else(Vec::new, |a| a.iter().map(|v| v.as_f64()).collect())
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
 }
 
-async fn click(client: &Client, css: &str) {
-    client
-        .find(Locator::Css(css))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-}
-
-async fn type_into(client: &Client, css: &str, text: &str) {
-    let input = client.find(Locator::Css(css)).await.unwrap();
-    input.clear().await.unwrap();
-    input.send_keys(text).await.unwrap();
-}
-
-const FORM_VALUES: &str =
-    "return [...document.querySelectorAll('#params-form input')].map((i) => Number(i.value))";
-
-async fn click_canvas(client: &Client, x: f64, y: f64) {
-    let canvas = client.find(Locator::Css("#arena")).await.unwrap();
-    let actions = MouseActions::new("mouse".into())
-        .then(PointerAction::MoveToElement {
-            element: canvas,
-            duration: None,
-            x,
-            y,
-        })
-        .then(PointerAction::Down {
-            button: MOUSE_BUTTON_LEFT,
-        })
-        .then(PointerAction::Up {
-            button: MOUSE_BUTTON_LEFT,
-        });
-    client.perform_actions(actions).await.unwrap();
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_ground_station_page_flies_a_robot() {
-    if !browser_available() {
-        return;
-    }
-    let dir = TempDir::new("browser");
-    // A second robot on TCP, served by an emulator process the test kills to cut the link.
-    let tcp_port = free_port();
-    let mut tcp_robot = Emulator::start(
-        &["--tcp", &format!("127.0.0.1:{tcp_port}")],
-        &dir.0.join("tcp-robot.log"),
-    );
-    let daemon = Daemon::start(
-        &dir.0,
-        &[
-            "emu=emulator:speed=20,telemetry_hz=100".to_string(),
-            format!("far=tcp:127.0.0.1:{tcp_port}"),
-        ],
-    );
-    daemon.wait_robot("emu", Duration::from_secs(10), "connected", |s| {
-        s["link"] == "connected"
-    });
-    daemon.wait_robot("far", Duration::from_secs(10), "connected", |s| {
-        s["link"] == "connected"
-    });
-
+/// Starts chromedriver and a headless Chromium; answers the driver process, the client and the
+/// profile directory (kept until the test ends).
+async fn start_browser() -> (Process, Client, TempDir) {
     let driver_port = free_port();
-    let _driver = Process(
+    let driver = Process(
         Command::new(CHROMEDRIVER)
             .arg(format!("--port={driver_port}"))
             .stdout(Stdio::null())
@@ -184,296 +293,940 @@ async fn the_ground_station_page_flies_a_robot() {
     let mut caps = serde_json::Map::new();
     caps.insert(
         "goog:chromeOptions".into(),
-        serde_json::json!({
+        json!({
             "binary": CHROMIUM,
             "args": [
                 "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1280,800", format!("--user-data-dir={}", profile.0.display()),
+                "--hide-scrollbars", "--window-size=1280,800", format!("--user-data-dir={}", profile.0.display()),
             ],
             "excludeSwitches": ["enable-logging"],
         }),
-    );
-    caps.insert(
-        "goog:loggingPrefs".into(),
-        serde_json::json!({ "browser": "ALL" }),
     );
     let client = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
         .capabilities(caps)
         .connect(&format!("http://127.0.0.1:{driver_port}"))
         .await
         .expect("cannot start Chromium through chromedriver");
-    let url = format!("http://{}/", daemon.addr);
-    client.goto(&url).await.unwrap();
+    (driver, client, profile)
+}
 
-    // 1. The page loads and shows the robot connected.
-    wait_text(&client, "#link-badge", 10, "link badge", |t| {
-        t == "connected"
-    })
-    .await;
-    wait_text(&client, "#ws-state", 10, "telemetry", |t| {
-        t.ends_with("live")
-    })
-    .await;
-    shot(&client, "01-loaded").await;
+/// The `far` robot: an emulator process on TCP, killed and started again to cut the link.
+struct FarRobot {
+    port: u16,
+    log: PathBuf,
+    emulator: Emulator,
+}
 
-    // The parameters form: the entries of the daemon's table, with the robot's values.
-    let (_, table) = daemon.get("/api/params").unwrap();
-    let table = table["table"].as_array().unwrap().clone();
-    assert_eq!(table.len(), 9);
-    let name = |p: &serde_json::Value| p["name"].as_str().unwrap().to_string();
-    let labels: Vec<_> = table
-        .iter()
-        .map(|p| serde_json::json!([p["label"], format!("param-{}", name(p))]))
-        .collect();
-    wait_js(
-        &client,
-        "return [...document.querySelectorAll('#params-form label')].map((l) => [l.textContent, l.htmlFor])",
-        10,
-        "the form's labels",
-        |v| *v == serde_json::json!(labels),
-    )
-    .await;
-    let (_, current) = daemon.get("/api/robots/emu/params").unwrap();
-    let values: Vec<_> = table.iter().map(|p| current[name(p)].as_f64()).collect();
-    assert!(values.iter().all(Option::is_some), "{current}");
-    wait_js(&client, FORM_VALUES, 10, "the robot's values", |v| {
-        numbers(v) == values
-    })
-    .await;
-
-    // 2. Waypoints by clicking the arena.
-    for (x, y) in [
-        (-250.0, 120.0),
-        (150.0, 120.0),
-        (150.0, -80.0),
-        (-250.0, -80.0),
-    ] {
-        click_canvas(&client, x, y).await;
-    }
-    assert_eq!(text(&client, "#path-count").await, "4 waypoints");
-    assert_eq!(text(&client, "#path-error").await, "");
-    shot(&client, "02-path-drawn").await;
-
-    // 3. Upload, then start.
-    client
-        .find(Locator::Css("#upload"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    wait_text(&client, "#mission-state", 10, "mission ready", |t| {
-        t == "ready"
-    })
-    .await;
-    wait_text(&client, "#upload-text", 5, "upload text", |t| {
-        t.starts_with("uploaded in")
-    })
-    .await;
-    // The first click lies far from the robot: "from the robot" (checked by default) makes
-    // the robot's position the mission's first waypoint, so the start is allowed.
-    let (_, mission) = daemon.get("/api/robots/emu/mission").unwrap();
-    let waypoints = mission["waypoints"].as_array().unwrap();
-    assert_eq!(waypoints.len(), 5, "{mission}");
-    assert_eq!(waypoints[0], json!({"x": 200.0, "y": 200.0}), "{mission}");
-    let before = js(&client, "return document.body.dataset.pose || ''").await;
-    client
-        .find(Locator::Css("#start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    wait_text(&client, "#mission-state", 10, "mission running", |t| {
-        t == "running" || t == "completed"
-    })
-    .await;
-    wait_text(
-        &client,
-        "#command-log li",
-        10,
-        "the start in the command log",
-        |t| t.ends_with("start done"),
-    )
-    .await;
-
-    // 4. The drawn pose changes, then the run completes and appears in the table.
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
-    loop {
-        let now = js(&client, "return document.body.dataset.pose || ''").await;
-        if now != before && now != "" {
-            break;
+impl FarRobot {
+    fn start(dir: &Path) -> Self {
+        let port = free_port();
+        let log = dir.join("far-robot.log");
+        let emulator = Self::spawn(port, &log);
+        Self {
+            port,
+            log,
+            emulator,
         }
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "the robot's drawn pose did not change"
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    shot(&client, "03-running").await;
-    wait_text(&client, "#mission-state", 60, "mission completed", |t| {
-        t == "completed"
-    })
-    .await;
-    let row = wait_text(&client, "#runs-table tbody tr", 10, "a run row", |t| {
-        t.contains("completed")
-    })
-    .await;
-    let cells: Vec<&str> = row.split_whitespace().collect();
-    let cte: f64 = cells[cells.len() - 4]
-        .parse()
-        .expect("cross-track error cell");
-    assert!(cte > 0.0 && cte < 50.0, "run row {row:?}");
-    let trail = js(&client, "return window.waylink.state.trail.length").await;
-    assert!(trail.as_u64().unwrap() > 10, "trail {trail}");
-    client
-        .find(Locator::Css("#runs-table tbody tr"))
-        .await
-        .unwrap()
-        .click()
+
+    fn spawn(port: u16, log: &Path) -> Emulator {
+        Emulator::start(
+            &[
+                "--tcp",
+                &format!("127.0.0.1:{port}"),
+                "--telemetry-hz",
+                "20",
+            ],
+            log,
+        )
+    }
+
+    fn kill(&mut self) {
+        self.emulator.process.kill();
+    }
+
+    /// A new robot process on the same address: to the daemon, the robot rebooted.
+    fn restart(&mut self) {
+        self.emulator = Self::spawn(self.port, &self.log);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
+    if !browser_available() {
+        return;
+    }
+    let Some(axe) = axe_source() else { return };
+    let dir = TempDir::new("browser");
+    let mut far = FarRobot::start(&dir.0);
+    let daemon = Daemon::start(
+        &dir.0,
+        &[
+            "emu=emulator:speed=20,telemetry_hz=100".to_string(),
+            "second=emulator:telemetry_hz=20".to_string(),
+            format!("far=tcp:127.0.0.1:{}", far.port),
+        ],
+    );
+    for name in ["emu", "second", "far"] {
+        daemon.wait_robot(name, Duration::from_secs(10), "connected", |s| {
+            s["link"] == "connected"
+        });
+    }
+    // The second robot stands elsewhere on the arena, facing up.
+    let (code, _) = http(
+        &daemon.addr,
+        "POST",
+        "/api/robots/second/pose",
+        Some("application/json"),
+        br#"{"x":800,"y":1200,"theta":1.57}"#,
+    )
+    .unwrap();
+    assert_eq!(code, 200);
+
+    let (_driver, client, _profile) = start_browser().await;
+    let shots = repo_target().join("browser-screenshots");
+    std::fs::create_dir_all(&shots).unwrap();
+    let mut page = Page {
+        client,
+        daemon,
+        shots,
+        prefix: String::new(),
+        axe,
+    };
+    let started = Instant::now();
+    for (k, (width, height)) in VIEWPORTS.into_iter().enumerate() {
+        page.prefix = format!("{width}x{height}");
+        let at = Instant::now();
+        one_viewport(&page, &mut far, &dir.0, k, width, height).await;
+        eprintln!("{}: {:.1} s", page.prefix, at.elapsed().as_secs_f64());
+    }
+    eprintln!(
+        "browser test: {:.1} s for the three viewports",
+        started.elapsed().as_secs_f64()
+    );
+    page.client.close().await.unwrap();
+}
+
+/// Every item at one viewport, on a freshly loaded page.
+async fn one_viewport(
+    page: &Page,
+    far: &mut FarRobot,
+    dir: &Path,
+    k: usize,
+    width: u32,
+    height: u32,
+) {
+    page.viewport(width, height).await;
+    page.client
+        .goto(&format!("http://{}/", page.daemon.addr))
         .await
         .unwrap();
-    let overlay = js(
-        &client,
-        "return window.waylink.state.overlay ? window.waylink.state.overlay.track.length : 0",
+    page.wait_text("#link-badge", 10, "link badge", |t| t == "connected")
+        .await;
+    page.wait_text("#ws-state", 10, "telemetry", |t| t.ends_with("live"))
+        .await;
+    page.wait_js(
+        "return ['emu', 'second', 'far'].map((n) => !!window.waylink.robot(n)?.pose)",
+        10,
+        "every robot's pose",
+        |v| *v == json!([true, true, true]),
     )
     .await;
-    let overlay = if overlay.as_u64() == Some(0) {
-        tokio::time::sleep(Duration::from_millis(500)).await;
-        js(
-            &client,
-            "return window.waylink.state.overlay ? window.waylink.state.overlay.track.length : 0",
+    page.shot("01-loaded").await;
+
+    // 2. An import error, kept through status updates for 3 s (checked below, after checks
+    // that edit nothing).
+    page.import("bad.csv", "x,y\n100,100\n200,100\n500,abc\n", dir)
+        .await;
+    let error = "bad.csv: line 4: `500,abc` is not two numbers";
+    let message = format!("return window.waylink.messages.map((m) => m.text).includes({error:?})");
+    page.wait_js(&message, 5, "the import error", |v| *v == json!(true))
+        .await;
+    let shown_at = Instant::now();
+    let renders_before = page
+        .js("return window.waylink.renders.statusMessages")
+        .await;
+
+    layout(page, width, height).await;
+    arena_fitted(page).await;
+    robots(page).await;
+    accessibility(page).await;
+
+    let left = Duration::from_secs(MESSAGE_KEPT_S).saturating_sub(shown_at.elapsed());
+    tokio::time::sleep(left).await;
+    assert!(shown_at.elapsed() >= Duration::from_secs(MESSAGE_KEPT_S));
+    assert!(
+        page.displayed("#messages li").await,
+        "{}: the import error is gone after {MESSAGE_KEPT_S} s",
+        page.prefix
+    );
+    assert!(page.text("#messages").await.contains(error));
+    let renders = page
+        .js("return window.waylink.renders.statusMessages")
+        .await;
+    assert!(
+        num(&renders) >= num(&renders_before) + 2.0,
+        "status updates arrived meanwhile: {renders_before} → {renders}"
+    );
+    page.shot("02-message-kept").await;
+
+    plans_and_table(page, k).await;
+    start_run_and_charts(page).await;
+    runs_and_replay(page).await;
+    planner(page, dir).await;
+    link_loss(page, far).await;
+
+    // 12. No error in the page; each status message rendered once (and each pick).
+    let errors = page.js("return window.waylink.errors").await;
+    assert_eq!(errors, json!([]), "{}: errors in the page", page.prefix);
+    let renders = page.js("return window.waylink.renders").await;
+    assert_eq!(
+        num(&renders["link"]),
+        num(&renders["statusMessages"]) + num(&renders["picks"]),
+        "{}: {renders}",
+        page.prefix
+    );
+}
+
+/// 1. The arena usable, nothing wider than the viewport, help reachable, charts in their row.
+async fn layout(page: &Page, width: u32, height: u32) {
+    let m = page
+        .js("const r = (id) => document.getElementById(id).getBoundingClientRect().toJSON();
+             const rights = [...document.querySelectorAll('.toolbar > *, header > *')].map((e) => e.getBoundingClientRect().right);
+             return { arena: r('arena'), charts: r('charts'), cte: r('chart-cte'), v: r('chart-v'), help: r('help-button'),
+                      maxRight: Math.max(...rights), scrollWidth: document.documentElement.scrollWidth,
+                      scrollHeight: document.documentElement.scrollHeight };")
+        .await;
+    let (w, h) = (f64::from(width), f64::from(height));
+    assert!(
+        num(&m["maxRight"]) <= w + 0.5,
+        "{}: a toolbar or header item reaches {} px",
+        page.prefix,
+        m["maxRight"]
+    );
+    assert!(
+        num(&m["scrollWidth"]) <= w + 0.5,
+        "{}: the page scrolls sideways: {m}",
+        page.prefix
+    );
+    assert!(
+        num(&m["arena"]["width"]) >= (w * 0.55).min(350.0),
+        "{}: arena {m}",
+        page.prefix
+    );
+    assert!(
+        num(&m["arena"]["height"]) >= 280.0,
+        "{}: arena {m}",
+        page.prefix
+    );
+    assert!(
+        num(&m["help"]["right"]) <= w && num(&m["help"]["top"]) >= 0.0,
+        "{}: help {m}",
+        page.prefix
+    );
+    for chart in ["cte", "v"] {
+        let c = &m[chart];
+        assert!(
+            num(&c["height"]) >= 120.0 && num(&c["width"]) >= 150.0,
+            "{}: chart {chart}: {m}",
+            page.prefix
+        );
+        assert!(
+            num(&c["bottom"]) <= num(&m["charts"]["bottom"]) + 0.5
+                && num(&c["right"]) <= num(&m["charts"]["right"]) + 0.5,
+            "{}: chart {chart} overflows its row: {m}",
+            page.prefix
+        );
+    }
+    if width >= 1280 {
+        // Desktop: one screen, no scrolling, the charts' time axis on it.
+        assert!(
+            num(&m["scrollHeight"]) <= h + 0.5,
+            "{}: the page scrolls: {m}",
+            page.prefix
+        );
+        assert!(
+            num(&m["charts"]["bottom"]) <= h + 0.5,
+            "{}: charts below the fold: {m}",
+            page.prefix
+        );
+        assert!(num(&m["arena"]["right"]) <= num(&m["charts"]["right"]) + 0.5);
+    }
+    // Help opens and closes at every size.
+    page.js("document.getElementById('help-button').scrollIntoView()")
+        .await;
+    page.click("#help-button").await;
+    page.wait_js(
+        "return document.getElementById('help').open",
+        5,
+        "help open",
+        |v| *v == json!(true),
+    )
+    .await;
+    page.shot("03-help").await;
+    page.click("#help form button").await;
+    page.wait_js(
+        "return document.getElementById('help').open",
+        5,
+        "help closed",
+        |v| *v == json!(false),
+    )
+    .await;
+    page.js("window.scrollTo(0, 0)").await;
+}
+
+/// 3. The arena outline fitted on first load: the whole table on the canvas, filling it.
+async fn arena_fitted(page: &Page) {
+    let m = page
+        .js("const v = window.waylink.view; const a = window.waylink.scene.arena;
+             return { a: v.toScreen({x: 0, y: 0}), b: v.toScreen({x: a.width, y: a.height}), w: v.width, h: v.height, arena: a };")
+        .await;
+    assert_eq!(m["arena"], json!({"width": 1000, "height": 1600}));
+    let (x0, y0, x1, y1) = (
+        num(&m["a"]["x"]),
+        num(&m["a"]["y"]),
+        num(&m["b"]["x"]),
+        num(&m["b"]["y"]),
+    );
+    let (w, h) = (num(&m["w"]), num(&m["h"]));
+    assert!(
+        x0 >= 0.0 && x1 <= w && y1 >= 0.0 && y0 <= h,
+        "{}: the arena is not all on the canvas: {m}",
+        page.prefix
+    );
+    assert!(
+        (x1 - x0) / w > 0.5 || (y0 - y1) / h > 0.8,
+        "{}: the arena is not fitted: {m}",
+        page.prefix
+    );
+}
+
+/// 10. Every robot drawn at once; clicking one picks it, and the panels follow.
+async fn robots(page: &Page) {
+    let drawn = page
+        .scene("s.robots.map((r) => [r.name, r.picked, !!r.pose])")
+        .await;
+    assert_eq!(
+        drawn,
+        json!([
+            ["emu", true, true],
+            ["far", false, true],
+            ["second", false, true]
+        ]),
+        "{}",
+        page.prefix
+    );
+    let pose = page
+        .scene("s.robots.find((r) => r.name === 'second').pose")
+        .await;
+    assert!(
+        (num(&pose["x"]) - 800.0).abs() < 1.0 && (num(&pose["y"]) - 1200.0).abs() < 1.0,
+        "{pose}"
+    );
+    page.click_world(800.0, 1200.0).await;
+    page.wait_js(
+        "return [window.waylink.picked, document.getElementById('robot-picker').value]",
+        5,
+        "second picked",
+        |v| *v == json!(["second", "second"]),
+    )
+    .await;
+    page.wait_text(
+        "#link-panel [data-field=address]",
+        5,
+        "second's link panel",
+        |t| t == "emulator:telemetry_hz=20",
+    )
+    .await;
+    // 9. An empty arena says what to do.
+    page.wait_js(
+        "return !document.getElementById('arena-hint').hidden",
+        5,
+        "the hint",
+        |v| *v == json!(true),
+    )
+    .await;
+    page.shot("04-second-picked").await;
+    page.js("const p = document.getElementById('robot-picker'); p.value = 'emu'; p.dispatchEvent(new Event('change'));").await;
+    page.wait_text(
+        "#link-panel [data-field=address]",
+        5,
+        "emu's link panel",
+        |t| t.starts_with("emulator:speed=20"),
+    )
+    .await;
+}
+
+/// 11. The audit, names, pressed states, focusable canvas, the Import focus ring.
+async fn accessibility(page: &Page) {
+    let violations = page.audit().await;
+    assert_eq!(violations, json!([]), "{}: axe-core", page.prefix);
+    let m = page
+        .js("const name = (id) => document.getElementById(id).getAttribute('aria-label') || document.getElementById(id).textContent;
+             document.getElementById('import-file').focus();
+             const ring = getComputedStyle(document.querySelector('.file-button')).outlineStyle;
+             document.getElementById('tool-draw').click();
+             const pressed = ['tool-edit', 'tool-draw'].map((id) => document.getElementById(id).getAttribute('aria-pressed'));
+             document.getElementById('tool-edit').click();
+             return { help: name('help-button'), height: name('arena-height'), progress: name('upload-progress'),
+                      csv: name('export-csv'), json: name('export-json'), ring, pressed,
+                      canvas: document.getElementById('arena').tabIndex, scrubber: name('replay-scrubber') };")
+        .await;
+    assert_eq!(
+        m,
+        json!({ "help": "Keyboard shortcuts", "height": "arena height, mm", "progress": "upload progress",
+                "csv": "Export CSV", "json": "Export JSON", "ring": "solid", "pressed": ["false", "true"],
+                "canvas": 0, "scrubber": "replay time" }),
+        "{}",
+        page.prefix
+    );
+}
+
+/// 4 and 9. The waypoint table edits the path drawn on the canvas; the edit is marked against
+/// the robot's mission; an upload keeps the view; nudging.
+async fn plans_and_table(page: &Page, k: usize) {
+    page.click("#example-rectangle").await;
+    page.wait_js(
+        "return window.waylink.messages.length",
+        5,
+        "the import error cleared by the edit",
+        |v| *v == json!(0),
+    )
+    .await;
+    page.js("document.querySelectorAll('#side details').forEach((d) => { if (d.querySelector('#waypoint-table')) d.open = true; })").await;
+    page.wait_js(
+        "return document.querySelectorAll('#waypoint-table tbody tr').length",
+        5,
+        "five rows",
+        |v| *v == json!(5),
+    )
+    .await;
+    // A waypoint edited in the table moves on the canvas (drawn in the edit's colour there).
+    let x = 600.0 - 10.0 * k as f64;
+    page.set_value(
+        "#waypoint-table tbody tr:nth-child(2) input[aria-label^='waypoint 1 x']",
+        &x.to_string(),
+    )
+    .await;
+    page.wait_js(
+        "return window.waylink.scene.draft[1].x",
+        5,
+        "the edited waypoint",
+        |v| num(v) == x,
+    )
+    .await;
+    let state = page.text("#path-state").await;
+    assert!(
+        state == "modified, not uploaded" || state == "new, not uploaded",
+        "{}: {state}",
+        page.prefix
+    );
+    let colour = page
+        .wait_js(
+            &format!("const v = window.waylink.view; const s = v.toScreen({{x: {x}, y: 200}}); const r = v.ratio;
+                      return [...v.ctx.getImageData(Math.round(s.x * r), Math.round(s.y * r), 1, 1).data];"),
+            5,
+            "the waypoint drawn where the table put it",
+            |c| num(&c[0]) > 150.0 && num(&c[1]) < 110.0 && num(&c[2]) < 60.0,
         )
-        .await
-    } else {
-        overlay
-    };
-    assert!(
-        overlay.as_u64().unwrap() > 10,
-        "clicking a run overlays its track: {overlay}"
-    );
-    shot(&client, "04-run-in-table").await;
-
-    // 5. Import a CSV.
-    let csv = dir.0.join("path.csv");
-    std::fs::write(&csv, "x,y\n100,100\n400,100\n400,300\n").unwrap();
-    client
-        .find(Locator::Css("#import-file"))
-        .await
-        .unwrap()
-        .send_keys(&csv.display().to_string())
-        .await
-        .unwrap();
-    wait_text(&client, "#path-count", 5, "imported path", |t| {
-        t == "3 waypoints"
-    })
+        .await;
+    assert_eq!(num(&colour[3]), 255.0, "{colour}");
+    // Insert after 1, delete it again, move 3 up and back.
+    page.click("#waypoint-table button[aria-label='insert a waypoint after 1']")
+        .await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "inserted",
+        |v| *v == json!(6),
+    )
     .await;
-    shot(&client, "05-imported").await;
-
-    // 6. An invalid path is refused with the reason, and cannot be uploaded.
-    let bad = dir.0.join("bad.csv");
-    std::fs::write(&bad, "x,y\n100,100\n400,100\n400,100\n").unwrap();
-    client
-        .find(Locator::Css("#import-file"))
-        .await
-        .unwrap()
-        .send_keys(&bad.display().to_string())
-        .await
-        .unwrap();
-    let error = wait_text(&client, "#path-error", 5, "path error", |t| !t.is_empty()).await;
-    assert!(error.contains("waypoint 2 repeats waypoint 1"), "{error}");
-    assert!(
-        !client
-            .find(Locator::Css("#upload"))
-            .await
-            .unwrap()
-            .is_enabled()
-            .await
-            .unwrap()
-    );
-    shot(&client, "06-invalid-path").await;
-
-    // 7. The planner: the paper's obstacles, Plan, and the path editor holds the result.
-    client
-        .find(Locator::Css("#example-plan"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
-    let result = wait_text(&client, "#plan-result", 10, "plan result", |t| {
-        t.contains("waypoints,")
-    })
-    .await;
-    let planned: usize = result.split_whitespace().next().unwrap().parse().unwrap();
-    assert!(planned > 10, "{result}");
+    let inserted = page.scene("s.draft[2]").await;
     assert_eq!(
-        text(&client, "#path-count").await,
-        format!("{planned} waypoints")
+        inserted,
+        json!({"x": x, "y": 350}),
+        "{}: halfway",
+        page.prefix
     );
-    let obstacles = js(&client, "return window.waylink.state.obstacles.length").await;
-    assert_eq!(obstacles, serde_json::json!(4));
-    shot(&client, "07-planned").await;
+    page.click("#waypoint-table button[aria-label='delete waypoint 2']")
+        .await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "deleted",
+        |v| *v == json!(5),
+    )
+    .await;
+    let before = page.scene("s.draft").await;
+    page.click("#waypoint-table button[aria-label='move waypoint 3 up']")
+        .await;
+    page.wait_js(
+        "return window.waylink.scene.draft[2]",
+        5,
+        "reordered",
+        |v| *v == before[3],
+    )
+    .await;
+    page.click("#waypoint-table button[aria-label='move waypoint 2 down']")
+        .await;
+    page.wait_js(
+        "return window.waylink.scene.draft",
+        5,
+        "back in order",
+        |v| *v == before,
+    )
+    .await;
+    let summary = page.text("#path-summary").await;
+    assert!(
+        summary.starts_with("5 waypoints · ")
+            && summary.contains(" mm · about ")
+            && summary.ends_with("s at v_r 40 mm/s"),
+        "{summary}"
+    );
+    page.shot("05-table-edit").await;
 
-    // 7b. Parameters: the form refuses a value outside the table's range, applies values
-    // inside it, and "Paper defaults" shows the table's defaults.
-    click(&client, "#params-panel summary").await;
-    type_into(&client, "#param-d_t", "0").await;
-    click(&client, "#apply-params").await;
-    wait_text(&client, "#api-error", 5, "the form's refusal", |t| {
-        t.contains("d_t must be in (0, 500] mm")
+    // Upload: the edit becomes the robot's mission, and the view does not move.
+    let view = "const v = window.waylink.view; return [v.scale, v.originX, v.originY];";
+    let before = page.js(view).await;
+    page.click("#upload").await;
+    page.wait_text("#path-state", 10, "uploaded", |t| {
+        t == "the robot's mission"
     })
     .await;
-    type_into(&client, "#param-d_t", "30").await;
-    type_into(&client, "#param-v_max", "45").await;
-    click(&client, "#apply-params").await;
-    wait_text(&client, "#params-result", 10, "parameters applied", |t| {
-        t == "applied"
-    })
-    .await;
-    let (_, current) = daemon.get("/api/robots/emu/params").unwrap();
+    page.wait_text("#mission-state", 10, "ready", |t| t == "ready")
+        .await;
     assert_eq!(
-        (current["d_t"].as_f64(), current["v_max"].as_f64()),
-        (Some(30.0), Some(45.0)),
-        "{current}"
+        page.js(view).await,
+        before,
+        "{}: the view moved on upload",
+        page.prefix
     );
-    shot(&client, "07b-params-applied").await;
-    click(&client, "#default-params").await;
-    let defaults: Vec<_> = table.iter().map(|p| p["default"].as_f64()).collect();
-    wait_js(&client, FORM_VALUES, 5, "the table's defaults", |v| {
-        numbers(v) == defaults
-    })
-    .await;
+    let mission = page.daemon.robot("emu");
+    assert_eq!(mission["mission"]["count"], json!(5), "{mission}");
 
-    // 8. The lost-link warning: switch to the TCP robot and kill its emulator.
-    client.execute("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));", vec![]).await.unwrap();
-    wait_text(&client, "#link-badge", 10, "far connected", |t| {
-        t == "connected"
+    // Nudging the selected waypoint: select it on the canvas, then the arrow key.
+    page.click_world(x, 200.0).await;
+    page.wait_js(
+        "return window.waylink.scene.selected",
+        5,
+        "waypoint 1 selected",
+        |v| *v == json!(1),
+    )
+    .await;
+    page.key_on("#arena", &Key::Right).await;
+    page.wait_js("return window.waylink.scene.draft[1].x", 5, "nudged", |v| {
+        num(v) == x + 1.0
     })
     .await;
-    tcp_robot.process.kill();
-    let banner = wait_text(&client, "#lost-banner", 10, "lost-link banner", |t| {
-        t.starts_with("Link")
+    page.wait_text("#path-state", 5, "modified", |t| {
+        t == "modified, not uploaded"
     })
     .await;
-    assert!(
-        banner.contains("error") || banner.contains("lost"),
-        "{banner}"
-    );
-    assert!(
-        client
-            .find(Locator::Css("#lost-banner"))
-            .await
-            .unwrap()
-            .is_displayed()
-            .await
-            .unwrap()
-    );
-    shot(&client, "08-link-lost").await;
+    assert_eq!(page.scene("s.draftState").await, json!("modified"));
+    page.shot("06-modified").await;
+    page.click("#undo").await;
+    page.wait_text("#path-state", 5, "as uploaded again", |t| {
+        t == "the robot's mission"
+    })
+    .await;
+}
 
-    // No errors in the browser console along the way.
-    let errors = js(&client, "return window.waylink.errors").await;
-    assert_eq!(errors, serde_json::json!([]), "errors in the page");
-    client.close().await.unwrap();
+/// 5, 6 and 9. Away from the start, the distance and "Start from the robot"; the progress
+/// while paused (keys as buttons); charts over the run's own time.
+async fn start_run_and_charts(page: &Page) {
+    let (code, _) = http(
+        &page.daemon.addr,
+        "POST",
+        "/api/robots/emu/pose",
+        Some("application/json"),
+        br#"{"x":420,"y":520,"theta":0}"#,
+    )
+    .unwrap();
+    assert_eq!(code, 200);
+    let distance = page
+        .wait_text("#start-distance-text", 5, "the start distance", |t| {
+            t.starts_with("The robot is ")
+        })
+        .await;
+    assert!(
+        distance.contains(" mm from waypoint 0; a start allows d_T (27 mm)"),
+        "{distance}"
+    );
+    assert!(page.displayed("#start-from-robot").await);
+    // A start from there is refused by the daemon, and said so.
+    page.click("#start").await;
+    page.wait_js(
+        "return window.waylink.messages.map((m) => m.text).join(' ')",
+        5,
+        "the refusal",
+        |v| {
+            v.as_str()
+                .is_some_and(|t| t.contains("from the mission's first waypoint"))
+        },
+    )
+    .await;
+    page.shot("07-start-distance").await;
+    page.click("#start-from-robot").await;
+    page.wait_text("#mission-state", 15, "running", |t| t == "running")
+        .await;
+    page.wait_js(
+        "return window.waylink.messages.length",
+        5,
+        "the refusal cleared by the next command",
+        |v| *v == json!(0),
+    )
+    .await;
+    // P pauses as the Pause button does; the progress shows.
+    page.key_on("#arena", "p").await;
+    let progress = page
+        .wait_text("#mission-progress", 10, "progress while paused", |t| {
+            t.starts_with("waypoint ")
+        })
+        .await;
+    assert!(progress.ends_with(" of 5"), "{}: {progress}", page.prefix);
+    assert_eq!(page.text("#mission-state").await, "paused");
+    page.shot("08-paused").await;
+    page.key_on("#arena", "r").await;
+    page.wait_text("#mission-state", 30, "completed", |t| t == "completed")
+        .await;
+    let status = page.daemon.robot("emu");
+    let runs = page.daemon.get("/api/robots/emu/runs").unwrap().1;
+    let report = runs.as_array().unwrap().last().unwrap().clone();
+    assert_eq!(report["outcome"], "completed", "{status}");
+
+    // 6. Charts: run-relative time from 0 to the run's length; raw velocity off by default.
+    let charts = page
+        .wait_js(
+            "return window.waylink.charts()",
+            5,
+            "the run's chart",
+            |c| num(&c["samples"]) > 50.0,
+        )
+        .await;
+    let duration = num(&report["duration_s"]);
+    assert!(
+        num(&charts["vWindow"][0]) == 0.0 && (num(&charts["tEnd"]) - duration).abs() < 1.0,
+        "{charts} against {duration} s"
+    );
+    assert_eq!(charts["vSeries"][0]["visible"], json!(false), "{charts}");
+    assert!(
+        num(&charts["vSeries"][1]["points"]) < num(&charts["vSeries"][2]["points"]) / 3.0,
+        "the mean is over 100 ms: {charts}"
+    );
+    page.click("#legend-v input[data-series=raw]").await;
+    page.wait_js(
+        "return window.waylink.charts().vSeries[0].visible",
+        5,
+        "raw shown",
+        |v| *v == json!(true),
+    )
+    .await;
+    // Hover values.
+    page.js("document.getElementById('chart-v').scrollIntoView({block: 'center'})")
+        .await;
+    let canvas = page.client.find(Locator::Css("#chart-v")).await.unwrap();
+    let hover = MouseActions::new("mouse".into()).then(PointerAction::MoveToElement {
+        element: canvas,
+        duration: None,
+        x: 10.0,
+        y: 0.0,
+    });
+    page.client.perform_actions(hover).await.unwrap();
+    let readout = page
+        .wait_text("#chart-v-readout", 5, "hover values", |t| {
+            t.contains("commanded v")
+        })
+        .await;
+    assert!(
+        readout.starts_with("t ") && readout.contains("measured v (100 ms mean)"),
+        "{readout}"
+    );
+    // Zoom in with the key, back with 0.
+    page.key_on("#chart-v", "+").await;
+    let zoomed = page
+        .wait_js("return window.waylink.charts().vWindow", 5, "zoomed", |w| {
+            num(&w[1]) - num(&w[0]) < duration * 0.9
+        })
+        .await;
+    assert!(num(&zoomed[0]) >= 0.0);
+    page.shot("09-charts").await;
+    page.key_on("#chart-v", "0").await;
+    page.wait_js(
+        "return window.waylink.charts().vWindow[0]",
+        5,
+        "all again",
+        |v| num(v) == 0.0,
+    )
+    .await;
+}
+
+/// 7. A run shown over the dimmed trail with its charts and both metrics; replayed with the
+/// scrubber; cleared.
+async fn runs_and_replay(page: &Page) {
+    page.wait_js(
+        "return document.querySelectorAll('#runs-table button[data-run]').length",
+        10,
+        "a run row",
+        |v| num(v) >= 1.0,
+    )
+    .await;
+    page.js(
+        "document.querySelector('#runs-table button[data-run]').scrollIntoView({block: 'center'})",
+    )
+    .await;
+    page.click("#runs-table button[data-run]").await;
+    page.wait_js(
+        "return !!window.waylink.scene.run",
+        10,
+        "the run shown",
+        |v| *v == json!(true),
+    )
+    .await;
+    assert_eq!(
+        page.js("return window.waylink.charts().run").await,
+        json!(true)
+    );
+    let source = page.text("#run-source").await;
+    assert!(
+        source.starts_with("replayed from its recording"),
+        "{source}"
+    );
+    let metrics = page.js("return [...document.querySelectorAll('#run-metrics tbody tr')].map((tr) => [...tr.children].map((c) => c.textContent))").await;
+    let avg = &metrics[0];
+    assert_eq!(avg[0], "avg cross-track error, mm");
+    assert!(
+        num(&Value::from(
+            avg[1].as_str().unwrap().parse::<f64>().unwrap_or(f64::NAN)
+        )) > 0.0,
+        "robot's own: {metrics}"
+    );
+    assert!(
+        avg[2]
+            .as_str()
+            .unwrap()
+            .parse::<f64>()
+            .is_ok_and(|v| v > 0.0),
+        "ground-scored: {metrics}"
+    );
+    // The scrubber: halfway, then the end.
+    page.set_value("#replay-scrubber", "500").await;
+    let half = page
+        .wait_js(
+            "return window.waylink.scene.run.replay",
+            5,
+            "replay halfway",
+            |r| r.is_object(),
+        )
+        .await;
+    let length = page
+        .js("return document.getElementById('replay-time').textContent")
+        .await;
+    let t = num(&half["t"]);
+    assert!(t > 0.0, "{half} of {length}");
+    let track = page.scene("s.run.track").await;
+    let near_track = track.as_array().unwrap().iter().any(|p| {
+        (num(&p["x"]) - num(&half["pose"]["x"])).hypot(num(&p["y"]) - num(&half["pose"]["y"]))
+            < 15.0
+    });
+    assert!(near_track, "the replayed pose {half} lies on the track");
+    page.shot("10-replay").await;
+    page.set_value("#replay-scrubber", "1000").await;
+    let end = page
+        .wait_js(
+            "return window.waylink.scene.run.replay.pose",
+            5,
+            "replay at the end",
+            |p| (num(&p["x"]) - 200.0).hypot(num(&p["y"]) - 200.0) < 40.0,
+        )
+        .await;
+    assert!(end.is_object());
+    page.click("#replay-play").await;
+    page.wait_js(
+        "return window.waylink.scene.run.replay.t",
+        5,
+        "playing from the start",
+        |v| num(v) > 0.2,
+    )
+    .await;
+    page.click("#run-clear").await;
+    page.wait_js(
+        "return [!!window.waylink.scene.run, window.waylink.charts().run]",
+        5,
+        "the run cleared",
+        |v| *v == json!([false, false]),
+    )
+    .await;
+}
+
+/// 3, 5 and 2. The paper's obstacles, numbered; one selected on the canvas and deleted; a
+/// planner refusal kept; a plan from the robot.
+async fn planner(page: &Page, dir: &Path) {
+    page.click("#example-plan").await;
+    page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
+        .await;
+    page.js("document.querySelectorAll('#side details').forEach((d) => { if (d.querySelector('#obstacle-list')) d.open = true; })").await;
+    let list = page.js("return [...document.querySelectorAll('#obstacle-list li')].map((li) => li.firstChild.textContent)").await;
+    assert_eq!(list[0], "0: circle (330, 520) r 110", "{list}");
+    assert_eq!(list.as_array().unwrap().len(), 4);
+    assert_eq!(page.scene("s.clearance").await, json!(42));
+    page.shot("11-obstacles").await;
+    page.click_world(330.0, 560.0).await;
+    page.wait_js(
+        "return window.waylink.scene.selectedObstacle",
+        5,
+        "obstacle 0 selected",
+        |v| *v == json!(0),
+    )
+    .await;
+    page.key_on("#arena", &Key::Delete).await;
+    page.wait_js(
+        "return window.waylink.scene.obstacles.length",
+        5,
+        "obstacle 0 deleted",
+        |v| *v == json!(3),
+    )
+    .await;
+    let first = page
+        .js("return document.querySelector('#obstacle-list li button').textContent")
+        .await;
+    assert!(first.as_str().unwrap().starts_with("0: rect"), "{first}");
+    // A goal inside an obstacle: refused, and the refusal stays through status updates.
+    page.import("goal-inside.csv", "x,y\n200,200\n700,810\n", dir)
+        .await;
+    page.wait_text("#path-summary", 5, "imported", |t| {
+        t.starts_with("2 waypoints")
+    })
+    .await;
+    page.click("#plan-from-robot").await;
+    page.click("#plan").await;
+    let refused = "return window.waylink.messages.map((m) => m.text).filter((t) => t.startsWith('plan refused')).length";
+    page.wait_js(refused, 10, "the refusal", |v| *v == json!(1))
+        .await;
+    let seen = num(&page
+        .js("return window.waylink.renders.statusMessages")
+        .await);
+    page.wait_js(
+        "return window.waylink.renders.statusMessages",
+        5,
+        "two status updates",
+        |v| num(v) >= seen + 2.0,
+    )
+    .await;
+    assert_eq!(
+        page.js(refused).await,
+        json!(1),
+        "{}: the planner refusal is gone",
+        page.prefix
+    );
+    // From the robot: one waypoint, the goal, is enough.
+    page.import("goal.csv", "x,y\n700,1400\n", dir).await;
+    page.click("#plan-from-robot").await;
+    assert_eq!(
+        page.js("return document.getElementById('plan-from-robot').checked")
+            .await,
+        json!(true)
+    );
+    page.click("#plan").await;
+    let result = page
+        .wait_text("#plan-result", 10, "planned from the robot", |t| {
+            t.ends_with("from the robot")
+        })
+        .await;
+    let start = page.scene("s.draft[0]").await;
+    let pose = page.daemon.robot("emu")["pose"].clone();
+    assert!(
+        (num(&start["x"]) - num(&pose["x"])).hypot(num(&start["y"]) - num(&pose["y"])) < 1.0,
+        "{result}: starts at {start}, robot at {pose}"
+    );
+    page.shot("12-planned-from-robot").await;
+}
+
+/// 8. The far robot runs, its link goes: the last known state with its age, keys as buttons,
+/// errors cleared on reconnect, its trail broken across the reboot.
+async fn link_loss(page: &Page, far: &mut FarRobot) {
+    page.js("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));").await;
+    page.wait_text(
+        "#link-panel [data-field=address]",
+        5,
+        "far's link panel",
+        |t| t.starts_with("tcp:"),
+    )
+    .await;
+    let pose = page.daemon.robot("far")["pose"].clone();
+    let goal = json!({ "waypoints": [{ "x": num(&pose["x"]) + 300.0, "y": num(&pose["y"]) }, { "x": num(&pose["x"]) + 600.0, "y": num(&pose["y"]) }] });
+    let (code, answer) = page
+        .daemon
+        .put_json("/api/robots/far/mission?from=robot", &goal);
+    assert_eq!(code, 202, "{answer}");
+    page.wait_text("#mission-state", 10, "far ready", |t| t == "ready")
+        .await;
+    page.click("#start").await;
+    page.wait_text("#mission-state", 10, "far running", |t| t == "running")
+        .await;
+    page.wait_js(
+        "return window.waylink.robot('far').trailPoints",
+        10,
+        "far's trail",
+        |v| num(v) >= 2.0,
+    )
+    .await;
+    far.kill();
+    let text = page
+        .wait_text("#mission-state", 10, "the last known state", |t| {
+            t.starts_with("last known: running, ")
+        })
+        .await;
+    assert!(text.ends_with(" s ago"), "{text}");
+    assert!(page.displayed("#lost-banner").await);
+    // The state's age goes on (checked after a second, while nothing else changes).
+    let aged = page
+        .wait_text("#mission-state", 5, "the age growing", |t| t != text)
+        .await;
+    assert!(aged.starts_with("last known: running, "), "{aged}");
+    // Stop is disabled, and X does what the button does: nothing.
+    assert_eq!(
+        page.js("return document.getElementById('stop').disabled")
+            .await,
+        json!(true)
+    );
+    let log = page
+        .js("return document.getElementById('command-log').children.length")
+        .await;
+    page.key_on("#arena", "x").await;
+    assert_eq!(page.js("return [window.waylink.messages.length, document.getElementById('command-log').children.length]").await, json!([0, log]));
+    // A refusal during the outage (setting the pose: 503), cleared when the link comes back.
+    page.js("document.querySelectorAll('#side details').forEach((d) => { if (d.querySelector('#set-pose')) d.open = true; })").await;
+    page.click("#set-pose").await;
+    page.wait_js("return window.waylink.messages.length", 5, "the 503", |v| {
+        *v == json!(1)
+    })
+    .await;
+    page.shot("13-link-lost").await;
+    far.restart();
+    page.wait_text("#link-badge", 15, "far back", |t| t == "connected")
+        .await;
+    page.wait_js(
+        "return window.waylink.messages.length",
+        5,
+        "old errors cleared on reconnect",
+        |v| *v == json!(0),
+    )
+    .await;
+    let mission = page
+        .wait_text("#mission-state", 5, "the state after the reboot", |t| {
+            !t.starts_with("last known")
+        })
+        .await;
+    assert_ne!(mission, "running", "the rebooted robot runs nothing");
+    let trail = page
+        .wait_js(
+            "return window.waylink.robot('far')",
+            10,
+            "a new trail segment after the reboot",
+            |r| num(&r["trailSegments"]) >= 2.0,
+        )
+        .await;
+    assert!(num(&trail["trailPoints"]) >= 3.0, "{trail}");
+    page.shot("14-link-back").await;
 }

@@ -1,7 +1,8 @@
-// The daemon's HTTP API and the telemetry WebSocket (docs/API.md). A `?token=` in the page's
-// URL is passed on as a bearer token.
+// The daemon's HTTP API (docs/API.md). A `?token=` in the page's URL is passed on as a bearer
+// token (and by telemetry.js on its WebSockets).
 
-const token = new URLSearchParams(location.search).get('token');
+/** The page's `?token=`, or null. */
+export const token = new URLSearchParams(location.search).get('token');
 
 /** An API error: the daemon's `error` text and status. */
 export class ApiError extends Error {
@@ -32,39 +33,4 @@ export async function api(method, path, body, contentType = 'application/json') 
   try { value = text ? JSON.parse(text) : null; } catch { value = { error: text }; }
   if (!response.ok) throw new ApiError(response.status, value?.error || `HTTP ${response.status}`, value?.detail);
   return value;
-}
-
-/** The telemetry stream of one robot; reconnects by itself with backoff. */
-export class Telemetry {
-  constructor(robot, handlers) {
-    this.robot = robot;
-    this.handlers = handlers; // { message(obj), state(text) }
-    this.closed = false;
-    this.delay = 500;
-    this.open();
-  }
-
-  open() {
-    if (this.closed) return;
-    const scheme = location.protocol === 'https:' ? 'wss' : 'ws';
-    const query = token ? `?token=${encodeURIComponent(token)}` : '';
-    this.socket = new WebSocket(`${scheme}://${location.host}/api/robots/${encodeURIComponent(this.robot)}/telemetry${query}`);
-    this.socket.onopen = () => { this.delay = 500; this.handlers.state('live'); };
-    this.socket.onmessage = (event) => {
-      try { this.handlers.message(JSON.parse(event.data)); } catch (error) { this.handlers.state(`bad message: ${error.message}`); }
-    };
-    this.socket.onclose = () => {
-      if (this.closed) return;
-      this.handlers.state(`reconnecting in ${(this.delay / 1000).toFixed(1)} s`);
-      this.timer = setTimeout(() => this.open(), this.delay);
-      this.delay = Math.min(this.delay * 2, 5000);
-    };
-    this.socket.onerror = () => {};
-  }
-
-  close() {
-    this.closed = true;
-    clearTimeout(this.timer);
-    this.socket?.close();
-  }
 }

@@ -1,8 +1,17 @@
 // The arena view: world millimetres (y up) on a canvas, with grid, scale bar, pan, zoom and
-// fit-to-content; draws the reference mission, the edited path, obstacles, a run overlay,
-// the driven trail and the robot at its pose.
+// fit; draws the planner's table and its obstacles (numbered, with their clearance zone), the
+// robot's mission, the unsent edit over it, a finished run's track and its replay, and every
+// robot of the daemon with its trail, name, heading and link state.
+
+import { fitView, obstacleCentre } from './geometry.js';
 
 const ROBOT_RADIUS_MM = 37;
+const COLORS = {
+  mission: '#1d4ed8', draft: '#c2410c', run: '#7c3aed', trail: '#15803d', trailDim: 'rgba(21,128,61,.3)',
+  stale: '#9ca3af', text: '#1f2430',
+};
+/** Link state colours of the robots. */
+export const LINK_COLORS = { connected: '#15803d', connecting: '#6b7280', lost: '#b45309', error: '#b91c1c' };
 
 export class ArenaView {
   constructor(canvas) {
@@ -12,8 +21,11 @@ export class ArenaView {
     this.originX = 0; // screen px of world x = 0
     this.originY = 0; // screen px of world y = 0
     this.fitted = false;
+    this.width = 0;
+    this.height = 0;
   }
 
+  /** Takes the canvas's laid-out size; answers true if it has one. */
   resize() {
     const rect = this.canvas.getBoundingClientRect();
     const ratio = window.devicePixelRatio || 1;
@@ -22,6 +34,7 @@ export class ArenaView {
     this.ratio = ratio;
     this.width = rect.width;
     this.height = rect.height;
+    return rect.width > 0 && rect.height > 0;
   }
 
   toScreen(p) {
@@ -35,7 +48,7 @@ export class ArenaView {
   /** Zooms by `factor` around screen point (sx, sy). */
   zoomAt(sx, sy, factor) {
     const world = this.toWorld(sx, sy);
-    this.scale = Math.min(50, Math.max(0.01, this.scale * factor));
+    this.scale = Math.min(50, Math.max(0.001, this.scale * factor));
     this.originX = sx - world.x * this.scale;
     this.originY = sy + world.y * this.scale;
   }
@@ -45,23 +58,15 @@ export class ArenaView {
     this.originY += dy;
   }
 
-  /** Fits the view to `points` (world mm) with a margin, showing at least 400 mm each way. */
-  fit(points) {
-    let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
-    for (const p of points) { x0 = Math.min(x0, p.x); x1 = Math.max(x1, p.x); y0 = Math.min(y0, p.y); y1 = Math.max(y1, p.y); }
-    if (!points.length) { x0 = 0; x1 = 1000; y0 = 0; y1 = 800; }
-    const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
-    const spanX = Math.max(x1 - x0, 400), spanY = Math.max(y1 - y0, 400);
-    const margin = 60;
-    this.scale = Math.min((this.width - 2 * margin) / spanX, (this.height - 2 * margin) / spanY);
-    this.scale = Math.min(50, Math.max(0.01, this.scale));
-    this.originX = this.width / 2 - cx * this.scale;
-    this.originY = this.height / 2 + cy * this.scale;
+  /** Fits the view to `box` (world mm). */
+  fit(box) {
+    const margin = Math.min(40, Math.max(12, Math.min(this.width, this.height) * 0.06));
+    Object.assign(this, fitView(box, this.width, this.height, { margin }));
     this.fitted = true;
   }
 
   /** Index of the waypoint of `points` within `px` pixels of screen point (sx, sy), or null. */
-  hit(points, sx, sy, px = 8) {
+  hit(points, sx, sy, px = 9) {
     for (let i = points.length - 1; i >= 0; i--) {
       const s = this.toScreen(points[i]);
       if (Math.hypot(s.x - sx, s.y - sy) <= px) return i;
@@ -69,9 +74,18 @@ export class ArenaView {
     return null;
   }
 
+  /** Name of the robot drawn at screen point (sx, sy), or null. */
+  hitRobot(robots, sx, sy) {
+    for (const r of robots) {
+      if (!r.pose) continue;
+      const s = this.toScreen(r.pose);
+      if (Math.hypot(s.x - sx, s.y - sy) <= Math.max(10, ROBOT_RADIUS_MM * this.scale)) return r.name;
+    }
+    return null;
+  }
+
   gridStep() {
-    const targetPx = 80;
-    const raw = targetPx / this.scale;
+    const raw = 80 / this.scale;
     const pow = 10 ** Math.floor(Math.log10(raw));
     return [1, 2, 5, 10].map((m) => m * pow).find((s) => s >= raw) || 10 * pow;
   }
@@ -81,7 +95,7 @@ export class ArenaView {
     const topLeft = this.toWorld(0, 0), bottomRight = this.toWorld(this.width, this.height);
     ctx.lineWidth = 1;
     ctx.font = '11px system-ui, sans-serif';
-    ctx.fillStyle = '#9aa1ad';
+    ctx.fillStyle = '#6b7280';
     for (let x = Math.floor(topLeft.x / step) * step; x <= bottomRight.x; x += step) {
       const s = this.toScreen({ x, y: 0 });
       ctx.strokeStyle = x === 0 ? '#b9bfca' : '#eceef2';
@@ -94,13 +108,24 @@ export class ArenaView {
       ctx.beginPath(); ctx.moveTo(0, s.y); ctx.lineTo(this.width, s.y); ctx.stroke();
       ctx.fillText(`${+y.toFixed(3)}`, 2, s.y - 2);
     }
-    // Scale bar.
     const barPx = step * this.scale;
     const bx = this.width - barPx - 20, by = this.height - 20;
-    ctx.strokeStyle = '#1f2430'; ctx.lineWidth = 2;
+    ctx.strokeStyle = COLORS.text; ctx.lineWidth = 2;
     ctx.beginPath(); ctx.moveTo(bx, by); ctx.lineTo(bx + barPx, by); ctx.moveTo(bx, by - 4); ctx.lineTo(bx, by + 4); ctx.moveTo(bx + barPx, by - 4); ctx.lineTo(bx + barPx, by + 4); ctx.stroke();
-    ctx.fillStyle = '#1f2430';
+    ctx.fillStyle = COLORS.text;
     ctx.fillText(`${step} mm`, bx + barPx / 2 - 16, by - 6);
+  }
+
+  /** The planner's table: x in [0, width], y in [0, height], outlined and labelled. */
+  drawTable(ctx, arena) {
+    if (!(arena?.width > 0 && arena?.height > 0)) return;
+    const a = this.toScreen({ x: 0, y: arena.height }), b = this.toScreen({ x: arena.width, y: 0 });
+    ctx.fillStyle = 'rgba(37,99,235,.04)';
+    ctx.fillRect(a.x, a.y, b.x - a.x, b.y - a.y);
+    ctx.strokeStyle = '#1f2430'; ctx.lineWidth = 2;
+    ctx.strokeRect(a.x, a.y, b.x - a.x, b.y - a.y);
+    ctx.fillStyle = COLORS.text; ctx.font = '12px system-ui, sans-serif';
+    ctx.fillText(`arena ${arena.width} × ${arena.height} mm`, a.x + 4, a.y - 6);
   }
 
   polyline(ctx, points, style, width, dash = []) {
@@ -112,69 +137,112 @@ export class ArenaView {
     ctx.setLineDash([]);
   }
 
-  waypoints(ctx, points, color, { numbered = false, selected = null, target = null } = {}) {
-    ctx.font = '12px system-ui, sans-serif';
+  waypoints(ctx, points, color, { numbered = false, selected = null, target = null, radius = 4.5 } = {}) {
+    ctx.font = 'bold 12px system-ui, sans-serif';
     points.forEach((p, i) => {
       const s = this.toScreen(p);
-      ctx.fillStyle = i === target ? '#dc2626' : color;
-      ctx.beginPath(); ctx.arc(s.x, s.y, i === selected ? 7 : 4.5, 0, 2 * Math.PI); ctx.fill();
+      ctx.fillStyle = i === target ? '#b91c1c' : color;
+      ctx.beginPath(); ctx.arc(s.x, s.y, i === selected ? radius + 2.5 : radius, 0, 2 * Math.PI); ctx.fill();
       if (i === selected) { ctx.strokeStyle = '#111'; ctx.lineWidth = 2; ctx.stroke(); }
-      if (numbered) { ctx.fillStyle = '#1f2430'; ctx.fillText(String(i), s.x + 7, s.y - 7); }
+      if (numbered) {
+        const label = String(i);
+        ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
+        ctx.strokeText(label, s.x + 7, s.y - 7);
+        ctx.fillStyle = color; ctx.fillText(label, s.x + 7, s.y - 7);
+      }
     });
   }
 
-  /** Draws everything in `scene`. */
+  obstaclePath(ctx, o, grow = 0) {
+    ctx.beginPath();
+    if (o.circle) {
+      const s = this.toScreen(o.circle);
+      ctx.arc(s.x, s.y, (o.circle.r + grow) * this.scale, 0, 2 * Math.PI);
+    } else if (o.rect) {
+      const a = this.toScreen({ x: o.rect.x0 - grow, y: o.rect.y1 + grow }), b = this.toScreen({ x: o.rect.x1 + grow, y: o.rect.y0 - grow });
+      if (grow > 0) ctx.roundRect(a.x, a.y, b.x - a.x, b.y - a.y, grow * this.scale);
+      else ctx.rect(a.x, a.y, b.x - a.x, b.y - a.y);
+    } else if (o.polygon) {
+      o.polygon.points.forEach((p, i) => { const s = this.toScreen(p); if (i) ctx.lineTo(s.x, s.y); else ctx.moveTo(s.x, s.y); });
+      ctx.closePath();
+    }
+  }
+
+  obstacle(ctx, o, index, { selected = false, clearance = 0 } = {}) {
+    if (clearance > 0) {
+      this.obstaclePath(ctx, o, clearance);
+      ctx.strokeStyle = 'rgba(185,28,28,.45)'; ctx.lineWidth = 1; ctx.setLineDash([4, 3]); ctx.stroke(); ctx.setLineDash([]);
+    }
+    this.obstaclePath(ctx, o);
+    ctx.fillStyle = selected ? 'rgba(185,28,28,.35)' : 'rgba(75,85,99,.35)';
+    ctx.fill();
+    ctx.strokeStyle = selected ? '#b91c1c' : '#4b5563'; ctx.lineWidth = selected ? 2.5 : 1; ctx.stroke();
+    if (index !== null) {
+      const c = this.toScreen(obstacleCentre(o));
+      ctx.font = 'bold 13px system-ui, sans-serif'; ctx.fillStyle = COLORS.text; ctx.textAlign = 'center';
+      ctx.fillText(String(index), c.x, c.y + 4);
+      ctx.textAlign = 'start';
+    }
+  }
+
+  robot(ctx, r) {
+    const s = this.toScreen(r.pose);
+    const radius = Math.max(6, ROBOT_RADIUS_MM * this.scale);
+    const color = r.color || (r.stale ? COLORS.stale : LINK_COLORS[r.link] || LINK_COLORS.connecting);
+    ctx.globalAlpha = r.ghost ? 0.8 : 1;
+    ctx.fillStyle = `${color}33`;
+    ctx.strokeStyle = color;
+    ctx.lineWidth = r.picked ? 3 : 1.5;
+    ctx.setLineDash(r.ghost ? [3, 3] : []);
+    ctx.beginPath(); ctx.arc(s.x, s.y, radius, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(s.x, s.y); ctx.lineTo(s.x + Math.cos(r.pose.theta) * radius * 1.4, s.y - Math.sin(r.pose.theta) * radius * 1.4); ctx.stroke();
+    ctx.setLineDash([]);
+    if (r.label) {
+      ctx.font = `${r.picked ? 'bold ' : ''}12px system-ui, sans-serif`;
+      ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
+      ctx.strokeText(r.label, s.x + radius + 4, s.y + radius + 12);
+      ctx.fillStyle = COLORS.text; ctx.fillText(r.label, s.x + radius + 4, s.y + radius + 12);
+    }
+    ctx.globalAlpha = 1;
+  }
+
+  /** Draws everything in `scene` (see main.js). */
   draw(scene) {
     const ctx = this.ctx;
     ctx.setTransform(this.ratio, 0, 0, this.ratio, 0, 0);
     ctx.clearRect(0, 0, this.width, this.height);
     this.drawGrid(ctx);
-    for (const o of scene.obstacles || []) this.obstacle(ctx, o);
-    if (scene.overlay) {
-      this.polyline(ctx, scene.overlay.mission, 'rgba(124,58,237,.35)', 2, [4, 4]);
-      this.polyline(ctx, scene.overlay.track, '#7c3aed', 2);
+    this.drawTable(ctx, scene.arena);
+    scene.obstacles.forEach((o, i) => this.obstacle(ctx, o, i, { selected: i === scene.selectedObstacle, clearance: scene.clearance }));
+    if (scene.preview) this.obstacle(ctx, scene.preview, null, { clearance: scene.clearance });
+    const run = scene.run;
+    for (const r of scene.robots) {
+      const style = run ? COLORS.trailDim : r.stale ? COLORS.stale : r.picked ? COLORS.trail : `${LINK_COLORS[r.link] || COLORS.stale}99`;
+      for (const segment of r.segments) this.polyline(ctx, segment, style, r.picked ? 2 : 1.5);
     }
-    const mission = scene.mission || [];
-    this.polyline(ctx, mission, '#2563eb', 2);
-    const target = scene.target ?? null;
-    if (target !== null && mission[target]) {
-      const s = this.toScreen(mission[target]);
-      ctx.strokeStyle = 'rgba(220,38,38,.6)'; ctx.lineWidth = 1.5; ctx.setLineDash([3, 3]);
+    const mission = scene.mission;
+    const modified = scene.draftState === 'modified' || scene.draftState === 'new';
+    this.polyline(ctx, mission, COLORS.mission, modified ? 1.5 : 2.5);
+    if (scene.target !== null && mission[scene.target] && scene.dT) {
+      const s = this.toScreen(mission[scene.target]);
+      ctx.strokeStyle = 'rgba(185,28,28,.6)'; ctx.lineWidth = 1.5; ctx.setLineDash([3, 3]);
       ctx.beginPath(); ctx.arc(s.x, s.y, scene.dT * this.scale, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
     }
-    this.waypoints(ctx, mission, '#2563eb', { numbered: true, target });
-    if (!scene.draftIsMission) {
-      this.polyline(ctx, scene.draft, '#ea580c', 2, [6, 4]);
-      this.waypoints(ctx, scene.draft, '#ea580c', { numbered: mission.length === 0, selected: scene.selected });
+    this.waypoints(ctx, mission, COLORS.mission, { numbered: !modified, target: scene.target, radius: modified ? 3.5 : 4.5, selected: modified ? null : scene.selected });
+    if (modified) {
+      this.polyline(ctx, scene.draft, COLORS.draft, 3, [8, 4]);
+      this.waypoints(ctx, scene.draft, COLORS.draft, { numbered: true, selected: scene.selected, radius: 5 });
     }
-    if (scene.stroke) this.polyline(ctx, scene.stroke, '#ea580c', 1.5);
-    this.polyline(ctx, scene.trail, scene.stale ? '#b6bcc6' : '#16a34a', 2);
-    if (scene.pose) this.robot(ctx, scene.pose, scene.stale);
-  }
-
-  obstacle(ctx, o) {
-    ctx.fillStyle = 'rgba(107,114,128,.35)';
-    ctx.beginPath();
-    if (o.circle) {
-      const s = this.toScreen(o.circle);
-      ctx.arc(s.x, s.y, o.circle.r * this.scale, 0, 2 * Math.PI);
-    } else if (o.rect) {
-      const a = this.toScreen({ x: o.rect.x0, y: o.rect.y1 }), b = this.toScreen({ x: o.rect.x1, y: o.rect.y0 });
-      ctx.rect(a.x, a.y, b.x - a.x, b.y - a.y);
-    } else if (o.polygon) {
-      o.polygon.points.forEach((p, i) => { const s = this.toScreen(p); if (i) ctx.lineTo(s.x, s.y); else ctx.moveTo(s.x, s.y); });
-      ctx.closePath();
+    if (scene.stroke) this.polyline(ctx, scene.stroke, COLORS.draft, 1.5);
+    if (run) {
+      this.polyline(ctx, run.mission, 'rgba(124,58,237,.5)', 2, [4, 4]);
+      this.polyline(ctx, run.track, COLORS.run, run.replay ? 1.5 : 3);
+      if (run.replay) {
+        this.polyline(ctx, run.replay.done, COLORS.run, 3.5);
+        this.robot(ctx, { pose: run.replay.pose, color: COLORS.run, label: `replay ${run.replay.t.toFixed(1)} s`, ghost: true, picked: true });
+      }
     }
-    ctx.fill();
-  }
-
-  robot(ctx, pose, stale) {
-    const s = this.toScreen(pose);
-    const r = Math.max(4, ROBOT_RADIUS_MM * this.scale);
-    ctx.fillStyle = stale ? 'rgba(156,163,175,.5)' : 'rgba(22,163,74,.25)';
-    ctx.strokeStyle = stale ? '#9ca3af' : '#15803d';
-    ctx.lineWidth = 2;
-    ctx.beginPath(); ctx.arc(s.x, s.y, r, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
-    ctx.beginPath(); ctx.moveTo(s.x, s.y); ctx.lineTo(s.x + Math.cos(pose.theta) * r * 1.4, s.y - Math.sin(pose.theta) * r * 1.4); ctx.stroke();
+    for (const r of scene.robots) if (r.pose && !r.picked) this.robot(ctx, r);
+    for (const r of scene.robots) if (r.pose && r.picked) this.robot(ctx, r);
   }
 }

@@ -54,3 +54,44 @@ export class ParamsForm {
     return values;
   }
 }
+
+/** The parameters panel of the picked robot: the form, Apply and Paper defaults. */
+export class ParamsPanel {
+  constructor({ api, board }) {
+    Object.assign(this, { api, board });
+    this.robot = null;
+    this.form = null;
+    const $ = (id) => document.getElementById(id);
+    $('apply-params').onclick = async () => {
+      this.board.on('command');
+      $('params-result').textContent = '';
+      try {
+        const form = await this.ready();
+        await this.api('PUT', `/api/robots/${this.robot}/params`, form.values());
+        $('params-result').textContent = 'applied';
+      } catch (error) {
+        this.board.show(error.message, 'command');
+      }
+    };
+    $('default-params').onclick = async () => (await this.ready()).showDefaults();
+  }
+
+  /** The form, once the daemon's parameter table has arrived (asked again after a failure). */
+  ready() {
+    if (!this.form) {
+      this.form = this.api('GET', '/api/params').then(({ table, orders }) => new ParamsForm(document.getElementById('params-form'), table, orders));
+      this.form.catch(() => { this.form = null; });
+    }
+    return this.form;
+  }
+
+  async setRobot(name) {
+    this.robot = name;
+    try {
+      const [form, values] = await Promise.all([this.ready(), this.api('GET', `/api/robots/${name}/params`)]);
+      if (name === this.robot) form.show(values);
+    } catch (error) {
+      this.board.show(`parameters of ${name}: ${error.message}`, 'command');
+    }
+  }
+}
