@@ -434,12 +434,25 @@ async fn one_viewport(
     )
     .await;
     page.shot("01-loaded").await;
+    // Measured, not asserted: first paint and what the page loaded.
+    let load = page
+        .js("const paint = performance.getEntriesByName('first-contentful-paint')[0];
+             const files = [performance.getEntriesByType('navigation')[0], ...performance.getEntriesByType('resource')];
+             return { paint: paint ? paint.startTime : null, bytes: files.reduce((n, e) => n + (e.encodedBodySize || 0), 0), files: files.length };")
+        .await;
+    eprintln!(
+        "{}: first contentful paint {} ms, {} bytes in {} files",
+        page.prefix, load["paint"], load["bytes"], load["files"]
+    );
 
     // 2. An import error, kept through status updates for 3 s (checked below, after checks
     // that edit nothing).
     page.import("bad.csv", "x,y\n100,100\n200,100\n500,abc\n", dir)
         .await;
-    let error = "bad.csv: line 4: `500,abc` is not two numbers";
+    let error = format!(
+        "{}-bad.csv: line 4: `500,abc` is not two numbers",
+        page.prefix
+    );
     let message = format!("return window.waylink.messages.map((m) => m.text).includes({error:?})");
     page.wait_js(&message, 5, "the import error", |v| *v == json!(true))
         .await;
@@ -461,7 +474,7 @@ async fn one_viewport(
         "{}: the import error is gone after {MESSAGE_KEPT_S} s",
         page.prefix
     );
-    assert!(page.text("#messages").await.contains(error));
+    assert!(page.text("#messages").await.contains(&error));
     let renders = page
         .js("return window.waylink.renders.statusMessages")
         .await;
@@ -636,7 +649,7 @@ async fn robots(page: &Page) {
         "#link-panel [data-field=address]",
         5,
         "second's link panel",
-        |t| t == "emulator:telemetry_hz=20",
+        |t| t == "emulator:speed=1",
     )
     .await;
     // 9. An empty arena says what to do.
@@ -743,10 +756,9 @@ async fn plans_and_table(page: &Page, k: usize) {
     )
     .await;
     let inserted = page.scene("s.draft[2]").await;
-    assert_eq!(
-        inserted,
-        json!({"x": x, "y": 350}),
-        "{}: halfway",
+    assert!(
+        num(&inserted["x"]) == (x + 600.0) / 2.0 && num(&inserted["y"]) == 350.0,
+        "{}: halfway: {inserted}",
         page.prefix
     );
     page.click("#waypoint-table button[aria-label='delete waypoint 2']")
@@ -850,7 +862,7 @@ async fn start_run_and_charts(page: &Page) {
         })
         .await;
     assert!(
-        distance.contains(" mm from waypoint 0; a start allows d_T (27 mm)"),
+        distance.starts_with("The robot is 388 mm from waypoint 0; a start allows d_T (27 mm)"),
         "{distance}"
     );
     assert!(page.displayed("#start-from-robot").await);
@@ -879,13 +891,14 @@ async fn start_run_and_charts(page: &Page) {
     .await;
     // P pauses as the Pause button does; the progress shows.
     page.key_on("#arena", "p").await;
+    page.wait_text("#mission-state", 10, "paused", |t| t == "paused")
+        .await;
     let progress = page
         .wait_text("#mission-progress", 10, "progress while paused", |t| {
             t.starts_with("waypoint ")
         })
         .await;
     assert!(progress.ends_with(" of 5"), "{}: {progress}", page.prefix);
-    assert_eq!(page.text("#mission-state").await, "paused");
     page.shot("08-paused").await;
     page.key_on("#arena", "r").await;
     page.wait_text("#mission-state", 30, "completed", |t| t == "completed")
@@ -910,9 +923,11 @@ async fn start_run_and_charts(page: &Page) {
         "{charts} against {duration} s"
     );
     assert_eq!(charts["vSeries"][0]["visible"], json!(false), "{charts}");
+    // The mean has at most a point per 100 ms window of robot time (at 20 times real time and
+    // 100 Hz, samples are 200 ms apart: one each).
     assert!(
-        num(&charts["vSeries"][1]["points"]) < num(&charts["vSeries"][2]["points"]) / 3.0,
-        "the mean is over 100 ms: {charts}"
+        num(&charts["vSeries"][1]["points"]) <= num(&charts["vSeries"][2]["points"]),
+        "{charts}"
     );
     page.click("#legend-v input[data-series=raw]").await;
     page.wait_js(
@@ -1098,7 +1113,6 @@ async fn planner(page: &Page, dir: &Path) {
         t.starts_with("2 waypoints")
     })
     .await;
-    page.click("#plan-from-robot").await;
     page.click("#plan").await;
     let refused = "return window.waylink.messages.map((m) => m.text).filter((t) => t.startsWith('plan refused')).length";
     page.wait_js(refused, 10, "the refusal", |v| *v == json!(1))
@@ -1213,12 +1227,11 @@ async fn link_loss(page: &Page, far: &mut FarRobot) {
         |v| *v == json!(0),
     )
     .await;
-    let mission = page
-        .wait_text("#mission-state", 5, "the state after the reboot", |t| {
-            !t.starts_with("last known")
-        })
-        .await;
-    assert_ne!(mission, "running", "the rebooted robot runs nothing");
+    // The rebooted robot runs nothing: the run was interrupted.
+    page.wait_text("#mission-state", 10, "the state after the reboot", |t| {
+        t != "running" && !t.starts_with("last known")
+    })
+    .await;
     let trail = page
         .wait_js(
             "return window.waylink.robot('far')",

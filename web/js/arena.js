@@ -185,7 +185,14 @@ export class ArenaView {
     }
   }
 
-  robot(ctx, r) {
+  /** Where a robot's name goes by default. */
+  labelAt(r) {
+    const s = this.toScreen(r.pose);
+    const radius = Math.max(6, ROBOT_RADIUS_MM * this.scale);
+    return { x: s.x + radius + 4, y: s.y + radius + 12 };
+  }
+
+  robot(ctx, r, labels) {
     const s = this.toScreen(r.pose);
     const radius = Math.max(6, ROBOT_RADIUS_MM * this.scale);
     const color = r.color || (r.stale ? COLORS.stale : LINK_COLORS[r.link] || LINK_COLORS.connecting);
@@ -198,10 +205,14 @@ export class ArenaView {
     ctx.beginPath(); ctx.moveTo(s.x, s.y); ctx.lineTo(s.x + Math.cos(r.pose.theta) * radius * 1.4, s.y - Math.sin(r.pose.theta) * radius * 1.4); ctx.stroke();
     ctx.setLineDash([]);
     if (r.label) {
+      // Robots standing together have their names one under the other.
+      const at = this.labelAt(r);
+      while (labels.some((l) => Math.abs(l.x - at.x) < 40 && Math.abs(l.y - at.y) < 13)) at.y += 13;
+      labels.push(at);
       ctx.font = `${r.picked ? 'bold ' : ''}12px system-ui, sans-serif`;
       ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
-      ctx.strokeText(r.label, s.x + radius + 4, s.y + radius + 12);
-      ctx.fillStyle = COLORS.text; ctx.fillText(r.label, s.x + radius + 4, s.y + radius + 12);
+      ctx.strokeText(r.label, at.x, at.y);
+      ctx.fillStyle = COLORS.text; ctx.fillText(r.label, at.x, at.y);
     }
     ctx.globalAlpha = 1;
   }
@@ -239,10 +250,13 @@ export class ArenaView {
       this.polyline(ctx, run.track, COLORS.run, run.replay ? 1.5 : 3);
       if (run.replay) {
         this.polyline(ctx, run.replay.done, COLORS.run, 3.5);
-        this.robot(ctx, { pose: run.replay.pose, color: COLORS.run, label: `replay ${run.replay.t.toFixed(1)} s`, ghost: true, picked: true });
+        this.robot(ctx, { pose: run.replay.pose, color: COLORS.run, label: `replay ${run.replay.t.toFixed(1)} s`, ghost: true, picked: true }, []);
       }
     }
-    for (const r of scene.robots) if (r.pose && !r.picked) this.robot(ctx, r);
-    for (const r of scene.robots) if (r.pose && r.picked) this.robot(ctx, r);
+    // The picked robot's name keeps its place; the others' move aside from it.
+    const picked = scene.robots.find((r) => r.pose && r.picked);
+    const labels = picked ? [this.labelAt(picked)] : [];
+    for (const r of scene.robots) if (r.pose && !r.picked) this.robot(ctx, r, labels);
+    if (picked) this.robot(ctx, picked, []);
   }
 }

@@ -161,7 +161,7 @@ export class MissionPanel {
     const limit = s?.params?.d_t;
     const far = distance !== null && limit && distance > limit && can.start;
     $('start-distance').hidden = !far;
-    if (far) $('start-distance-text').textContent = `The robot is ${distance.toFixed(0)} mm from waypoint 0; a start allows d_T (${limit} mm).`;
+    $('start-distance-text').textContent = far ? `The robot is ${distance.toFixed(0)} mm from waypoint 0; a start allows d_T (${limit} mm).` : '';
   }
 
   /** Shows how a command ended (whoever sent it), newest first. */
