@@ -502,7 +502,7 @@ async fn one_viewport(
     );
 }
 
-/// 1. The arena usable, nothing wider than the viewport, help reachable, charts in their row.
+/// Item 1: the arena usable, nothing wider than the viewport, help reachable, charts in their row.
 async fn layout(page: &Page, width: u32, height: u32) {
     let m = page
         .js("const r = (id) => document.getElementById(id).getBoundingClientRect().toJSON();
@@ -589,7 +589,7 @@ async fn layout(page: &Page, width: u32, height: u32) {
     page.js("window.scrollTo(0, 0)").await;
 }
 
-/// 3. The arena outline fitted on first load: the whole table on the canvas, filling it.
+/// Item 3: the arena outline fitted on first load: the whole table on the canvas, filling it.
 async fn arena_fitted(page: &Page) {
     let m = page
         .js("const v = window.waylink.view; const a = window.waylink.scene.arena;
@@ -615,7 +615,7 @@ async fn arena_fitted(page: &Page) {
     );
 }
 
-/// 10. Every robot drawn at once; clicking one picks it, and the panels follow.
+/// Item 10: every robot drawn at once; clicking one picks it, and the panels follow.
 async fn robots(page: &Page) {
     let drawn = page
         .scene("s.robots.map((r) => [r.name, r.picked, !!r.pose])")
@@ -671,7 +671,7 @@ async fn robots(page: &Page) {
     .await;
 }
 
-/// 11. The audit, names, pressed states, focusable canvas, the Import focus ring.
+/// Item 11: the audit, names, pressed states, focusable canvas, the Import focus ring.
 async fn accessibility(page: &Page) {
     let violations = page.audit().await;
     assert_eq!(violations, json!([]), "{}: axe-core", page.prefix);
@@ -696,7 +696,7 @@ async fn accessibility(page: &Page) {
     );
 }
 
-/// 4 and 9. The waypoint table edits the path drawn on the canvas; the edit is marked against
+/// Items 4 and 9: the waypoint table edits the path drawn on the canvas; the edit is marked against
 /// the robot's mission; an upload keeps the view; nudging.
 async fn plans_and_table(page: &Page, k: usize) {
     page.click("#example-rectangle").await;
@@ -844,7 +844,7 @@ async fn plans_and_table(page: &Page, k: usize) {
     .await;
 }
 
-/// 5, 6 and 9. Away from the start, the distance and "Start from the robot"; the progress
+/// Items 5, 6 and 9: away from the start, the distance and "Start from the robot"; the progress
 /// while paused (keys as buttons); charts over the run's own time.
 async fn start_run_and_charts(page: &Page) {
     let (code, _) = http(
@@ -976,7 +976,7 @@ async fn start_run_and_charts(page: &Page) {
     .await;
 }
 
-/// 7. A run shown over the dimmed trail with its charts and both metrics; replayed with the
+/// Item 7: a run shown over the dimmed trail with its charts and both metrics; replayed with the
 /// scrubber; cleared.
 async fn runs_and_replay(page: &Page) {
     page.wait_js(
@@ -1074,7 +1074,7 @@ async fn runs_and_replay(page: &Page) {
     .await;
 }
 
-/// 3, 5 and 2. The paper's obstacles, numbered; one selected on the canvas and deleted; a
+/// Items 3, 5 and 2: the paper's obstacles, numbered; one selected on the canvas and deleted; a
 /// planner refusal kept; a plan from the robot.
 async fn planner(page: &Page, dir: &Path) {
     page.click("#example-plan").await;
@@ -1156,7 +1156,7 @@ async fn planner(page: &Page, dir: &Path) {
     page.shot("12-planned-from-robot").await;
 }
 
-/// 8. The far robot runs, its link goes: the last known state with its age, keys as buttons,
+/// Item 8: the far robot runs, its link goes: the last known state with its age, keys as buttons,
 /// errors cleared on reconnect, its trail broken across the reboot.
 async fn link_loss(page: &Page, far: &mut FarRobot) {
     page.js("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));").await;

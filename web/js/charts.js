@@ -111,6 +111,15 @@ export class ChartPanel {
     this.caption.textContent = this.run ? `charts: ${this.run.label}` : 'charts: the current run, live';
   }
 
+  /** What the charts show, in numbers (for the browser tests). */
+  summary() {
+    const d = this.data();
+    return {
+      run: !!this.run, samples: d.t.length, tEnd: d.t[d.t.length - 1] ?? null, vWindow: this.vChart.shown(),
+      vSeries: this.vChart.series.map((s) => ({ name: s.name, visible: s.visible, points: s.t.length })),
+    };
+  }
+
   /** The data drawn now. */
   data() {
     return this.run || this.live;

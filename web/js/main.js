@@ -259,8 +259,5 @@ window.waylink = {
     const r = fleet.get(name);
     return r && { name, link: r.status?.link, pose: r.pose, trailPoints: r.trail.count, trailSegments: r.trail.segments.length };
   },
-  charts: () => {
-    const d = charts.data();
-    return { run: !!charts.run, samples: d.t.length, tEnd: d.t[d.t.length - 1] ?? null, vWindow: charts.vChart.shown(), vSeries: charts.vChart.series.map((s) => ({ name: s.name, visible: s.visible, points: s.t.length })) };
-  },
+  charts: () => charts.summary(),
 };

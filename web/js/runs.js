@@ -30,7 +30,7 @@ export class RunsPanel {
   constructor({ board, charts, onChange }) {
     Object.assign(this, { board, charts, onChange });
     this.robot = null;
-    this.shown = null; // { id, report, samples, replayT, playing }
+    this.shown = null; // { id, report, track, samples, source, replayT, playing }
     this.lastFrame = null;
     $('run-clear').onclick = () => this.clear();
     $('replay-scrubber').oninput = () => this.seek((Number($('replay-scrubber').value) / SCRUB_STEPS) * this.length());
@@ -106,7 +106,8 @@ export class RunsPanel {
         try { samples = await api('GET', `/api/runs/${id}/samples`); } catch { samples = null; }
       }
       if (!samples || samples.t_ms.length < 2) { samples = fromTrack(report.track); source = 'track'; }
-      this.shown = { id, report, samples, source, replayT: null, playing: false };
+      const track = report.track.map(([x, y]) => ({ x, y }));
+      this.shown = { id, report, track, samples, source, replayT: null, playing: false };
       const label = `run ended ${new Date(report.ended_at_ms).toLocaleTimeString()} (${report.outcome})`;
       if (source === 'recording') this.charts.showRun(samples, label);
       else this.charts.showLive();
@@ -203,12 +204,11 @@ export class RunsPanel {
   overlay() {
     const s = this.shown;
     if (!s) return null;
-    const track = s.report.track.map(([x, y]) => ({ x, y }));
     let replay = null;
     if (s.replayT !== null) {
       const pose = poseAt(s.samples, s.replayT);
       if (pose) replay = { pose, t: s.replayT, done: trackUpTo(s.samples, pose.index).concat([pose]) };
     }
-    return { mission: s.report.mission, track, replay };
+    return { mission: s.report.mission, track: s.track, replay };
   }
 }
