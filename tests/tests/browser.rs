@@ -135,7 +135,13 @@ impl Page {
         value.as_str().unwrap().to_string()
     }
 
+    /// Clicks `css`, scrolled to the middle of the screen first (as an operator does; on a phone
+    /// the messages cover the screen's bottom).
     async fn click(&self, css: &str) {
+        self.js(&format!(
+            "document.querySelector({css:?}).scrollIntoView({{block: 'center'}})"
+        ))
+        .await;
         let element = self.client.find(Locator::Css(css)).await.unwrap();
         element
             .click()
@@ -475,6 +481,14 @@ async fn one_viewport(
         page.prefix
     );
     assert!(page.text("#messages").await.contains(&error));
+    let rect = page
+        .js("window.scrollTo(0, 0); const r = document.querySelector('#messages li').getBoundingClientRect(); return [r.top, r.bottom, window.innerHeight];")
+        .await;
+    assert!(
+        num(&rect[0]) >= 0.0 && num(&rect[1]) <= num(&rect[2]),
+        "{}: the message is out of sight: {rect}",
+        page.prefix
+    );
     let renders = page
         .js("return window.waylink.renders.statusMessages")
         .await;
