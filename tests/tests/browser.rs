@@ -1,5 +1,5 @@
 //! The browser UI in headless Chromium (Debian's `chromium` and `chromium-driver`), driven
-//! through WebDriver against a real `waylinkd` with three robots: `emu` (emulated, 20 times
+//! through WebDriver against a real `waylinkd` with three robots: `emu` (emulated, 10 times
 //! real time), `second` (emulated, standing elsewhere on the arena) and `far` (an emulator
 //! process on TCP, killed and restarted to cut the link). The page is tried at 390×844,
 //! 1280×800 and 1920×1080; at each size, in one pass, every item of the operator UI:
@@ -369,7 +369,7 @@ async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
     let daemon = Daemon::start(
         &dir.0,
         &[
-            "emu=emulator:speed=20,telemetry_hz=100".to_string(),
+            "emu=emulator:speed=10,telemetry_hz=100".to_string(),
             "second=emulator:telemetry_hz=20".to_string(),
             format!("far=tcp:127.0.0.1:{}", far.port),
         ],
@@ -680,7 +680,7 @@ async fn robots(page: &Page) {
         "#link-panel [data-field=address]",
         5,
         "emu's link panel",
-        |t| t.starts_with("emulator:speed=20"),
+        |t| t.starts_with("emulator:speed=10"),
     )
     .await;
 }
@@ -896,6 +896,10 @@ async fn start_run_and_charts(page: &Page) {
     page.click("#start-from-robot").await;
     page.wait_text("#mission-state", 15, "running", |t| t == "running")
         .await;
+    // P pauses as the Pause button does; the progress shows.
+    page.key_on("#arena", "p").await;
+    page.wait_text("#mission-state", 10, "paused", |t| t == "paused")
+        .await;
     page.wait_js(
         "return window.waylink.messages.length",
         5,
@@ -903,10 +907,6 @@ async fn start_run_and_charts(page: &Page) {
         |v| *v == json!(0),
     )
     .await;
-    // P pauses as the Pause button does; the progress shows.
-    page.key_on("#arena", "p").await;
-    page.wait_text("#mission-state", 10, "paused", |t| t == "paused")
-        .await;
     let progress = page
         .wait_text("#mission-progress", 10, "progress while paused", |t| {
             t.starts_with("waypoint ")
@@ -937,8 +937,8 @@ async fn start_run_and_charts(page: &Page) {
         "{charts} against {duration} s"
     );
     assert_eq!(charts["vSeries"][0]["visible"], json!(false), "{charts}");
-    // The mean has at most a point per 100 ms window of robot time (at 20 times real time and
-    // 100 Hz, samples are 200 ms apart: one each).
+    // The mean has at most a point per 100 ms window of robot time (at 10 times real time and
+    // 100 Hz, samples are 100 ms apart: about one each).
     assert!(
         num(&charts["vSeries"][1]["points"]) <= num(&charts["vSeries"][2]["points"]),
         "{charts}"

@@ -24,6 +24,10 @@ test('telemetry messages update the status without changing the old object', () 
   assert.equal(up.mission.state, 'uploading');
   assert.equal(merge(s, { type: 'upload', state: 'completed' }).mission.state, 'running');
   assert.equal(merge(s, { type: 'command' }), s);
+  const ready = { ...s, mission: { ...s.mission, state: 'ready' } };
+  assert.equal(merge(ready, { type: 'mission', event: 'started' }).mission.state, 'running');
+  assert.equal(merge(s, { type: 'mission', event: 'failsafe' }).mission.state, 'aborted');
+  assert.equal(merge(s, { type: 'mission', event: 'waypoint_reached' }), s);
   assert.equal(merge(null, { type: 'stats' }), null);
 });
 

@@ -168,6 +168,7 @@ function onPickedMessage(robot, m, reconnected) {
     case 'mission':
       if (m.event === 'started') { liveRun = `started ${++runsStarted}`; charts.clearLive(); }
       if (RUN_ENDS.includes(m.event)) liveRun = null;
+      if (m.event === 'started' || RUN_ENDS.includes(m.event)) { counts.statusMessages++; renderStatus(robot); }
       if (m.event === 'accepted') mission.loadMission();
       break;
     case 'run':

@@ -21,6 +21,11 @@ export function merge(status, m) {
       return status && { ...status, link: m.state, reason: m.reason };
     case 'pose':
       return status && { ...status, pose: m };
+    case 'mission': {
+      // The events that change the state say so at once (the next `stats` confirms it).
+      const state = { started: 'running', completed: 'completed', aborted: 'aborted', failsafe: 'aborted', stalled: 'stalled' }[m.event];
+      return status && state ? { ...status, mission: { ...status.mission, state } } : status;
+    }
     case 'upload':
       return status && {
         ...status,
