@@ -689,6 +689,20 @@ async fn robots(page: &Page) {
 async fn accessibility(page: &Page) {
     let violations = page.audit().await;
     assert_eq!(violations, json!([]), "{}: axe-core", page.prefix);
+    // The audit does see a violation: an input without a name, planted and removed.
+    page.js(
+        "const i = document.createElement('input'); i.id = 'axe-probe'; document.body.append(i);",
+    )
+    .await;
+    let planted = page.audit().await;
+    page.js("document.getElementById('axe-probe').remove()")
+        .await;
+    assert!(
+        planted
+            .as_array()
+            .is_some_and(|v| v.iter().any(|v| v["id"] == "label")),
+        "{planted}"
+    );
     let m = page
         .js("const name = (id) => document.getElementById(id).getAttribute('aria-label') || document.getElementById(id).textContent;
              document.getElementById('import-file').focus();
@@ -1060,6 +1074,14 @@ async fn runs_and_replay(page: &Page) {
     });
     assert!(near_track, "the replayed pose {half} lies on the track");
     page.shot("10-replay").await;
+    // The audit again, with the run's view, the waypoint table and the charts' legends shown.
+    let violations = page.audit().await;
+    assert_eq!(
+        violations,
+        json!([]),
+        "{}: axe-core, a run shown",
+        page.prefix
+    );
     page.set_value("#replay-scrubber", "1000").await;
     let end = page
         .wait_js(
