@@ -1,9 +1,13 @@
 // A time chart on a canvas: series of (time, value) drawn in order (the last on top), fixed
 // reference lines (v_r, v_max), a time window that follows the data until the operator zooms
 // (wheel, + / −) or pans (drag, ← / →), and is reset by a double click or 0; hovering shows
-// every visible series' value at that time, drawn and written to `readout`.
+// every visible series' value at that time, drawn and written to `readout`. A gap in the
+// samples (a pause, an outage) breaks the lines.
 
 import { nearest, panWindow, ticks, valueRange, visibleRange, zoomWindow } from './series.js';
+
+/** Samples further apart than this (s: a pause, an outage) are not joined by a line. */
+const MAX_GAP_S = 1;
 
 export class TimeChart {
   constructor(canvas, readout, { title, unit }) {
@@ -148,6 +152,7 @@ export class TimeChart {
       for (let i = i0; i < i1; i++) {
         const v = s.v[i];
         if (!Number.isFinite(v)) { started = false; continue; }
+        if (i > 0 && s.t[i] - s.t[i - 1] > MAX_GAP_S) started = false;
         if (started) ctx.lineTo(x(s.t[i]), y(v)); else { ctx.moveTo(x(s.t[i]), y(v)); started = true; }
       }
       ctx.stroke();
