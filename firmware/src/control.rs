@@ -6,10 +6,13 @@
 //! (eq 8), pose error (eqs 5–6), Kanayama law (eq 7), user limits (eqs 9–16), motor limit
 //! (eqs 17–24), wheel increments (eqs 4, 26), pipelined by the command delay. At every tick
 //! ([`Drive::tick`]): stepper accumulators (eqs 27–30) and dead reckoning (eqs 3, 31).
-//! [`Drive::run_period`] runs a whole period at once, for the simulator.
+//! A board runs them as such, one tick at a time, to emit each step's pulse.
+//! [`Drive::run_period`] runs a whole period at once for the simulator, in work per step
+//! rather than per tick ([`Drive::run_period_stepped`]), with the same results bit for bit.
 
 use core::f64::consts::PI;
 
+use crate::metrics::Segment;
 use crate::params::{IncrementMode, MAX_COMMAND_DELAY, RobotParams};
 
 /// A point of the path, mm.
@@ -39,6 +42,15 @@ pub trait Waypoints {
     fn count(&self) -> usize;
     /// Waypoint `index`, if there is one.
     fn waypoint(&self, index: usize) -> Option<Point>;
+    /// The segment from waypoint `index` to the next, if both exist. Computed from the two
+    /// waypoints unless the list keeps its segments ready (the simulator's does).
+    #[inline]
+    fn segment(&self, index: usize) -> Option<Segment> {
+        Some(Segment::new(
+            self.waypoint(index)?,
+            self.waypoint(index.checked_add(1)?)?,
+        ))
+    }
 }
 
 impl Waypoints for [Point] {
@@ -83,6 +95,11 @@ pub fn sin_cos(theta: f64) -> (f64, f64) {
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(angle: f64) -> f64 {
+    // Already in range: `%` would return the angle unchanged (|angle| < 2π) and neither
+    // correction applies, so this is the same result without the remainder's cost.
+    if angle > -PI && angle <= PI {
+        return angle;
+    }
     let mut a = angle % (2.0 * PI);
     if a > PI {
         a -= 2.0 * PI;
@@ -181,10 +198,18 @@ pub fn motor_limit(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
     let a = p.motor_speed_limit();
     let s = v + (p.track_width * omega / 2.0).abs();
     if s > a {
-        (v * a / s, omega * a / s)
+        scale_to_limit(v, omega, a, s)
     } else {
         (v, omega)
     }
+}
+
+/// The scaling of [`motor_limit`], apart: the limit is rarely reached (never with the
+/// paper's limits), and out of line the divisions stay off the path of every other period.
+#[cold]
+#[inline(never)]
+fn scale_to_limit(v: f64, omega: f64, a: f64, s: f64) -> (f64, f64) {
+    (v * a / s, omega * a / s)
 }
 
 /// Eq 4: body velocities to wheel angular velocities (ω1 right, ω2 left), rad/s.
@@ -392,8 +417,14 @@ impl Drive {
         );
         let slots = self.params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
-        let applied = self.pipeline[(self.pipeline_head + 1) % slots];
-        self.pipeline_head = (self.pipeline_head + 1) % slots;
+        // The next slot of the ring, without a division: pipeline_head < slots.
+        let next = if self.pipeline_head + 1 == slots {
+            0
+        } else {
+            self.pipeline_head + 1
+        };
+        let applied = self.pipeline[next];
+        self.pipeline_head = next;
         match self.params.increment {
             IncrementMode::PerPeriod => {
                 self.accumulators[0] += applied.dtheta_right;
@@ -422,24 +453,40 @@ impl Drive {
     pub fn tick(&mut self) -> [i32; 2] {
         self.accumulators[0] += self.per_tick[0];
         self.accumulators[1] += self.per_tick[1];
-        let right = stepper_tick(&mut self.accumulators[0], self.beta);
-        let left = stepper_tick(&mut self.accumulators[1], self.beta);
-        if right != 0 || left != 0 {
-            self.steps[0] += i64::from(right);
-            self.steps[1] += i64::from(left);
-            self.integrate(right, left);
+        let steps = self.stepper_ticks();
+        if steps != [0, 0] {
+            self.take_steps(steps);
         }
-        [right, left]
+        steps
+    }
+
+    /// Eqs 28–29 for both wheels.
+    #[inline]
+    fn stepper_ticks(&mut self) -> [i32; 2] {
+        [
+            stepper_tick(&mut self.accumulators[0], self.beta),
+            stepper_tick(&mut self.accumulators[1], self.beta),
+        ]
+    }
+
+    /// The rest of a tick with a step: the step counts and the dead reckoning.
+    #[inline]
+    fn take_steps(&mut self, [right, left]: [i32; 2]) {
+        self.steps[0] += i64::from(right);
+        self.steps[1] += i64::from(left);
+        self.integrate(right, left);
     }
 
     /// Runs one whole control period along `path`: [`begin_period`](Self::begin_period) and
-    /// its ticks.
+    /// its ticks, in work per step ([`run_period_stepped`](Self::run_period_stepped)).
     pub fn run_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
-        self.run_period_observed(path, |_, _| {})
+        self.run_period_stepped(path, |_, _| {})
     }
 
-    /// As [`run_period`](Self::run_period), calling `on_tick(right, left)` with every tick's
-    /// steps (for a true-pose model beside the dead-reckoned one).
+    /// Runs one whole control period along `path` tick by tick, as a board runs it
+    /// ([`begin_period`](Self::begin_period), then [`tick`](Self::tick) after tick), calling
+    /// `on_tick(right, left)` with every tick's steps (for a true-pose model beside the
+    /// dead-reckoned one).
     pub fn run_period_observed<W: Waypoints + ?Sized>(
         &mut self,
         path: &W,
@@ -456,6 +503,53 @@ impl Drive {
             on_tick(right, left);
         }
         report
+    }
+
+    /// The period of [`run_period_observed`](Self::run_period_observed), bit for bit, in work
+    /// per step instead of per tick: `on_step(right, left)` is called for the ticks with a
+    /// step only, in order (a tick without one changes nothing but the accumulators).
+    ///
+    /// With [`IncrementMode::PerPeriod`] a wheel's accumulator changes only when the wheel
+    /// steps (the per-tick increment is +0.0, and adding +0.0 leaves every accumulator value
+    /// as it is: they are never −0.0), so the first tick at which neither wheel steps is
+    /// followed by no step until the next period, and the ticks from there are skipped. With
+    /// [`IncrementMode::PerTick`] the accumulators are summed tick by tick exactly as
+    /// [`tick`](Self::tick) sums them, and only a tick at which one reaches ±β does the rest
+    /// of a tick's work.
+    pub fn run_period_stepped<W: Waypoints + ?Sized>(
+        &mut self,
+        path: &W,
+        mut on_step: impl FnMut(i32, i32),
+    ) -> PeriodReport {
+        let mut report = self.begin_period(path);
+        if report.completed {
+            return report;
+        }
+        let per_period = self.params.increment == IncrementMode::PerPeriod;
+        for _ in 0..self.params.ticks_per_period {
+            if !per_period {
+                self.accumulators[0] += self.per_tick[0];
+                self.accumulators[1] += self.per_tick[1];
+            }
+            let steps = self.stepper_ticks();
+            if steps == [0, 0] {
+                if per_period {
+                    break;
+                }
+                continue;
+            }
+            self.take_steps(steps);
+            report.steps[0] += steps[0];
+            report.steps[1] += steps[1];
+            on_step(steps[0], steps[1]);
+        }
+        report
+    }
+
+    /// `(sin θ, cos θ)` of the dead-reckoned heading as the drive keeps them: bit for bit
+    /// [`sin_cos`] of [`pose`](Self::pose)'s θ, without computing it again.
+    pub fn heading_sin_cos(&self) -> (f64, f64) {
+        (self.sin_theta, self.cos_theta)
     }
 
     /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
@@ -564,19 +658,24 @@ impl StallDetector {
     /// been missing for the timeout.
     #[inline]
     pub fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<Stall> {
-        let heading = error.theta().abs();
         if target != self.target {
             self.reset();
             self.target = target;
         }
         let closer = error.distance <= self.best_distance - STALL_PROGRESS_MM;
-        let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
         if closer {
             self.best_distance = error.distance;
         }
-        if aimed {
-            self.best_heading = heading;
-        }
+        // Once the best heading is under STALL_PROGRESS_RAD, the bound below is negative and
+        // no |θ_e| can reach it: the answer is known without the arctangent.
+        let aimed = self.best_heading >= STALL_PROGRESS_RAD && {
+            let heading = error.theta().abs();
+            let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+            if aimed {
+                self.best_heading = heading;
+            }
+            aimed
+        };
         if closer || aimed {
             self.since_ms = now_ms;
             return None;
@@ -611,6 +710,28 @@ mod tests {
         assert!(close(wrap_angle(3.0 * PI / 2.0), -PI / 2.0));
         assert!(close(wrap_angle(7.0), 7.0 - 2.0 * PI));
         assert!(close(wrap_angle(-7.0), 2.0 * PI - 7.0));
+    }
+
+    #[test]
+    fn an_angle_in_range_is_returned_as_it_is() {
+        let mut angle = -PI;
+        while angle <= PI {
+            let wrapped = wrap_angle(angle);
+            if angle == -PI {
+                assert_eq!(wrapped, PI);
+            } else {
+                assert_eq!(wrapped.to_bits(), angle.to_bits(), "{angle}");
+                // The remainder the fast path skips would give the same bits.
+                assert_eq!((angle % (2.0 * PI)).to_bits(), angle.to_bits());
+            }
+            angle += 0.001_234_567;
+        }
+        assert_eq!(wrap_angle(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(wrap_angle(PI), PI);
+        // Just past π the remainder and its correction run.
+        let above = f64::from_bits(PI.to_bits() + 1);
+        assert_eq!(wrap_angle(above), above % (2.0 * PI) - 2.0 * PI);
+        assert!(wrap_angle(above) < -PI + 1e-15);
     }
 
     #[test]
@@ -992,6 +1113,185 @@ mod tests {
         assert!(
             total.iter().any(|s| s[1] < 0),
             "left wheel steps backward: {total:?}"
+        );
+    }
+
+    /// The bits of a pose, for comparisons that tell −0.0 from 0.0.
+    fn bits(pose: Pose) -> [u64; 3] {
+        [pose.x.to_bits(), pose.y.to_bits(), pose.theta.to_bits()]
+    }
+
+    #[test]
+    fn the_stepped_period_is_the_tick_by_tick_period_bit_for_bit() {
+        let points = |list: &[(f64, f64)]| -> std::vec::Vec<Point> {
+            list.iter().map(|&(x, y)| Point { x, y }).collect()
+        };
+        let paths = [
+            // Straight ahead, then a corner.
+            points(&[(0.0, 0.0), (300.0, 0.0), (300.0, 200.0)]),
+            // A target behind: a pivot, single-wheel and backward steps.
+            points(&[(0.0, 0.0), (-300.0, 10.0), (-300.0, -200.0)]),
+            // A zigzag of short legs.
+            points(&[
+                (0.0, 0.0),
+                (60.0, 40.0),
+                (120.0, -40.0),
+                (180.0, 40.0),
+                (240.0, -40.0),
+            ]),
+        ];
+        let base = p();
+        let fast = RobotParams {
+            v_r: 90.0,
+            v_max: 100.0,
+            omega_max: 3.0,
+            max_motor_speed: 6.0,
+            ..base
+        };
+        let mut compared = 0;
+        for increment in [IncrementMode::PerPeriod, IncrementMode::PerTick] {
+            for (ticks_per_period, command_delay) in [(5, 1), (1, 0), (10, 3)] {
+                for robot in [base, fast] {
+                    let params = RobotParams {
+                        increment,
+                        ticks_per_period,
+                        command_delay,
+                        ..robot
+                    };
+                    for path in &paths {
+                        let start = Pose {
+                            x: 0.0,
+                            y: 0.0,
+                            theta: 0.2,
+                        };
+                        let mut by_tick = Drive::new(params, start);
+                        let mut by_step = by_tick.clone();
+                        for _ in 0..20_000 / ticks_per_period {
+                            let mut ticked = std::vec::Vec::new();
+                            let a = by_tick.run_period_observed(&path[..], |right, left| {
+                                if (right, left) != (0, 0) {
+                                    ticked.push((right, left));
+                                }
+                            });
+                            let mut stepped = std::vec::Vec::new();
+                            let b = by_step.run_period_stepped(&path[..], |right, left| {
+                                stepped.push((right, left));
+                            });
+                            assert_eq!(a, b);
+                            assert_eq!(ticked, stepped);
+                            assert_eq!(bits(by_tick.pose()), bits(by_step.pose()));
+                            assert_eq!(by_tick.heading_sin_cos(), by_step.heading_sin_cos());
+                            assert_eq!(by_tick.steps(), by_step.steps());
+                            compared += 1;
+                            if a.completed {
+                                break;
+                            }
+                        }
+                        assert!(by_tick.target() > 1, "{params:?} got nowhere");
+                    }
+                }
+            }
+        }
+        assert!(compared > 20_000, "{compared} periods");
+    }
+
+    #[test]
+    fn the_heading_trigonometry_kept_is_that_of_the_pose() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: -300.0, y: 10.0 }];
+        let mut drive = Drive::new(p(), Pose::default());
+        for _ in 0..500 {
+            drive.run_period(&path);
+            let (sin, cos) = sin_cos(drive.pose().theta);
+            assert_eq!(drive.heading_sin_cos(), (sin, cos));
+        }
+        assert!(drive.pose().theta.abs() > 1.0, "{:?}", drive.pose());
+    }
+
+    /// The stall detector's test as written before the arctangent was skipped, for comparison.
+    struct PlainStallDetector {
+        target: usize,
+        best_distance: f64,
+        best_heading: f64,
+        since_ms: u64,
+    }
+
+    impl PlainStallDetector {
+        fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<u64> {
+            let heading = error.theta().abs();
+            if target != self.target {
+                *self = Self {
+                    target,
+                    best_distance: f64::INFINITY,
+                    best_heading: f64::INFINITY,
+                    since_ms: 0,
+                };
+            }
+            let closer = error.distance <= self.best_distance - STALL_PROGRESS_MM;
+            let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+            if closer {
+                self.best_distance = error.distance;
+            }
+            if aimed {
+                self.best_heading = heading;
+            }
+            if closer || aimed {
+                self.since_ms = now_ms;
+                return None;
+            }
+            let stalled_ms = now_ms.saturating_sub(self.since_ms);
+            (stalled_ms >= 500).then_some(stalled_ms)
+        }
+    }
+
+    #[test]
+    fn skipping_the_arctangent_changes_no_stall_decision() {
+        let mut detector = StallDetector::new(500);
+        let mut plain = PlainStallDetector {
+            target: usize::MAX,
+            best_distance: f64::INFINITY,
+            best_heading: f64::INFINITY,
+            since_ms: 0,
+        };
+        // A heading that swings toward the target and away, across 0.01 rad and 0, and a
+        // distance that creeps, with a new target now and then; a xorshift draws the noise.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut target, mut stalls, mut updates) = (1, 0, 0);
+        for tick in 0..200_000u64 {
+            if tick % 7000 == 0 {
+                target += 1;
+            }
+            let phase = (tick % 7000) as f64;
+            let heading =
+                0.6 * libm::exp(-phase / 800.0) * libm::cos(phase / 300.0) + 0.004 * noise();
+            let distance = 300.0 - phase * 0.001 + noise();
+            let error = PoseError {
+                x: distance * libm::cos(heading),
+                y: distance * libm::sin(heading),
+                distance,
+            };
+            let before = detector.best_heading;
+            let found = detector.observe(tick, target, &error);
+            assert_eq!(
+                found.map(|s| s.stalled_ms),
+                plain.observe(tick, target, &error)
+            );
+            assert_eq!(
+                detector.best_heading.to_bits(),
+                plain.best_heading.to_bits()
+            );
+            assert_eq!(detector.since_ms, plain.since_ms);
+            stalls += usize::from(found.is_some());
+            updates += usize::from(detector.best_heading != before);
+        }
+        assert!(
+            stalls > 100 && updates > 100,
+            "{stalls} stalls, {updates} updates"
         );
     }
 }

@@ -10,54 +10,163 @@ use crate::control::{Point, Waypoints};
 /// Distance from `p` to the infinite line through `a` and `b` (to `a` if they coincide), mm.
 #[inline]
 pub fn cross_track_error(p: Point, a: Point, b: Point) -> f64 {
-    let (dx, dy) = (b.x - a.x, b.y - a.y);
-    let length = libm::sqrt(dx * dx + dy * dy);
-    if length == 0.0 {
-        return distance(p, a);
-    }
-    ((p.x - a.x) * dy - (p.y - a.y) * dx).abs() / length
+    Segment::new(a, b).line_distance(p)
 }
 
 #[inline]
 fn distance(p: Point, q: Point) -> f64 {
-    libm::sqrt((p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y))
+    libm::sqrt(squared_distance(p, q))
+}
+
+#[inline]
+fn squared_distance(p: Point, q: Point) -> f64 {
+    (p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y)
 }
 
 /// Distance from `p` to the segment `a`–`b`, mm.
 #[inline]
 pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
-    let (dx, dy) = (b.x - a.x, b.y - a.y);
-    let len2 = dx * dx + dy * dy;
-    let t = if len2 == 0.0 {
-        0.0
-    } else {
-        (((p.x - a.x) * dx + (p.y - a.y) * dy) / len2).clamp(0.0, 1.0)
-    };
-    distance(
-        p,
-        Point {
-            x: a.x + t * dx,
-            y: a.y + t * dy,
-        },
-    )
+    Segment::new(a, b).distance(p)
+}
+
+/// A segment of a path, from `a` to `b`, with the quantities the distances to it need
+/// computed once: a caller that measures against the same path many times (the simulator)
+/// keeps its segments ready ([`Waypoints::segment`]) and gets the same results as computing
+/// them per sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    a: Point,
+    dx: f64,
+    dy: f64,
+    length_squared: f64,
+    length: f64,
+    /// The corners of the box that holds every point `a + t·(dx, dy)`, 0 ≤ t ≤ 1, as
+    /// computed in floating point (see [`squared_distance_bound`](Self::squared_distance_bound)).
+    low: Point,
+    high: Point,
+}
+
+impl Segment {
+    /// The segment from `a` to `b`.
+    #[inline]
+    pub fn new(a: Point, b: Point) -> Self {
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        let length_squared = dx * dx + dy * dy;
+        let end = Point {
+            x: a.x + dx,
+            y: a.y + dy,
+        };
+        Self {
+            a,
+            dx,
+            dy,
+            length_squared,
+            length: libm::sqrt(length_squared),
+            low: Point {
+                x: a.x.min(end.x),
+                y: a.y.min(end.y),
+            },
+            high: Point {
+                x: a.x.max(end.x),
+                y: a.y.max(end.y),
+            },
+        }
+    }
+
+    /// Distance from `p` to the infinite line through the segment (to its start if it has no
+    /// length), mm.
+    #[inline]
+    pub fn line_distance(&self, p: Point) -> f64 {
+        let (a, dx, dy) = (self.a, self.dx, self.dy);
+        if self.length == 0.0 {
+            return distance(p, a);
+        }
+        ((p.x - a.x) * dy - (p.y - a.y) * dx).abs() / self.length
+    }
+
+    /// Distance from `p` to the segment, mm.
+    #[inline]
+    pub fn distance(&self, p: Point) -> f64 {
+        libm::sqrt(self.squared_distance(p))
+    }
+
+    /// A lower bound of [`squared_distance`](Self::squared_distance) as computed, cheaper
+    /// than it: the squared distance from `p` to the segment's box.
+    ///
+    /// It holds for the rounded values, not only the exact ones. The nearest point
+    /// `q = a + t·(dx, dy)` is computed with t in [0, 1], so t·dx lies between 0 and dx and,
+    /// rounding being monotonic, q.x between a.x and the computed a.x + dx: inside the box.
+    /// For `p.x` left of the box, `q.x − p.x ≥ low.x − p.x`, so the rounded |p.x − q.x| is at
+    /// least the rounded `low.x − p.x`; likewise on every side and for y. Squares and their
+    /// sum, rounded, keep the order, so the bound never exceeds the computed distance.
+    #[inline]
+    fn squared_distance_bound(&self, p: Point) -> f64 {
+        let gap = |v: f64, low: f64, high: f64| {
+            if v < low {
+                low - v
+            } else if v > high {
+                v - high
+            } else {
+                0.0
+            }
+        };
+        let gx = gap(p.x, self.low.x, self.high.x);
+        let gy = gap(p.y, self.low.y, self.high.y);
+        gx * gx + gy * gy
+    }
+
+    /// The square of [`distance`](Self::distance), before the root.
+    #[inline]
+    fn squared_distance(&self, p: Point) -> f64 {
+        let (a, dx, dy) = (self.a, self.dx, self.dy);
+        let t = if self.length_squared == 0.0 {
+            0.0
+        } else {
+            (((p.x - a.x) * dx + (p.y - a.y) * dy) / self.length_squared).clamp(0.0, 1.0)
+        };
+        squared_distance(
+            p,
+            Point {
+                x: a.x + t * dx,
+                y: a.y + t * dy,
+            },
+        )
+    }
 }
 
 /// Distance from `p` to the nearest point of the polyline `path`, mm (infinite for no point).
 #[inline]
 pub fn distance_to_polyline<W: Waypoints + ?Sized>(p: Point, path: &W) -> f64 {
-    let mut points = (0..path.count()).filter_map(|i| path.waypoint(i));
-    let Some(mut from) = points.next() else {
+    distance_to_polyline_from(p, path, 0)
+}
+
+/// [`distance_to_polyline`], measured first to segment `hint`, the one `p` is likely nearest.
+///
+/// The same value bit for bit, by less work: the least squared distance is found first and
+/// its root taken once (the square root of IEEE 754 is correctly rounded, hence monotonic, so
+/// this is the least of the segments' distances), and a segment whose
+/// [bound](Segment::squared_distance_bound) is no nearer than the nearest so far is passed
+/// over (its distance cannot be less; the least of a set does not depend on the order).
+#[inline]
+fn distance_to_polyline_from<W: Waypoints + ?Sized>(p: Point, path: &W, hint: usize) -> f64 {
+    let Some(first) = path.waypoint(0) else {
         return f64::INFINITY;
     };
     if path.count() == 1 {
-        return distance(p, from);
+        return distance(p, first);
     }
-    let mut nearest = f64::INFINITY;
-    for to in points {
-        nearest = nearest.min(point_segment_distance(p, from, to));
-        from = to;
+    let mut nearest = path
+        .segment(hint)
+        .map_or(f64::INFINITY, |segment| segment.squared_distance(p));
+    for index in (0..path.count() - 1).filter(|&index| index != hint) {
+        let Some(segment) = path.segment(index) else {
+            continue;
+        };
+        if segment.squared_distance_bound(p) < nearest {
+            nearest = nearest.min(segment.squared_distance(p));
+        }
     }
-    nearest
+    libm::sqrt(nearest)
 }
 
 /// Running sums of the tracking metrics.
@@ -134,18 +243,21 @@ impl TrackingMetrics {
         v_meas: Option<f64>,
         v_r: f64,
     ) {
-        let (Some(to), Some(from)) = (
-            path.waypoint(target),
-            path.waypoint(target.saturating_sub(1)),
-        ) else {
+        let from = target.saturating_sub(1);
+        let segment = if target == 0 {
+            path.waypoint(0).map(|a| Segment::new(a, a))
+        } else {
+            path.segment(from)
+        };
+        let Some(segment) = segment else {
             return;
         };
-        let error = cross_track_error(position, from, to);
+        let error = segment.line_distance(position);
         self.samples += 1;
         self.cross_track_sum += error;
         self.cross_track_max = self.cross_track_max.max(error);
         if self.path_distance {
-            self.polyline_sum += distance_to_polyline(position, path);
+            self.polyline_sum += distance_to_polyline_from(position, path, from);
         }
         self.velocity_error_sum += (v_cmd - v_r).abs();
         if let Some(v) = v_meas {
@@ -304,5 +416,108 @@ mod tests {
         // A target past the end (mission complete) adds nothing.
         m.add(pt(0.0, 0.0), &path, 2, 0.0, None, 40.0);
         assert_eq!(m.samples(), 2);
+    }
+
+    /// A xorshift's numbers in [−0.5, 0.5).
+    fn noise(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
+    #[test]
+    fn the_polyline_distance_is_the_least_segment_distance_bit_for_bit() {
+        let mut draw = noise(7);
+        let mut skipped = 0;
+        for round in 0..400 {
+            // Paths of 2 to 12 points, some with repeated points, some on a line.
+            let count = 2 + round % 11;
+            let path: std::vec::Vec<Point> = (0..count)
+                .map(|i| match round % 4 {
+                    0 => pt(1000.0 * draw(), 1000.0 * draw()),
+                    1 => pt(100.0 * i as f64, 0.0),
+                    2 => pt(if i % 3 == 0 { 5.0 } else { 400.0 * draw() }, 5.0),
+                    _ => pt(600.0 + 300.0 * draw(), -200.0 + 0.001 * draw()),
+                })
+                .collect();
+            for _ in 0..50 {
+                let p = pt(1500.0 * draw(), 1500.0 * draw());
+                let plain = path
+                    .windows(2)
+                    .map(|w| point_segment_distance(p, w[0], w[1]))
+                    .fold(f64::INFINITY, f64::min);
+                for hint in 0..count - 1 {
+                    let found = distance_to_polyline_from(p, &path[..], hint);
+                    assert_eq!(found.to_bits(), plain.to_bits(), "{p:?} {path:?}");
+                }
+                for w in path.windows(2) {
+                    let segment = Segment::new(w[0], w[1]);
+                    let bound = segment.squared_distance_bound(p);
+                    assert!(bound <= segment.squared_distance(p), "{p:?} {w:?}");
+                    skipped += usize::from(bound >= plain * plain * 1.000_001);
+                }
+            }
+        }
+        assert!(skipped > 10_000, "the bound passed over {skipped} segments");
+    }
+
+    #[test]
+    fn the_bound_holds_for_points_at_the_segment_box_edges() {
+        // Points a rounding away from the box and segments whose end is not a + (b − a).
+        let mut draw = noise(11);
+        for _ in 0..20_000 {
+            let a = pt(0.1 + 1e-3 * draw(), 0.3 * draw());
+            let b = pt(1e6 * draw(), 0.7 + draw());
+            let segment = Segment::new(a, b);
+            let along = draw() + 0.5;
+            let p = pt(
+                a.x + along * (b.x - a.x) + 1e-12 * draw(),
+                a.y.min(b.y) - 1e-15 * (draw() + 0.5),
+            );
+            assert!(segment.squared_distance_bound(p) <= segment.squared_distance(p));
+        }
+    }
+
+    #[test]
+    fn metrics_on_kept_segments_equal_metrics_computed_per_sample() {
+        /// A waypoint list that hands out stored segments, as the simulator's does.
+        struct Kept(std::vec::Vec<Point>, std::vec::Vec<Segment>);
+        impl Waypoints for Kept {
+            fn count(&self) -> usize {
+                self.0.len()
+            }
+            fn waypoint(&self, index: usize) -> Option<Point> {
+                self.0.get(index).copied()
+            }
+            fn segment(&self, index: usize) -> Option<Segment> {
+                self.1.get(index).copied()
+            }
+        }
+        let points = std::vec![
+            pt(200.0, 200.0),
+            pt(800.0, 200.0),
+            pt(650.0, 500.0),
+            pt(350.0, 500.0),
+            pt(200.0, 200.0),
+        ];
+        let segments = points
+            .windows(2)
+            .map(|w| Segment::new(w[0], w[1]))
+            .collect();
+        let kept = Kept(points.clone(), segments);
+        let mut draw = noise(3);
+        let (mut plain, mut stored) = (TrackingMetrics::new(), TrackingMetrics::new());
+        for i in 0..5000 {
+            let p = pt(500.0 + 400.0 * draw(), 350.0 + 300.0 * draw());
+            let (target, v_cmd, v_meas) = (i % 6, 40.0 * draw(), Some(draw()));
+            plain.add(p, &points[..], target, v_cmd, v_meas, 40.0);
+            stored.add(p, &kept, target, v_cmd, v_meas, 40.0);
+        }
+        assert_eq!(std::format!("{plain:?}"), std::format!("{stored:?}"));
+        assert!(plain.samples() > 4000);
     }
 }

@@ -132,6 +132,10 @@ struct SimArgs {
     /// target, ms (0: never).
     #[arg(long, default_value_t = waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS)]
     stall_timeout: u32,
+    /// Run every stepper tick as a board does instead of only the ticks with a step: the
+    /// same result, more slowly (the reference loop, for comparison).
+    #[arg(long)]
+    tick_by_tick: bool,
 }
 
 fn main() -> ExitCode {
@@ -230,6 +234,7 @@ fn sim(args: SimArgs) -> Result<()> {
         },
         record_every: u32::from(args.trajectory.is_some() || args.plot.is_some()),
         stall_timeout_ms: args.stall_timeout,
+        tick_by_tick: args.tick_by_tick,
     };
     let started = Instant::now();
     let mut result = simulate(&path, &config);

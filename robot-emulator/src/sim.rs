@@ -10,8 +10,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use waylink_firmware::control::{Drive, Odometry, Stall, StallDetector, pose_error, sin_cos};
-use waylink_firmware::metrics::{MetricsSummary, TrackingMetrics};
+use waylink_firmware::control::{Drive, Odometry, Stall, StallDetector, Waypoints, pose_error};
+use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
 use waylink_firmware::{Point, Pose};
@@ -55,11 +55,15 @@ pub struct SimConfig {
     /// Simulated time without progress toward the target after which the run ends stalled,
     /// ms (0: never), as the firmware's.
     pub stall_timeout_ms: u32,
+    /// Run every stepper tick as a board does ([`Drive::run_period_observed`]) instead of
+    /// only the ticks with a step ([`Drive::run_period_stepped`]): the same result bit for
+    /// bit, more slowly; the reference the default is checked against.
+    pub tick_by_tick: bool,
 }
 
 impl Default for SimConfig {
     /// The paper's robot at (200, 200, 0), 600 s limit, ideal, no recording, the firmware's
-    /// 5 s stall timeout.
+    /// 5 s stall timeout, event-driven.
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
@@ -72,6 +76,7 @@ impl Default for SimConfig {
             realism: Realism::default(),
             record_every: 0,
             stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
+            tick_by_tick: false,
         }
     }
 }
@@ -152,11 +157,45 @@ pub fn path_start(path: &[Point]) -> Pose {
     }
 }
 
+/// A path with its segments computed once for the run's samples (the metrics measure against
+/// them every period).
+struct PreparedPath<'a> {
+    points: &'a [Point],
+    segments: Vec<Segment>,
+}
+
+impl<'a> PreparedPath<'a> {
+    fn new(points: &'a [Point]) -> Self {
+        Self {
+            points,
+            segments: points
+                .windows(2)
+                .map(|pair| Segment::new(pair[0], pair[1]))
+                .collect(),
+        }
+    }
+}
+
+impl Waypoints for PreparedPath<'_> {
+    fn count(&self) -> usize {
+        self.points.len()
+    }
+
+    fn waypoint(&self, index: usize) -> Option<Point> {
+        self.points.get(index).copied()
+    }
+
+    fn segment(&self, index: usize) -> Option<Segment> {
+        self.segments.get(index).copied()
+    }
+}
+
 /// Control periods in the 100 ms measured-velocity window.
 const WINDOW_PERIODS: usize = 20;
 
 /// Runs `path` (P_w0 first) to completion or the time limit.
 pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
+    let prepared = PreparedPath::new(path);
     let params = &config.params;
     let period = params.period();
     let max_periods = (config.time_limit_s / period).ceil() as u64;
@@ -183,21 +222,27 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     let mut target = 1;
     while periods < max_periods {
         let before = truth.pose();
-        let report = if ideal {
-            drive.run_period(path)
-        } else {
-            drive.run_period_observed(path, |right, left| {
-                let keep = |step: i32, slip: f64, rng: &mut ChaCha8Rng| {
-                    if step != 0 && rng.random_bool(slip) {
-                        0
-                    } else {
-                        step
-                    }
-                };
-                let right = keep(right, realism.slip_right, &mut rng);
-                let left = keep(left, realism.slip_left, &mut rng);
-                truth.step(right, left);
-            })
+        // The heading's sine and cosine at the period's start, for the pose error below.
+        let (sin, cos) = drive.heading_sin_cos();
+        // Slip draws only for ticks with a step, so the tick-by-tick loop (which also passes
+        // the ticks without one) and the event-driven one draw the same numbers.
+        let slip = |right: i32, left: i32| {
+            let keep = |step: i32, slip: f64, rng: &mut ChaCha8Rng| {
+                if step != 0 && rng.random_bool(slip) {
+                    0
+                } else {
+                    step
+                }
+            };
+            let right = keep(right, realism.slip_right, &mut rng);
+            let left = keep(left, realism.slip_left, &mut rng);
+            truth.step(right, left);
+        };
+        let report = match (ideal, config.tick_by_tick) {
+            (true, false) => drive.run_period(&prepared),
+            (true, true) => drive.run_period_observed(&prepared, |_, _| {}),
+            (false, false) => drive.run_period_stepped(&prepared, slip),
+            (false, true) => drive.run_period_observed(&prepared, slip),
         };
         target = report.target;
         if report.completed {
@@ -205,7 +250,6 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             break;
         }
         if let Some(&aim) = path.get(report.target) {
-            let (sin, cos) = sin_cos(report.pose.theta);
             let error = pose_error(&report.pose, cos, sin, aim);
             let now_ms = ((periods + 1) as f64 * period * 1000.0).round() as u64;
             stalled = stall.observe(now_ms, report.target, &error);
@@ -227,7 +271,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         };
         metrics.add(
             position,
-            path,
+            &prepared,
             report.target,
             report.applied.v,
             Some(v_meas),
@@ -429,5 +473,134 @@ mod tests {
             .sum::<f64>()
             / samples.len() as f64;
         assert!((average - result.avg_measured_velocity_error_100ms_mm_s).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_event_driven_loop_gives_the_tick_by_tick_result_bit_for_bit() {
+        let csv = "x,y\n100,100\n180,260\n260,100\n340,260\n420,100\n500,260\n";
+        let zigzag = paths::parse_csv(csv).unwrap();
+        let stall = [(200.0, 200.0), (400.0, 200.0), (200.0, 200.0)].map(|(x, y)| Point { x, y });
+        let per_tick = RobotParams {
+            increment: waylink_firmware::params::IncrementMode::PerTick,
+            ..RobotParams::default()
+        };
+        let slow_loop = RobotParams {
+            ticks_per_period: 10,
+            command_delay: 0,
+            ..RobotParams::default()
+        };
+        let slip = Realism {
+            slip_right: 0.04,
+            slip_left: 0.01,
+            start_error: Pose {
+                x: 5.0,
+                y: -3.0,
+                theta: 0.05,
+            },
+            seed: 7,
+        };
+        let cases: Vec<(&str, Vec<Point>, RobotParams, Realism)> = vec![
+            (
+                "rectangle",
+                paths::rectangle(),
+                RobotParams::default(),
+                Realism::default(),
+            ),
+            (
+                "trapezoid",
+                paths::trapezoid(),
+                RobotParams::default(),
+                Realism::default(),
+            ),
+            (
+                "rectangle, slip and start error",
+                paths::rectangle(),
+                RobotParams::default(),
+                slip,
+            ),
+            (
+                "trapezoid, per-tick increments",
+                paths::trapezoid(),
+                per_tick,
+                Realism::default(),
+            ),
+            (
+                "rectangle, per-tick increments and slip",
+                paths::rectangle(),
+                per_tick,
+                slip,
+            ),
+            (
+                "CSV zigzag, 10 ticks a period, no delay",
+                zigzag.clone(),
+                slow_loop,
+                Realism::default(),
+            ),
+            (
+                "CSV zigzag, slip",
+                zigzag,
+                RobotParams::default(),
+                Realism { seed: 3, ..slip },
+            ),
+            (
+                "stall",
+                stall.to_vec(),
+                RobotParams::default(),
+                Realism::default(),
+            ),
+        ];
+        for (name, path, params, realism) in cases {
+            let config = SimConfig {
+                params,
+                start: path_start(&path),
+                realism,
+                record_every: 1,
+                ..SimConfig::default()
+            };
+            let events = simulate(&path, &config);
+            let ticks = simulate(
+                &path,
+                &SimConfig {
+                    tick_by_tick: true,
+                    ..config
+                },
+            );
+            // Debug prints every float in full and tells −0.0 from 0.0.
+            assert_eq!(format!("{events:?}"), format!("{ticks:?}"), "{name}");
+            assert_eq!(
+                events.trajectory.len() as u64,
+                events.metrics.samples,
+                "{name}"
+            );
+            assert!(events.ticks > 5000, "{name}: {events:?}");
+        }
+    }
+
+    #[test]
+    fn the_rectangle_scores_as_recorded_before_the_event_driven_loop() {
+        // `robot-emulator sim --json --path rectangle` (and with `--slip-right 0.04
+        // --slip-left 0.01 --start-error 5,-3,0.05 --seed 7`), printed by the tick-by-tick
+        // simulator before the event-driven loop and the metrics' kept segments.
+        let ideal = r#"{"avg_cross_track_error_mm":4.3450254158561314,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":2.8150215395290052,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"max_cross_track_error_mm":26.97841175876789,"path_length_mm":1341.0796482897458,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
+        let slipping = r#"{"avg_cross_track_error_mm":37.959519285648035,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":39.877850943153,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-2.328370492364931,"x":153.53800702783627,"y":450.21973099472393},"max_cross_track_error_mm":152.5117185911501,"path_length_mm":1307.0198036097272,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
+        let slip = Realism {
+            slip_right: 0.04,
+            slip_left: 0.01,
+            start_error: Pose {
+                x: 5.0,
+                y: -3.0,
+                theta: 0.05,
+            },
+            seed: 7,
+        };
+        for (realism, recorded) in [(Realism::default(), ideal), (slip, slipping)] {
+            let config = SimConfig {
+                realism,
+                ..SimConfig::default()
+            };
+            let result = simulate(&paths::rectangle(), &config);
+            let json = serde_json::to_value(&result).unwrap().to_string();
+            assert_eq!(json, recorded);
+        }
     }
 }
