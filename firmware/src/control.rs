@@ -42,14 +42,12 @@ pub trait Waypoints {
     fn count(&self) -> usize;
     /// Waypoint `index`, if there is one.
     fn waypoint(&self, index: usize) -> Option<Point>;
-    /// The segment from waypoint `index` to the next, if both exist. Computed from the two
-    /// waypoints unless the list keeps its segments ready (the simulator's does).
+    /// The segments from each waypoint to the next, `count() − 1` of them, if the list keeps
+    /// them ready (the simulator's does, for the metrics of every period); `None` by default,
+    /// and the metrics compute each from its two waypoints.
     #[inline]
-    fn segment(&self, index: usize) -> Option<Segment> {
-        Some(Segment::new(
-            self.waypoint(index)?,
-            self.waypoint(index.checked_add(1)?)?,
-        ))
+    fn kept_segments(&self) -> Option<&[Segment]> {
+        None
     }
 }
 
@@ -257,7 +255,7 @@ pub struct WheelCommand {
 }
 
 /// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26.
-#[inline]
+#[inline(always)]
 pub fn command_for(
     pose: &Pose,
     cos_theta: f64,
@@ -299,9 +297,63 @@ pub struct PeriodReport {
     pub completed: bool,
 }
 
-/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
+/// Where a [`Drive`] takes the sine and cosine of each new heading from.
+pub trait HeadingTrig {
+    /// `(sin θ, cos θ)`, bit for bit [`sin_cos`]`(theta)`.
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64);
+}
+
+/// Computes the sine and cosine at every turn: a board's choice, no memory spent.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Computed;
+
+impl HeadingTrig for Computed {
+    #[inline]
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
+        sin_cos(theta)
+    }
+}
+
+/// Slots of [`Remembered`].
+const REMEMBERED_SLOTS: usize = 16;
+
+/// Remembers the sine and cosine of recent headings, 16 slots chosen by the heading's bits
+/// (384 bytes): the simulator's choice. A robot holding a line turns back and forth between
+/// a few headings, and the same bits give the same [`sin_cos`], so a remembered pair is the
+/// one computing it would give; on the paper's paths about two turns in three find theirs.
+#[derive(Debug, Clone, Copy)]
+pub struct Remembered {
+    slots: [(u64, f64, f64); REMEMBERED_SLOTS],
+}
+
+impl Default for Remembered {
+    fn default() -> Self {
+        let (sin, cos) = sin_cos(0.0);
+        Self {
+            slots: [(0.0f64.to_bits(), sin, cos); REMEMBERED_SLOTS],
+        }
+    }
+}
+
+impl HeadingTrig for Remembered {
+    #[inline]
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
+        let bits = theta.to_bits();
+        let slot =
+            &mut self.slots[((bits ^ (bits >> 17) ^ (bits >> 31)) as usize) % REMEMBERED_SLOTS];
+        if slot.0 != bits {
+            let (sin, cos) = sin_cos(theta);
+            *slot = (bits, sin, cos);
+        }
+        (slot.1, slot.2)
+    }
+}
+
+/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose. `T`
+/// gives the sine and cosine of each new heading ([`Computed`] unless chosen otherwise).
 #[derive(Debug, Clone)]
-pub struct Drive {
+pub struct Drive<T = Computed> {
+    trig: T,
     params: RobotParams,
     beta: f64,
     half_step: f64,
@@ -320,7 +372,16 @@ pub struct Drive {
 impl Drive {
     /// A drive at `pose` with the first target P_w1.
     pub fn new(params: RobotParams, pose: Pose) -> Self {
+        Self::with_trig(params, pose, Computed)
+    }
+}
+
+impl<T: HeadingTrig + Clone> Drive<T> {
+    /// A drive at `pose` with the first target P_w1, taking each new heading's sine and
+    /// cosine from `trig`.
+    pub fn with_trig(params: RobotParams, pose: Pose, trig: T) -> Self {
         let mut drive = Self {
+            trig,
             params,
             beta: params.step_angle(),
             half_step: params.step_size / 2.0,
@@ -347,7 +408,7 @@ impl Drive {
     /// Replaces the parameters (between missions); pending motion is discarded.
     pub fn set_params(&mut self, params: RobotParams) {
         let (pose, steps, target) = (self.pose, self.steps, self.target);
-        *self = Self::new(params, pose);
+        *self = Self::with_trig(params, pose, self.trig.clone());
         self.steps = steps;
         self.target = target;
     }
@@ -363,7 +424,7 @@ impl Drive {
             theta: wrap_angle(pose.theta),
             ..pose
         };
-        (self.sin_theta, self.cos_theta) = sin_cos(self.pose.theta);
+        (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
     }
 
     /// The current target index.
@@ -392,6 +453,7 @@ impl Drive {
     /// The controller's part of a control period along `path` (P_w0 is the start, the first
     /// target P_w1), run at its first tick: eqs 8, 5–7, 9–24, 4 and 26, and the command delay.
     /// The period's [`tick`](Self::tick)s follow; none do once the report says `completed`.
+    #[inline(always)]
     pub fn begin_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
         let pose = self.pose;
         let previous_target = self.target;
@@ -563,7 +625,7 @@ impl Drive {
         let turn = right - left;
         if turn != 0 {
             self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(turn));
-            (self.sin_theta, self.cos_theta) = sin_cos(self.pose.theta);
+            (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
         }
     }
 }
@@ -575,6 +637,8 @@ pub struct Odometry {
     pose: Pose,
     half_step: f64,
     turn_step: f64,
+    /// `sin_cos(pose.theta)`, recomputed when θ's bits change.
+    sin_cos: (f64, f64),
 }
 
 impl Odometry {
@@ -584,6 +648,7 @@ impl Odometry {
             pose,
             half_step: params.step_size / 2.0,
             turn_step: params.step_size / params.track_width,
+            sin_cos: sin_cos(pose.theta),
         }
     }
 
@@ -599,10 +664,14 @@ impl Odometry {
             return;
         }
         let advance = self.half_step * f64::from(right + left);
-        let (sin, cos) = sin_cos(self.pose.theta);
+        let (sin, cos) = self.sin_cos;
         self.pose.x += advance * cos;
         self.pose.y += advance * sin;
-        self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+        let theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+        if theta.to_bits() != self.pose.theta.to_bits() {
+            self.sin_cos = sin_cos(theta);
+        }
+        self.pose.theta = theta;
     }
 }
 
@@ -1165,7 +1234,7 @@ mod tests {
                             theta: 0.2,
                         };
                         let mut by_tick = Drive::new(params, start);
-                        let mut by_step = by_tick.clone();
+                        let mut by_step = Drive::with_trig(params, start, Remembered::default());
                         for _ in 0..20_000 / ticks_per_period {
                             let mut ticked = std::vec::Vec::new();
                             let a = by_tick.run_period_observed(&path[..], |right, left| {
@@ -1193,6 +1262,34 @@ mod tests {
             }
         }
         assert!(compared > 20_000, "{compared} periods");
+    }
+
+    #[test]
+    fn remembered_sines_and_cosines_are_the_computed_ones() {
+        let mut remembered = Remembered::default();
+        let mut angle = -PI;
+        // Sweeps over (−π, π] several times, back and forth, in steps that collide in slots.
+        for sweep in 0..6 {
+            for i in 0..5000 {
+                let theta = if sweep % 2 == 0 {
+                    angle + f64::from(i) * 0.000_125_7
+                } else {
+                    angle - f64::from(i) * 0.000_125_7
+                };
+                let got = remembered.sin_cos(theta);
+                let want = sin_cos(theta);
+                assert_eq!(
+                    (got.0.to_bits(), got.1.to_bits()),
+                    (want.0.to_bits(), want.1.to_bits())
+                );
+            }
+            angle = -angle;
+        }
+        assert_eq!(remembered.sin_cos(0.0), sin_cos(0.0));
+        assert_eq!(
+            remembered.sin_cos(-0.0).0.to_bits(),
+            sin_cos(-0.0).0.to_bits()
+        );
     }
 
     #[test]

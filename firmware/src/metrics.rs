@@ -31,7 +31,7 @@ pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
 
 /// A segment of a path, from `a` to `b`, with the quantities the distances to it need
 /// computed once: a caller that measures against the same path many times (the simulator)
-/// keeps its segments ready ([`Waypoints::segment`]) and gets the same results as computing
+/// keeps its segments ready ([`Waypoints::kept_segments`]) and gets the same results as computing
 /// them per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Segment {
@@ -142,11 +142,11 @@ pub fn distance_to_polyline<W: Waypoints + ?Sized>(p: Point, path: &W) -> f64 {
 
 /// [`distance_to_polyline`], measured first to segment `hint`, the one `p` is likely nearest.
 ///
-/// The same value bit for bit, by less work: the least squared distance is found first and
-/// its root taken once (the square root of IEEE 754 is correctly rounded, hence monotonic, so
-/// this is the least of the segments' distances), and a segment whose
+/// The least squared distance is found first and its root taken once: the square root of
+/// IEEE 754 is correctly rounded, hence monotonic, so this is bit for bit the least of the
+/// segments' distances. Over kept segments, one whose
 /// [bound](Segment::squared_distance_bound) is no nearer than the nearest so far is passed
-/// over (its distance cannot be less; the least of a set does not depend on the order).
+/// over: its distance cannot be less, and the least of a set does not depend on the order.
 #[inline]
 fn distance_to_polyline_from<W: Waypoints + ?Sized>(p: Point, path: &W, hint: usize) -> f64 {
     let Some(first) = path.waypoint(0) else {
@@ -155,17 +155,23 @@ fn distance_to_polyline_from<W: Waypoints + ?Sized>(p: Point, path: &W, hint: us
     if path.count() == 1 {
         return distance(p, first);
     }
-    let mut nearest = path
-        .segment(hint)
-        .map_or(f64::INFINITY, |segment| segment.squared_distance(p));
-    for index in (0..path.count() - 1).filter(|&index| index != hint) {
-        let Some(segment) = path.segment(index) else {
-            continue;
-        };
-        if segment.squared_distance_bound(p) < nearest {
-            nearest = nearest.min(segment.squared_distance(p));
+    let nearest = match path.kept_segments() {
+        Some(segments) => {
+            let mut nearest = segments
+                .get(hint)
+                .map_or(f64::INFINITY, |segment| segment.squared_distance(p));
+            for (index, segment) in segments.iter().enumerate() {
+                if index != hint && segment.squared_distance_bound(p) < nearest {
+                    nearest = nearest.min(segment.squared_distance(p));
+                }
+            }
+            nearest
         }
-    }
+        None => (1..path.count())
+            .filter_map(|i| Some(Segment::new(path.waypoint(i - 1)?, path.waypoint(i)?)))
+            .map(|segment| segment.squared_distance(p))
+            .fold(f64::INFINITY, f64::min),
+    };
     libm::sqrt(nearest)
 }
 
@@ -244,10 +250,12 @@ impl TrackingMetrics {
         v_r: f64,
     ) {
         let from = target.saturating_sub(1);
-        let segment = if target == 0 {
-            path.waypoint(0).map(|a| Segment::new(a, a))
-        } else {
-            path.segment(from)
+        let segment = match path.kept_segments() {
+            Some(segments) if target > 0 => segments.get(from).copied(),
+            _ => path
+                .waypoint(target)
+                .zip(path.waypoint(from))
+                .map(|(to, from)| Segment::new(from, to)),
         };
         let Some(segment) = segment else {
             return;
@@ -418,6 +426,27 @@ mod tests {
         assert_eq!(m.samples(), 2);
     }
 
+    /// A waypoint list that keeps its segments, as the simulator's does.
+    struct Kept(std::vec::Vec<Point>, std::vec::Vec<Segment>);
+
+    impl Waypoints for Kept {
+        fn count(&self) -> usize {
+            self.0.len()
+        }
+
+        fn waypoint(&self, index: usize) -> Option<Point> {
+            self.0.get(index).copied()
+        }
+
+        fn kept_segments(&self) -> Option<&[Segment]> {
+            Some(&self.1)
+        }
+    }
+
+    fn segments(path: &[Point]) -> std::vec::Vec<Segment> {
+        path.windows(2).map(|w| Segment::new(w[0], w[1])).collect()
+    }
+
     /// A xorshift's numbers in [−0.5, 0.5).
     fn noise(seed: u64) -> impl FnMut() -> f64 {
         let mut state = seed;
@@ -450,8 +479,13 @@ mod tests {
                     .windows(2)
                     .map(|w| point_segment_distance(p, w[0], w[1]))
                     .fold(f64::INFINITY, f64::min);
+                assert_eq!(
+                    distance_to_polyline(p, &path[..]).to_bits(),
+                    plain.to_bits()
+                );
+                let kept = Kept(path.clone(), segments(&path));
                 for hint in 0..count - 1 {
-                    let found = distance_to_polyline_from(p, &path[..], hint);
+                    let found = distance_to_polyline_from(p, &kept, hint);
                     assert_eq!(found.to_bits(), plain.to_bits(), "{p:?} {path:?}");
                 }
                 for w in path.windows(2) {
@@ -484,19 +518,6 @@ mod tests {
 
     #[test]
     fn metrics_on_kept_segments_equal_metrics_computed_per_sample() {
-        /// A waypoint list that hands out stored segments, as the simulator's does.
-        struct Kept(std::vec::Vec<Point>, std::vec::Vec<Segment>);
-        impl Waypoints for Kept {
-            fn count(&self) -> usize {
-                self.0.len()
-            }
-            fn waypoint(&self, index: usize) -> Option<Point> {
-                self.0.get(index).copied()
-            }
-            fn segment(&self, index: usize) -> Option<Segment> {
-                self.1.get(index).copied()
-            }
-        }
         let points = std::vec![
             pt(200.0, 200.0),
             pt(800.0, 200.0),
@@ -504,11 +525,7 @@ mod tests {
             pt(350.0, 500.0),
             pt(200.0, 200.0),
         ];
-        let segments = points
-            .windows(2)
-            .map(|w| Segment::new(w[0], w[1]))
-            .collect();
-        let kept = Kept(points.clone(), segments);
+        let kept = Kept(points.clone(), segments(&points));
         let mut draw = noise(3);
         let (mut plain, mut stored) = (TrackingMetrics::new(), TrackingMetrics::new());
         for i in 0..5000 {

@@ -10,7 +10,9 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use waylink_firmware::control::{Drive, Odometry, Stall, StallDetector, Waypoints, pose_error};
+use waylink_firmware::control::{
+    Drive, Odometry, Remembered, Stall, StallDetector, Waypoints, pose_error,
+};
 use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
@@ -185,8 +187,21 @@ impl Waypoints for PreparedPath<'_> {
         self.points.get(index).copied()
     }
 
-    fn segment(&self, index: usize) -> Option<Segment> {
-        self.segments.get(index).copied()
+    fn kept_segments(&self) -> Option<&[Segment]> {
+        Some(&self.segments)
+    }
+}
+
+/// `x.round() as u64`, for the clock of every period without the library call: below 2⁵²
+/// the fraction left by truncation is exact, so comparing it with 0.5 rounds half away from
+/// zero as `round` does.
+#[inline]
+fn round_to_u64(x: f64) -> u64 {
+    if (0.0..4_503_599_627_370_496.0).contains(&x) {
+        let whole = x as u64;
+        whole + u64::from(x - whole as f64 >= 0.5)
+    } else {
+        x.round() as u64
     }
 }
 
@@ -199,7 +214,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     let params = &config.params;
     let period = params.period();
     let max_periods = (config.time_limit_s / period).ceil() as u64;
-    let mut drive = Drive::new(*params, config.start);
+    let mut drive = Drive::with_trig(*params, config.start, Remembered::default());
     let realism = config.realism;
     let ideal = realism.is_ideal();
     let true_start = Pose {
@@ -251,7 +266,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         }
         if let Some(&aim) = path.get(report.target) {
             let error = pose_error(&report.pose, cos, sin, aim);
-            let now_ms = ((periods + 1) as f64 * period * 1000.0).round() as u64;
+            let now_ms = round_to_u64((periods + 1) as f64 * period * 1000.0);
             stalled = stall.observe(now_ms, report.target, &error);
         }
         let sample_pose = if ideal { report.pose } else { before };
@@ -317,6 +332,32 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
 mod tests {
     use super::*;
     use waylink_host::paths;
+
+    #[test]
+    fn rounding_the_clock_is_rounding() {
+        let mut draw = ChaCha8Rng::seed_from_u64(5);
+        let mut values: Vec<f64> = (0..100_000)
+            .map(|_| draw.random_range(0.0..1e7))
+            .chain((0..1000).map(|n| f64::from(n) * 0.5))
+            .collect();
+        let half = 0.5f64;
+        values.extend([
+            0.0,
+            -0.0,
+            f64::from_bits(half.to_bits() - 1),
+            half,
+            f64::from_bits(half.to_bits() + 1),
+            2.5,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            1e300,
+            -3.0,
+            f64::NAN,
+        ]);
+        for x in values {
+            assert_eq!(round_to_u64(x), x.round() as u64, "{x}");
+        }
+    }
 
     #[test]
     fn rectangle_with_the_papers_gains_reaches_every_waypoint_below_the_experiment() {
