@@ -235,6 +235,7 @@ fn sim(args: SimArgs) -> Result<()> {
         record_every: u32::from(args.trajectory.is_some() || args.plot.is_some()),
         stall_timeout_ms: args.stall_timeout,
         tick_by_tick: args.tick_by_tick,
+        objectives_only: false,
     };
     let started = Instant::now();
     let mut result = simulate(&path, &config);

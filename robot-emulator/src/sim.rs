@@ -61,11 +61,15 @@ pub struct SimConfig {
     /// only the ticks with a step ([`Drive::run_period_stepped`]): the same result bit for
     /// bit, more slowly; the reference the default is checked against.
     pub tick_by_tick: bool,
+    /// Score only what the tuner reads: the paper's metrics (cross-track, velocity and
+    /// measured velocity errors) and the waypoints reached. The distance to the whole path,
+    /// the distance driven and the 100 ms window are then not kept and read 0.
+    pub objectives_only: bool,
 }
 
 impl Default for SimConfig {
     /// The paper's robot at (200, 200, 0), 600 s limit, ideal, no recording, the firmware's
-    /// 5 s stall timeout, event-driven.
+    /// 5 s stall timeout, event-driven, every metric kept.
     fn default() -> Self {
         Self {
             params: RobotParams::default(),
@@ -79,6 +83,7 @@ impl Default for SimConfig {
             record_every: 0,
             stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
             tick_by_tick: false,
+            objectives_only: false,
         }
     }
 }
@@ -224,7 +229,12 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     };
     let mut truth = Odometry::new(params, true_start);
     let mut rng = ChaCha8Rng::seed_from_u64(realism.seed);
-    let mut metrics = TrackingMetrics::new();
+    let full = !config.objectives_only;
+    let mut metrics = if full {
+        TrackingMetrics::new()
+    } else {
+        TrackingMetrics::without_path_distance()
+    };
     let step_velocity = params.step_velocity();
     let mut window = [0i32; WINDOW_PERIODS];
     let (mut window_sum, mut window_error_sum, mut window_samples) = (0i32, 0.0, 0u64);
@@ -272,14 +282,18 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         let sample_pose = if ideal { report.pose } else { before };
         let steps = report.steps[0] + report.steps[1];
         let v_meas = step_velocity * f64::from(steps);
-        let slot = (periods % WINDOW_PERIODS as u64) as usize;
-        window_sum += steps - window[slot];
-        window[slot] = steps;
-        // The window fills over the first 100 ms: until then it averages the periods so far.
-        let filled = (periods + 1).min(WINDOW_PERIODS as u64) as f64;
-        let v_window = step_velocity * f64::from(window_sum) / filled;
-        window_error_sum += (v_window - params.v_r).abs();
-        window_samples += 1;
+        let mut v_window = 0.0;
+        if full {
+            let slot = (periods % WINDOW_PERIODS as u64) as usize;
+            window_sum += steps - window[slot];
+            window[slot] = steps;
+            // The window fills over the first 100 ms: until then it averages the periods so
+            // far.
+            let filled = (periods + 1).min(WINDOW_PERIODS as u64) as f64;
+            v_window = step_velocity * f64::from(window_sum) / filled;
+            window_error_sum += (v_window - params.v_r).abs();
+            window_samples += 1;
+        }
         let position = Point {
             x: sample_pose.x,
             y: sample_pose.y,
@@ -304,8 +318,10 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
                 target: report.target,
             });
         }
-        let after = if ideal { drive.pose() } else { truth.pose() };
-        driven += (after.x - sample_pose.x).hypot(after.y - sample_pose.y);
+        if full {
+            let after = if ideal { drive.pose() } else { truth.pose() };
+            driven += (after.x - sample_pose.x).hypot(after.y - sample_pose.y);
+        }
         periods += 1;
         if stalled.is_some() {
             break;
@@ -614,6 +630,65 @@ mod tests {
                 "{name}"
             );
             assert!(events.ticks > 5000, "{name}: {events:?}");
+        }
+    }
+
+    #[test]
+    fn scoring_only_the_objectives_scores_them_as_the_full_run_does() {
+        for path in [paths::rectangle(), paths::trapezoid()] {
+            let config = SimConfig {
+                realism: Realism {
+                    slip_left: 0.03,
+                    seed: 2,
+                    ..Realism::default()
+                },
+                ..SimConfig::default()
+            };
+            let full = simulate(&path, &config);
+            let objectives = simulate(
+                &path,
+                &SimConfig {
+                    objectives_only: true,
+                    ..config
+                },
+            );
+            let (a, b) = (full.metrics, objectives.metrics);
+            assert_eq!(
+                (
+                    a.samples,
+                    a.avg_cross_track_error_mm,
+                    a.avg_velocity_error_mm_s
+                ),
+                (
+                    b.samples,
+                    b.avg_cross_track_error_mm,
+                    b.avg_velocity_error_mm_s
+                )
+            );
+            assert_eq!(a.max_cross_track_error_mm, b.max_cross_track_error_mm);
+            assert_eq!(
+                a.avg_measured_velocity_error_mm_s,
+                b.avg_measured_velocity_error_mm_s
+            );
+            assert_eq!(
+                (
+                    full.reached_all_waypoints,
+                    full.waypoints_reached,
+                    full.ticks
+                ),
+                (
+                    objectives.reached_all_waypoints,
+                    objectives.waypoints_reached,
+                    objectives.ticks
+                )
+            );
+            assert_eq!(full.final_true_pose, objectives.final_true_pose);
+            assert!(a.avg_path_distance_mm > 0.0 && full.path_length_mm > 1000.0);
+            assert_eq!(
+                (b.avg_path_distance_mm, objectives.path_length_mm),
+                (0.0, 0.0)
+            );
+            assert_eq!(objectives.avg_measured_velocity_error_100ms_mm_s, 0.0);
         }
     }
 

@@ -30,10 +30,11 @@ pub struct Tuning {
 
 impl Tuning {
     /// Tunes on `path` (P_w0 first), the other parameters as in `base`. Runs are cut off at
-    /// three times the path's length at v_r plus 30 s.
+    /// three times the path's length at v_r plus 30 s, and score only the objectives.
     pub fn new(path: Vec<Point>, mut base: SimConfig) -> Self {
         base.time_limit_s = 3.0 * polyline_length(&path) / base.params.v_r.max(1.0) + 30.0;
         base.record_every = 0;
+        base.objectives_only = true;
         Self { path, base }
     }
 
@@ -104,6 +105,36 @@ mod tests {
         );
         // No turning at all never reaches the second corner.
         assert!(tuning.evaluate(&[0.0, 0.0, 0.0, 41.0, 0.0])[0] >= PENALTY);
+    }
+
+    #[test]
+    fn the_front_is_the_one_the_tick_by_tick_simulator_gave() {
+        let settings = Settings {
+            evaluations: 200,
+            particles: 20,
+            ..Settings::default()
+        };
+        let tuning = Tuning::new(paths::trapezoid(), SimConfig::default());
+        let front = feasible(optimise(&tuning, &settings, &|_, _| {}).front());
+        // `robot-emulator tune --json --evaluations 200 --particles 20`, printed before the
+        // event-driven simulator and the objectives-only scoring.
+        let recorded = [
+            [5.311240298236911, 0.5868038899047471],
+            [5.32718589177074, 0.5862370698266061],
+            [5.3296085538897335, 0.5833049091019392],
+            [5.343787809403005, 0.5815435830111774],
+            [5.361650451780297, 0.5807612664874858],
+            [5.366862321942568, 0.580369550433641],
+        ];
+        assert_eq!(front.iter().map(|s| s.f).collect::<Vec<_>>(), recorded);
+        // The tick-by-tick loop with every metric kept finds the same front, variables and all.
+        let mut reference = Tuning::new(paths::trapezoid(), SimConfig::default());
+        reference.base.tick_by_tick = true;
+        reference.base.objectives_only = false;
+        assert_eq!(
+            feasible(optimise(&reference, &settings, &|_, _| {}).front()),
+            front
+        );
     }
 
     #[test]
