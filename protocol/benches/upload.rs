@@ -42,18 +42,28 @@ fn main() {
         "\nupload of 500 waypoints at 115200 baud (11.52 B/ms); bound = 4000 B of coordinates"
     );
     let bound_ms = 500.0 * 8.0 / 11.52;
-    for loss in [0.0, 0.1, 0.2] {
+    // The last row as in the daemon, where the heartbeats have measured a small frame's round
+    // trip before the upload (4 ms: a begin's on the clean link), so a lost begin waits
+    // for the measured timeout rather than the 250 ms guess.
+    for (loss, heartbeat_rtt) in [(0.0, None), (0.1, None), (0.2, None), (0.2, Some(4))] {
         let runs = 50;
         let mut total = 0u64;
         let mut bytes = 0u64;
         let mut retransmissions = 0u64;
         let mut completed = 0;
+        // Milliseconds to the first chunk (the begin's round trip), from it to the last
+        // acknowledgement, and from there to the end; the idle wire among the chunks; commits.
+        let (mut begin, mut chunks, mut end, mut idle, mut commits) = (0, 0, 0, 0, 0);
         for seed in 0..runs {
             let model = LinkModel {
                 loss,
                 ..LinkModel::default()
             };
             let mut pair = Pair::new(model.clone(), model, seed);
+            if let Some(rtt) = heartbeat_rtt {
+                pair.uploader.observe_round_trip(rtt);
+            }
+            let started = pair.now;
             if let UploadStatus::Completed { elapsed_ms, .. } =
                 pair.upload(1, waypoints(500, seed), 120_000)
             {
@@ -61,15 +71,38 @@ fn main() {
                 total += elapsed_ms;
                 bytes += pair.bytes_up;
                 retransmissions += pair.uploader.retransmissions();
+                let finished = started + elapsed_ms;
+                let timeline = pair.timeline;
+                let first = timeline.first_chunk.unwrap_or(finished);
+                let acked = timeline.all_acked.unwrap_or(finished).min(finished);
+                begin += first - started;
+                chunks += acked - first;
+                end += finished - acked;
+                idle += timeline.idle_wire;
+                commits += timeline.commits;
             }
         }
-        let mean = total as f64 / completed as f64;
+        let n = completed as f64;
+        let mean = total as f64 / n;
         println!(
-            "  loss {:3.0}% both ways: {completed}/{runs} completed, mean {mean:6.0} ms = {:.2}× bound, {:.0} B sent, {:.1} retransmissions",
+            "  loss {:3.0}% both ways{}: {completed}/{runs} completed, mean {mean:6.0} ms = {:.2}× bound, {:.0} B sent, {:.1} retransmissions",
             loss * 100.0,
+            if heartbeat_rtt.is_some() {
+                ", heartbeat round trip known"
+            } else {
+                ""
+            },
             mean / bound_ms,
-            bytes as f64 / completed as f64,
-            retransmissions as f64 / completed as f64,
+            bytes as f64 / n,
+            retransmissions as f64 / n,
+        );
+        println!(
+            "    begin {:.0} ms, chunks {:.0} ms (wire idle {:.0} ms), last ack to end {:.0} ms; {:.2} commits",
+            begin as f64 / n,
+            chunks as f64 / n,
+            idle as f64 / n,
+            end as f64 / n,
+            commits as f64 / n,
         );
     }
 }

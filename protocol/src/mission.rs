@@ -6,10 +6,15 @@
 //!                                 ◀───────  MissionBeginAck{id, refusal}
 //!   MissionChunk{id, k, points}   ───────▶  (up to `window` chunks in flight)
 //!                                 ◀───────  MissionChunkAck{id, next_missing, received}
-//!   … lost chunks are resent after an adaptive timeout or when a later chunk is acked …
+//!   … a chunk shown missing once a later one arrived is resent at once; before the tail,
+//!   one unacknowledged for an adaptive timeout too …
 //!   MissionCommit{id}             ───────▶  verify count + CRC-32, switch in one step
 //!                                 ◀───────  MissionCommitAck{id, refusal}
 //! ```
+//!
+//! The commit goes out right behind the last chunk and, while chunks are unacknowledged,
+//! again after each commit timeout: its answer completes the upload or names the first chunk
+//! the robot lacks, which is resent (docs/PROTOCOL.md, "Mission transfer").
 //!
 //! Every message is idempotent: a repeated Begin, chunk or commit for a mission being staged
 //! or already active is answered again without changing anything, so the uploader can resend
@@ -184,7 +189,7 @@ impl<const N: usize> MissionReceiver<N> {
                 ref points,
             } => self.chunk(now, mission_id, chunk, points),
             GroundMessage::MissionCommit { mission_id } => {
-                let result = self.commit(mission_id, busy);
+                let result = self.commit(now, mission_id, busy);
                 Received {
                     reply: Some(RobotMessage::MissionCommitAck {
                         mission_id,
@@ -289,14 +294,17 @@ impl<const N: usize> MissionReceiver<N> {
         })
     }
 
-    /// `Ok(true)` when a new mission was switched in, `Ok(false)` when it already was.
-    fn commit(&mut self, id: u32, busy: bool) -> Result<bool, MissionRefusal> {
+    /// `Ok(true)` when a new mission was switched in, `Ok(false)` when it already was. A
+    /// commit for the staged mission is activity, refused or not: the ground commits to ask
+    /// which chunk is missing while it resends.
+    fn commit(&mut self, now: Millis, id: u32, busy: bool) -> Result<bool, MissionRefusal> {
         if id != 0 && id == self.active_id {
             return Ok(false);
         }
         if id == 0 || id != self.staging_id {
             return Err(MissionRefusal::UnknownMission);
         }
+        self.last_activity = now;
         if busy {
             return Err(MissionRefusal::Busy);
         }
@@ -346,17 +354,18 @@ mod uploader {
         /// Chunks in flight at once.
         pub window: u8,
         /// Chunks sent after a missing one and acknowledged before it is resent without
-        /// waiting for its timeout (as TCP's duplicate-ack threshold).
+        /// waiting for its timeout (as TCP's duplicate-ack threshold). On a link that keeps
+        /// the order of frames, as a serial line or TCP does, one is proof of the loss.
         pub fast_resend_after: u8,
     }
 
     impl Default for UploadConfig {
-        /// 8 chunks in flight, fast resend after 3, the default [`RetryPolicy`].
+        /// 8 chunks in flight, fast resend after 1, the default [`RetryPolicy`].
         fn default() -> Self {
             Self {
                 retry: RetryPolicy::default(),
                 window: 8,
-                fast_resend_after: 3,
+                fast_resend_after: 1,
             }
         }
     }
@@ -439,6 +448,12 @@ mod uploader {
         acked: bool,
         /// Transmission order of its latest transmission.
         order: u32,
+        /// Transmission order of its earliest transmission that may still arrive: the first,
+        /// or a resend made on proof that the ones before it were lost. An acknowledgement
+        /// of the chunk says that a transmission at least this late got through.
+        floor: u32,
+        /// Proven lost by a commit refused as incomplete at this chunk: resend at once.
+        lost: bool,
     }
 
     /// The ground's end of mission transfer: one upload at a time.
@@ -455,15 +470,23 @@ mod uploader {
         control: Pending,
         chunks: Vec<ChunkState>,
         transmissions: u32,
+        /// The highest [`ChunkState::floor`] of the chunks acknowledged: a transmission at
+        /// least this late got through.
         highest_acked_order: u32,
+        /// Chunks below this index are reported on by the latest acknowledgement (the
+        /// cumulative part and the 32 bits after it); one above may have arrived unreported.
+        reported_until: usize,
         last_progress: Millis,
-        /// Time of the latest acknowledgement that acknowledged a chunk.
-        last_chunk_ack: Option<Millis>,
-        /// Smoothed interval between chunk acknowledgements while chunks flow, ms: the wire
-        /// time of a chunk on a paced link.
-        ack_gap_ms: Option<f32>,
         /// Shortest chunk round trip measured, ms: a chunk on an empty wire.
         min_chunk_rtt_ms: Option<u64>,
+        /// Commits sent in this upload.
+        commits_sent: u32,
+        /// Transmission order of the first commit sent since the last answer to one: a
+        /// refusal as incomplete speaks of the chunks sent before it.
+        commit_floor: u32,
+        /// True if a commit was sent since the last answer while chunks were unacknowledged
+        /// (its round trip holds their queue, so it is not a sample of a small frame's).
+        commit_behind_chunks: bool,
         started_at: Millis,
         status: UploadStatus,
         retransmissions: u64,
@@ -485,10 +508,12 @@ mod uploader {
                 chunks: Vec::new(),
                 transmissions: 0,
                 highest_acked_order: 0,
+                reported_until: 0,
                 last_progress: 0,
-                last_chunk_ack: None,
-                ack_gap_ms: None,
                 min_chunk_rtt_ms: None,
+                commits_sent: 0,
+                commit_floor: 0,
+                commit_behind_chunks: false,
                 started_at: 0,
                 status: UploadStatus::Idle,
                 retransmissions: 0,
@@ -508,8 +533,10 @@ mod uploader {
             self.control = Pending::default();
             self.transmissions = 0;
             self.highest_acked_order = 0;
+            self.reported_until = 0;
             self.last_progress = now;
-            self.last_chunk_ack = None;
+            self.commits_sent = 0;
+            self.commit_behind_chunks = false;
             self.started_at = now;
             self.cancel_pending = false;
             self.phase = Phase::Begin;
@@ -583,15 +610,10 @@ mod uploader {
             }
             match self.phase {
                 Phase::Finished => None,
-                Phase::Begin | Phase::Commit => {
-                    let stage = if self.phase == Phase::Begin {
-                        "begin"
-                    } else {
-                        "commit"
-                    };
+                Phase::Begin => {
                     if self.control.exhausted(now, &self.control_rtt) {
                         self.fail(UploadError::Timeout {
-                            stage,
+                            stage: "begin",
                             attempts: self.control.attempts,
                         });
                         return None;
@@ -603,19 +625,32 @@ mod uploader {
                         self.retransmissions += 1;
                     }
                     self.control.sent(now);
-                    Some(if self.phase == Phase::Begin {
-                        GroundMessage::MissionBegin {
-                            mission_id: self.mission_id,
-                            count: self.points.len() as u16,
-                            crc: self.crc,
-                        }
-                    } else {
-                        GroundMessage::MissionCommit {
-                            mission_id: self.mission_id,
-                        }
+                    Some(GroundMessage::MissionBegin {
+                        mission_id: self.mission_id,
+                        count: self.points.len() as u16,
+                        crc: self.crc,
                     })
                 }
+                Phase::Commit => self.poll_commit(now),
                 Phase::Chunks => self.poll_chunk(now),
+            }
+        }
+
+        /// A commit: the last message of an upload, or, while chunks are unacknowledged at the
+        /// tail, a probe whose answer says whether the robot lacks one and which.
+        fn send_commit(&mut self, now: Millis) -> GroundMessage {
+            self.transmissions += 1;
+            if self.control.attempts == 0 {
+                self.commit_floor = self.transmissions;
+            }
+            if self.commits_sent > 0 {
+                self.retransmissions += 1;
+            }
+            self.commits_sent += 1;
+            self.commit_behind_chunks |= self.phase == Phase::Chunks;
+            self.control.sent(now);
+            GroundMessage::MissionCommit {
+                mission_id: self.mission_id,
             }
         }
 
@@ -633,41 +668,53 @@ mod uploader {
                     continue;
                 }
                 in_flight += 1;
-                let due = self.chunk_due(chunk, tail);
-                if chunk.pending.attempts >= self.config.retry.max_attempts && now >= due {
-                    let attempts = chunk.pending.attempts;
-                    self.fail(UploadError::Timeout {
-                        stage: "chunk",
-                        attempts,
-                    });
-                    return None;
+                // Lost for certain on a link that keeps the order of frames: the latest
+                // acknowledgement could have reported it and a chunk sent after it got through.
+                let overtaken = index < self.reported_until
+                    && self.highest_acked_order
+                        >= chunk.order + u32::from(self.config.fast_resend_after);
+                // At the tail a commit asks the robot instead of a timer guessing.
+                let timed_out = !tail && now >= self.chunk_due(chunk);
+                if chunk.pending.attempts >= self.config.retry.max_attempts {
+                    // Nothing left to send: its timeout, or a commit refused for want of it,
+                    // ends the upload.
+                    if chunk.lost || timed_out {
+                        let attempts = chunk.pending.attempts;
+                        self.fail(UploadError::Timeout {
+                            stage: "chunk",
+                            attempts,
+                        });
+                        return None;
+                    }
+                    continue;
                 }
-                let overtaken = self.highest_acked_order
-                    >= chunk.order + u32::from(self.config.fast_resend_after);
-                let timed_out = now >= due;
-                if resend.is_none()
-                    && (timed_out || overtaken)
-                    && chunk.pending.attempts < self.config.retry.max_attempts
-                {
-                    resend = Some((index, timed_out));
+                let proven = chunk.lost || overtaken;
+                if proven || timed_out {
+                    resend = resend.or(Some((index, proven)));
                 }
             }
-            let index = match (resend, fresh) {
-                (Some((index, timed_out)), _) => {
+            let (index, proven) = match (resend, fresh) {
+                (Some((index, proven)), _) => {
                     self.retransmissions += 1;
-                    if timed_out {
+                    if !proven {
                         // One resend per expiry, as TCP: the others' timers restart from now.
                         self.last_progress = now;
                     }
-                    index
+                    (index, proven)
                 }
-                (None, Some(index)) if in_flight < usize::from(self.config.window) => index,
+                (None, Some(index)) if in_flight < usize::from(self.config.window) => (index, true),
+                (None, None) => return self.poll_commit(now),
                 _ => return None,
             };
             self.transmissions += 1;
             let chunk = &mut self.chunks[index];
             chunk.pending.sent(now);
             chunk.order = self.transmissions;
+            chunk.lost = false;
+            if proven {
+                // A first transmission, or the ones before are lost: only this one can arrive.
+                chunk.floor = chunk.order;
+            }
             let start = index * CHUNK_POINTS;
             let end = (start + CHUNK_POINTS).min(self.points.len());
             let points = heapless::Vec::from_slice(&self.points[start..end]).ok()?;
@@ -678,37 +725,49 @@ mod uploader {
             })
         }
 
+        /// The commit, once every chunk has been sent and none is proven lost: right behind
+        /// the last chunk, and again after each commit timeout (restarted by every
+        /// acknowledgement that makes progress, as the commit may wait behind chunks on the
+        /// wire). Its answer ends the upload, or names the first chunk the robot lacks.
+        fn poll_commit(&mut self, now: Millis) -> Option<GroundMessage> {
+            let due = self.commit_due();
+            if self.control.attempts >= self.config.retry.max_attempts && now >= due {
+                self.fail(UploadError::Timeout {
+                    stage: "commit",
+                    attempts: self.control.attempts,
+                });
+                return None;
+            }
+            (now >= due).then(|| self.send_commit(now))
+        }
+
+        /// When the commit is (next) due. After a refusal as incomplete the chunk named is
+        /// resent and its acknowledgement normally completes the upload, so the next commit
+        /// before every chunk is acknowledged waits a commit timeout after the last progress.
+        fn commit_due(&self) -> Millis {
+            match self.control.sent_at {
+                None if self.phase == Phase::Chunks && self.commits_sent > 0 => {
+                    self.last_progress + self.control_rtt.timeout_ms(1)
+                }
+                None => 0,
+                Some(at) => {
+                    at.max(self.last_progress) + self.control_rtt.timeout_ms(self.control.attempts)
+                }
+            }
+        }
+
         /// True once every chunk has been sent at least once: the tail of the transfer.
         fn all_sent(&self) -> bool {
             self.chunks.iter().all(|c| c.pending.attempts > 0)
         }
 
-        /// When an unacknowledged chunk counts as lost: its timeout runs from its latest
-        /// transmission or from the latest acknowledgement that made progress, whichever is
-        /// later (as TCP restarts its timer on every new ack), so chunks queued behind others
-        /// on a slow wire are not resent while the transfer flows.
-        fn chunk_due(&self, chunk: &ChunkState, tail: bool) -> Millis {
+        /// When an unacknowledged chunk counts as lost before the tail: its timeout runs from
+        /// its latest transmission or from the latest acknowledgement that made progress,
+        /// whichever is later (as TCP restarts its timer on every new ack), so chunks queued
+        /// behind others on a slow wire are not resent while the transfer flows.
+        fn chunk_due(&self, chunk: &ChunkState) -> Millis {
             let sent_at = chunk.pending.sent_at.unwrap_or(0);
-            sent_at.max(self.last_progress) + self.chunk_timeout(chunk.pending.attempts, tail)
-        }
-
-        /// The chunk timeout for transmission number `attempt`. At the tail of the transfer
-        /// no later chunk can reveal a loss, and the round trips measured while the window was
-        /// full hold the queueing of up to `window` chunks, which the last ones no longer see:
-        /// there the timeout is the round trip of a chunk on an empty wire plus two
-        /// acknowledgement intervals (one chunk's wire time each on a paced link), at least the
-        /// policy's shortest timeout, doubled on each retry and never longer than the regular
-        /// timeout.
-        fn chunk_timeout(&self, attempt: u8, tail: bool) -> u64 {
-            let regular = self.chunk_rtt.timeout_ms(attempt);
-            match (tail, self.min_chunk_rtt_ms, self.ack_gap_ms) {
-                (true, Some(min_rtt), Some(gap)) => {
-                    let base = (min_rtt + (2.0 * gap) as u64)
-                        .max(u64::from(self.config.retry.min_timeout_ms));
-                    (base << u32::from(attempt.saturating_sub(1)).min(16)).min(regular)
-                }
-                _ => regular,
-            }
+            sent_at.max(self.last_progress) + self.chunk_rtt.timeout_ms(chunk.pending.attempts)
         }
 
         /// The next instant at which [`poll_transmit`](Self::poll_transmit) may have something
@@ -719,15 +778,15 @@ mod uploader {
             }
             match self.phase {
                 Phase::Finished => None,
-                Phase::Begin | Phase::Commit => Some(self.control.due_at(&self.control_rtt)),
-                Phase::Chunks => {
-                    let tail = self.all_sent();
-                    self.chunks
-                        .iter()
-                        .filter(|c| !c.acked && c.pending.attempts > 0)
-                        .map(|c| self.chunk_due(c, tail))
-                        .min()
-                }
+                Phase::Begin => Some(self.control.due_at(&self.control_rtt)),
+                Phase::Commit => Some(self.commit_due()),
+                Phase::Chunks if self.all_sent() => Some(self.commit_due()),
+                Phase::Chunks => self
+                    .chunks
+                    .iter()
+                    .filter(|c| !c.acked && c.pending.attempts > 0)
+                    .map(|c| self.chunk_due(c))
+                    .min(),
             }
         }
 
@@ -739,6 +798,7 @@ mod uploader {
                     refusal,
                 } if mission_id == self.mission_id && self.phase == Phase::Begin => {
                     self.control.answered(now, &mut self.control_rtt);
+                    self.control = Pending::default();
                     match refusal {
                         Some(refusal) => self.fail(UploadError::Refused(refusal)),
                         None => {
@@ -752,13 +812,18 @@ mod uploader {
                     next_missing,
                     received,
                 } if mission_id == self.mission_id && self.phase == Phase::Chunks => {
-                    self.on_chunk_ack(now, usize::from(next_missing), received);
+                    self.on_chunk_ack(now, usize::from(next_missing), received, true);
                 }
                 RobotMessage::MissionCommitAck {
                     mission_id,
                     refusal,
-                } if mission_id == self.mission_id && self.phase == Phase::Commit => {
-                    self.control.answered(now, &mut self.control_rtt);
+                } if mission_id == self.mission_id
+                    && matches!(self.phase, Phase::Chunks | Phase::Commit)
+                    && self.control.attempts > 0 =>
+                {
+                    if !self.commit_behind_chunks {
+                        self.control.answered(now, &mut self.control_rtt);
+                    }
                     match refusal {
                         None => {
                             self.phase = Phase::Finished;
@@ -772,8 +837,7 @@ mod uploader {
                         Some(MissionRefusal::Incomplete {
                             first_missing_chunk,
                         }) if usize::from(first_missing_chunk) < self.chunks.len() => {
-                            self.chunks[usize::from(first_missing_chunk)] = ChunkState::default();
-                            self.phase = Phase::Chunks;
+                            self.on_incomplete(now, usize::from(first_missing_chunk));
                         }
                         Some(refusal) => self.fail(UploadError::Refused(refusal)),
                     }
@@ -782,7 +846,28 @@ mod uploader {
             }
         }
 
-        fn on_chunk_ack(&mut self, now: Millis, next_missing: usize, received: u32) {
+        /// A commit refused as incomplete at chunk `missing`: the robot holds every chunk
+        /// before it, and lacks it (lost, if it was sent before the commit; when it was
+        /// acknowledged, the robot has lost it since, and it is sent afresh).
+        fn on_incomplete(&mut self, now: Millis, missing: usize) {
+            let commit_floor = self.commit_floor;
+            self.control = Pending::default();
+            self.commit_behind_chunks = false;
+            self.phase = Phase::Chunks;
+            self.last_progress = now;
+            let chunk = &mut self.chunks[missing];
+            if chunk.acked {
+                *chunk = ChunkState::default();
+            } else if chunk.pending.attempts > 0 && chunk.order < commit_floor {
+                chunk.lost = true;
+            }
+            self.on_chunk_ack(now, missing, 0, false);
+        }
+
+        /// An acknowledgement: every chunk below `next_missing` and those of the `received`
+        /// bitmap (bit b: chunk next_missing + 1 + b) have arrived. `timed` if it answers a
+        /// chunk, so that the round trips of chunks sent once are measured.
+        fn on_chunk_ack(&mut self, now: Millis, next_missing: usize, received: u32, timed: bool) {
             let total = self.chunks.len();
             let selective = (0..32usize)
                 .filter(|bit| received & (1 << bit) != 0)
@@ -795,19 +880,19 @@ mod uploader {
                 }
                 chunk.acked = true;
                 progress = true;
+                // Of the transmissions that may have arrived, the earliest.
+                self.highest_acked_order = self.highest_acked_order.max(chunk.floor);
+                if !timed {
+                    continue;
+                }
                 if let Some(rtt) = chunk.pending.answered(now, &mut self.chunk_rtt) {
-                    // Only an unambiguous ack says which transmission got through.
-                    self.highest_acked_order = self.highest_acked_order.max(chunk.order);
                     self.min_chunk_rtt_ms = Some(self.min_chunk_rtt_ms.map_or(rtt, |m| m.min(rtt)));
                 }
             }
+            if timed {
+                self.reported_until = self.reported_until.max(next_missing + 33);
+            }
             if progress {
-                if let Some(previous) = self.last_chunk_ack {
-                    let gap = now.saturating_sub(previous) as f32;
-                    self.ack_gap_ms =
-                        Some(self.ack_gap_ms.map_or(gap, |g| 0.875 * g + 0.125 * gap));
-                }
-                self.last_chunk_ack = Some(now);
                 self.last_progress = now;
             }
             let count = self.points.len();
@@ -821,8 +906,14 @@ mod uploader {
                 total: count,
             };
             if acked == count {
+                // A commit already sent (behind the last chunks) keeps its timer.
                 self.phase = Phase::Commit;
-                self.control = Pending::default();
+                // With no round trip of a small frame measured (the begin was resent, and
+                // no heartbeat came in), time the commit by the shortest chunk round trip:
+                // a larger frame on the same link, so no shorter than the commit's.
+                if let (None, Some(rtt)) = (self.control_rtt.srtt_ms(), self.min_chunk_rtt_ms) {
+                    self.control_rtt.sample(rtt);
+                }
             }
         }
     }
@@ -1031,6 +1122,29 @@ mod receiver_tests {
     }
 
     #[test]
+    fn a_commit_refused_as_incomplete_keeps_the_upload_alive() {
+        let mut receiver = holding_one();
+        begin(&mut receiver, 100, 2, 30, false);
+        let all = points(30);
+        chunk(&mut receiver, 200, 2, 0, &all[..CHUNK_POINTS]);
+        let commit_at = |receiver: &mut Receiver, now| {
+            receiver.on_message(now, &GroundMessage::MissionCommit { mission_id: 2 }, false)
+        };
+        let incomplete = MissionRefusal::Incomplete {
+            first_missing_chunk: 1,
+        };
+        assert_eq!(
+            commit_at(&mut receiver, 1100),
+            commit_ack(2, Some(incomplete), false)
+        );
+        // 1 s after the commit, not after the last chunk: still staged.
+        receiver.poll(2100);
+        chunk(&mut receiver, 2100, 2, 1, &all[CHUNK_POINTS..]);
+        assert_eq!(commit_at(&mut receiver, 2100), commit_ack(2, None, true));
+        assert_eq!(receiver.mission_id(), 2);
+    }
+
+    #[test]
     fn a_quiet_upload_is_dropped_only_after_the_whole_timeout() {
         let mut receiver = holding_one();
         begin(&mut receiver, 100, 2, 30, false);
@@ -1234,8 +1348,17 @@ mod uploader_tests {
         uploader
     }
 
-    /// The chunks sent at `now`, with their points checked.
-    fn sent_chunks(uploader: &mut MissionUploader, now: Millis) -> Vec<u16> {
+    /// What an uploader sent.
+    #[derive(Debug, PartialEq)]
+    enum Sent {
+        Chunk(u16),
+        Commit,
+    }
+
+    use Sent::{Chunk, Commit};
+
+    /// The chunks and commits sent at `now`, the chunks' points checked.
+    fn sent(uploader: &mut MissionUploader, now: Millis) -> Vec<Sent> {
         let all = uploader.points().to_vec();
         core::iter::from_fn(|| uploader.poll_transmit(now))
             .map(|message| match message {
@@ -1247,11 +1370,22 @@ mod uploader_tests {
                     let start = usize::from(chunk) * CHUNK_POINTS;
                     let end = (start + CHUNK_POINTS).min(all.len());
                     assert_eq!(&points[..], &all[start..end], "chunk {chunk}");
-                    chunk
+                    Chunk(chunk)
                 }
-                other => panic!("not a chunk: {other:?}"),
+                GroundMessage::MissionCommit { mission_id: 1 } => Commit,
+                other => panic!("neither a chunk nor a commit: {other:?}"),
             })
             .collect()
+    }
+
+    /// Chunks `range` in order.
+    fn chunks(range: core::ops::Range<u16>) -> Vec<Sent> {
+        range.map(Chunk).collect()
+    }
+
+    /// Chunks `range` in order and the commit behind them.
+    fn chunks_and_commit(range: core::ops::Range<u16>) -> Vec<Sent> {
+        range.map(Chunk).chain([Commit]).collect()
     }
 
     fn two_attempts() -> UploadConfig {
@@ -1262,6 +1396,12 @@ mod uploader_tests {
             },
             ..UploadConfig::default()
         }
+    }
+
+    fn incomplete(chunk: u16) -> RobotMessage {
+        commit_ack(Some(MissionRefusal::Incomplete {
+            first_missing_chunk: chunk,
+        }))
     }
 
     #[test]
@@ -1307,24 +1447,27 @@ mod uploader_tests {
         // The answer to a resent begin is no round-trip sample.
         uploader.on_message(1300, &begin_ack(None));
         assert_eq!(uploader.srtt_ms(), None);
-        assert_eq!(sent_chunks(&mut uploader, 1300), [0, 1]);
+        assert_eq!(sent(&mut uploader, 1300), [Chunk(0), Chunk(1), Commit]);
     }
 
     #[test]
-    fn the_upload_completes_when_the_commit_is_acknowledged() {
+    fn the_commit_follows_the_last_chunk_and_its_answer_completes_the_upload() {
         let mut uploader = MissionUploader::new(UploadConfig::default());
         uploader.start(1000, 1, points(30), 1024);
         assert!(uploader.poll_transmit(1000).is_some());
         uploader.on_message(1010, &begin_ack(None));
         assert_eq!(uploader.srtt_ms(), Some(10.0));
-        assert_eq!(sent_chunks(&mut uploader, 1010), [0, 1]);
+        // The commit goes right behind the last chunk, with no round trip in between.
+        assert_eq!(sent(&mut uploader, 1010), [Chunk(0), Chunk(1), Commit]);
+        // Begin's 10 ms round trip: 10 + 4 × 5 = 30, raised to 50, from the last progress.
+        assert_eq!(uploader.poll_timeout(), Some(1060));
         uploader.on_message(1030, &chunk_ack(1, 0));
         assert_eq!(uploader.status(), uploading(24, 30));
-        assert_eq!(uploader.poll_transmit(1030), None);
+        assert_eq!(uploader.poll_timeout(), Some(1080));
         uploader.on_message(1040, &chunk_ack(2, 0));
         assert_eq!(uploader.status(), uploading(30, 30));
-        assert_eq!(uploader.poll_transmit(1040), COMMIT);
-        // Begin's 10 ms round trip: 10 + 4 × 5 = 30, raised to 50.
+        // The commit on its way is not sent again.
+        assert_eq!(uploader.poll_transmit(1040), None);
         assert_eq!(uploader.poll_timeout(), Some(1090));
         // Answers that belong to other stages or missions change nothing.
         uploader.on_message(1045, &chunk_ack(2, 0));
@@ -1346,6 +1489,8 @@ mod uploader_tests {
                 elapsed_ms: 50
             }
         );
+        // It waited behind the chunks: no sample of a small frame's round trip.
+        assert_eq!(uploader.srtt_ms(), Some(10.0));
         assert_eq!(uploader.poll_transmit(1050), None);
         assert_eq!(uploader.poll_timeout(), None);
         // Nothing left to cancel.
@@ -1355,27 +1500,76 @@ mod uploader_tests {
     }
 
     #[test]
-    fn answers_of_later_stages_are_ignored_while_chunks_flow() {
-        let mut uploader = in_chunks(UploadConfig::default(), 30, 5);
-        assert_eq!(sent_chunks(&mut uploader, 5), [0, 1]);
-        uploader.on_message(6, &begin_ack(Some(MissionRefusal::Busy)));
-        uploader.on_message(6, &commit_ack(None));
-        assert_eq!(uploader.status(), uploading(0, 30));
-        uploader.on_message(7, &chunk_ack(2, 0));
-        assert_eq!(uploader.poll_transmit(7), COMMIT);
+    fn a_chunk_whose_acknowledgement_was_lost_is_not_resent() {
+        let mut uploader = in_chunks(UploadConfig::default(), 5 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 5), chunks_and_commit(0..5));
+        for (i, at) in [21, 41, 61, 81].into_iter().enumerate() {
+            uploader.on_message(at, &chunk_ack(i as u16 + 1, 0));
+            assert_eq!(sent(&mut uploader, at), []);
+        }
+        // The last chunk's acknowledgement is lost; the commit's answer says it arrived.
+        uploader.on_message(101, &commit_ack(None));
+        assert!(matches!(
+            uploader.status(),
+            UploadStatus::Completed { mission_id: 1, .. }
+        ));
+        assert_eq!(uploader.retransmissions(), 0);
     }
 
     #[test]
-    fn a_commit_refused_as_incomplete_resends_the_missing_chunk() {
+    fn at_the_tail_the_commit_asks_for_the_missing_chunk_instead_of_a_timer() {
+        let mut uploader = in_chunks(UploadConfig::default(), 5 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 5), chunks_and_commit(0..5));
+        for (i, at) in [21, 41, 61, 81].into_iter().enumerate() {
+            uploader.on_message(at, &chunk_ack(i as u16 + 1, 0));
+        }
+        // No chunk timer at the tail: the commit's, from the last progress.
+        assert_eq!(uploader.poll_timeout(), Some(81 + 50));
+        // The last chunk was lost, before the commit: resent at once.
+        uploader.on_message(82, &incomplete(4));
+        assert_eq!(uploader.status(), uploading(96, 120));
+        assert_eq!(sent(&mut uploader, 82), [Chunk(4)]);
+        // Its acknowledgement will complete the upload: the next commit waits a timeout.
+        assert_eq!(uploader.poll_timeout(), Some(82 + 50));
+        uploader.on_message(100, &chunk_ack(5, 0));
+        assert_eq!(sent(&mut uploader, 100), [Commit]);
+        uploader.on_message(102, &commit_ack(None));
+        assert!(matches!(
+            uploader.status(),
+            UploadStatus::Completed { mission_id: 1, .. }
+        ));
+        assert_eq!(uploader.retransmissions(), 2, "the chunk and the commit");
+    }
+
+    #[test]
+    fn a_commit_refused_as_incomplete_before_its_chunk_was_resent_proves_nothing() {
         let mut uploader = in_chunks(UploadConfig::default(), 30, 5);
-        assert_eq!(sent_chunks(&mut uploader, 5), [0, 1]);
+        assert_eq!(sent(&mut uploader, 5), [Chunk(0), Chunk(1), Commit]);
+        // Chunk 0 overtaken by chunk 1: resent after the commit.
+        uploader.on_message(20, &chunk_ack(0, 0b1));
+        assert_eq!(sent(&mut uploader, 20), [Chunk(0)]);
+        // The commit, sent before that resend, finds chunk 0 missing: no news.
+        uploader.on_message(21, &incomplete(0));
+        assert_eq!(sent(&mut uploader, 21), []);
+        // Its answer is progress: the next commit waits a timeout from it.
+        assert_eq!(uploader.poll_timeout(), Some(21 + 50));
+        assert_eq!(sent(&mut uploader, 71), [Commit]);
+        // This one was sent after the resend: chunk 0 is lost again.
+        uploader.on_message(73, &incomplete(0));
+        assert_eq!(sent(&mut uploader, 73), [Chunk(0)]);
+        assert_eq!(uploader.retransmissions(), 3);
+    }
+
+    #[test]
+    fn a_chunk_lost_after_it_was_acknowledged_is_sent_afresh() {
+        let mut uploader = in_chunks(UploadConfig::default(), 30, 5);
+        assert_eq!(sent(&mut uploader, 5), [Chunk(0), Chunk(1), Commit]);
         uploader.on_message(10, &chunk_ack(2, 0));
-        assert_eq!(uploader.poll_transmit(10), COMMIT);
-        let incomplete = MissionRefusal::Incomplete {
-            first_missing_chunk: 1,
-        };
-        uploader.on_message(12, &commit_ack(Some(incomplete)));
-        assert_eq!(sent_chunks(&mut uploader, 12), [1]);
+        assert_eq!(uploader.poll_transmit(10), None);
+        // The robot lost chunk 1 since (its staging was dropped and begun again).
+        uploader.on_message(12, &incomplete(1));
+        assert_eq!(uploader.status(), uploading(24, 30));
+        assert_eq!(sent(&mut uploader, 12), [Chunk(1)]);
         uploader.on_message(14, &chunk_ack(2, 0));
         assert_eq!(uploader.poll_transmit(14), COMMIT);
         let mismatch = MissionRefusal::CrcMismatch { actual: 5 };
@@ -1390,11 +1584,21 @@ mod uploader_tests {
     }
 
     #[test]
+    fn answers_to_a_commit_not_sent_are_ignored_while_chunks_flow() {
+        let mut uploader = in_chunks(UploadConfig::default(), 12 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 5), chunks(0..8));
+        uploader.on_message(6, &begin_ack(Some(MissionRefusal::Busy)));
+        uploader.on_message(6, &commit_ack(None));
+        uploader.on_message(6, &incomplete(0));
+        assert_eq!(uploader.status(), uploading(0, 288));
+        assert_eq!(sent(&mut uploader, 6), []);
+    }
+
+    #[test]
     fn a_commit_refused_for_a_chunk_the_mission_lacks_fails_the_upload() {
         let mut uploader = in_chunks(UploadConfig::default(), 30, 5);
-        assert_eq!(sent_chunks(&mut uploader, 5), [0, 1]);
+        assert_eq!(sent(&mut uploader, 5), [Chunk(0), Chunk(1), Commit]);
         uploader.on_message(10, &chunk_ack(2, 0));
-        assert_eq!(uploader.poll_transmit(10), COMMIT);
         let beyond = MissionRefusal::Incomplete {
             first_missing_chunk: 2,
         };
@@ -1411,10 +1615,10 @@ mod uploader_tests {
     #[test]
     fn an_unanswered_commit_times_out_as_the_commit_stage() {
         let mut uploader = in_chunks(two_attempts(), 30, 5);
-        assert_eq!(sent_chunks(&mut uploader, 5), [0, 1]);
+        assert_eq!(sent(&mut uploader, 5), [Chunk(0), Chunk(1), Commit]);
         uploader.on_message(10, &chunk_ack(2, 0));
-        // Begin's 5 ms round trip gives the 50 ms floor, doubled for the second attempt.
-        assert_eq!(uploader.poll_transmit(10), COMMIT);
+        // Begin's 5 ms round trip gives the 50 ms floor, from the last progress, doubled for
+        // the second attempt.
         assert_eq!(uploader.poll_transmit(59), None);
         assert_eq!(uploader.poll_transmit(60), COMMIT);
         assert_eq!(uploader.poll_transmit(159), None);
@@ -1438,38 +1642,124 @@ mod uploader_tests {
     }
 
     #[test]
-    fn a_chunk_overtaken_by_three_acknowledged_chunks_is_resent_at_once() {
+    fn at_the_tail_only_the_commit_is_resent_while_nothing_answers() {
+        let mut uploader = in_chunks(two_attempts(), 30, 5);
+        assert_eq!(sent(&mut uploader, 5), [Chunk(0), Chunk(1), Commit]);
+        assert_eq!(uploader.poll_timeout(), Some(55));
+        assert_eq!(sent(&mut uploader, 55), [Commit]);
+        assert_eq!(uploader.poll_timeout(), Some(155));
+        assert_eq!(sent(&mut uploader, 155), []);
+        assert_eq!(
+            uploader.status(),
+            UploadStatus::Failed {
+                mission_id: 1,
+                error: UploadError::Timeout {
+                    stage: "commit",
+                    attempts: 2
+                }
+            }
+        );
+    }
+
+    #[test]
+    fn with_no_small_frame_measured_the_commit_is_timed_by_the_shortest_chunk_round_trip() {
+        let mut uploader = MissionUploader::new(UploadConfig::default());
+        uploader.start(0, 1, points(30), 1024);
+        assert!(uploader.poll_transmit(0).is_some());
+        assert!(uploader.poll_transmit(250).is_some());
+        uploader.on_message(260, &begin_ack(None));
+        assert_eq!(uploader.srtt_ms(), None);
+        assert_eq!(sent(&mut uploader, 260), [Chunk(0), Chunk(1), Commit]);
+        assert_eq!(uploader.poll_timeout(), Some(260 + 250));
+        // Round trips of 20 and 40 ms: the shortest, 20 + 4 × 10, times the commit.
+        uploader.on_message(280, &chunk_ack(1, 0));
+        uploader.on_message(300, &chunk_ack(2, 0));
+        assert_eq!(uploader.srtt_ms(), Some(20.0));
+        assert_eq!(uploader.poll_timeout(), Some(300 + 60));
+    }
+
+    #[test]
+    fn a_chunk_overtaken_by_one_acknowledged_chunk_is_resent_once_per_round_trip() {
         let mut uploader = in_chunks(UploadConfig::default(), 5 * CHUNK_POINTS, 5);
-        assert_eq!(sent_chunks(&mut uploader, 10), [0, 1, 2, 3, 4]);
-        // Chunks 1 and 2 (sent second and third) arrived: chunk 0 may still be on its way.
-        uploader.on_message(20, &chunk_ack(0, 0b11));
-        assert_eq!(uploader.status(), uploading(48, 120));
-        assert_eq!(sent_chunks(&mut uploader, 20), []);
-        // Chunk 3 too: three chunks sent after chunk 0 overtook it.
-        uploader.on_message(21, &chunk_ack(0, 0b111));
-        assert_eq!(sent_chunks(&mut uploader, 21), [0]);
+        assert_eq!(sent(&mut uploader, 10), chunks_and_commit(0..5));
+        // Chunk 1, sent after chunk 0, arrived: on a link that keeps the order, 0 is lost.
+        uploader.on_message(20, &chunk_ack(0, 0b1));
+        assert_eq!(uploader.status(), uploading(24, 120));
+        assert_eq!(sent(&mut uploader, 20), [Chunk(0)]);
         assert_eq!(uploader.retransmissions(), 1);
-        // Chunk 4's timer runs from the last progress: a 10 ms round trip plus two 1 ms ack
-        // gaps, raised to the 50 ms floor; chunk 0's second attempt waits 100 ms.
-        assert_eq!(uploader.poll_timeout(), Some(21 + 50));
+        // Chunks sent before that resend say nothing of it: not resent again.
+        uploader.on_message(21, &chunk_ack(0, 0b11));
+        uploader.on_message(22, &chunk_ack(0, 0b1111));
+        assert_eq!(sent(&mut uploader, 22), []);
+        uploader.on_message(40, &chunk_ack(5, 0));
+        assert_eq!(uploader.status(), uploading(120, 120));
+        // The commit sent behind chunk 4 is on its way.
+        assert_eq!(sent(&mut uploader, 40), []);
+        assert_eq!(uploader.retransmissions(), 1);
+    }
+
+    #[test]
+    fn every_chunk_an_acknowledgement_shows_missing_is_resent_at_once() {
+        let mut uploader = in_chunks(UploadConfig::default(), 6 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 10), chunks_and_commit(0..6));
+        // Chunks 2, 3 and 5 arrived; 0, 1 and 4, sent before chunk 5, are lost.
+        uploader.on_message(20, &chunk_ack(0, 0b10110));
+        assert_eq!(sent(&mut uploader, 20), [Chunk(0), Chunk(1), Chunk(4)]);
+        assert_eq!(uploader.retransmissions(), 3);
+    }
+
+    #[test]
+    fn a_chunk_an_acknowledgement_cannot_report_is_not_taken_for_lost() {
+        let config = UploadConfig {
+            window: 40,
+            ..UploadConfig::default()
+        };
+        let mut uploader = in_chunks(config, 40 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 10), chunks_and_commit(0..40));
+        // Chunks 1 to 32 arrived but 5; 0 and 5 are resent. Chunks 33 to 39 lie beyond
+        // the bitmap.
+        uploader.on_message(20, &chunk_ack(0, !(1 << 4)));
+        assert_eq!(sent(&mut uploader, 20), [Chunk(0), Chunk(5)]);
+        // Chunk 5's resend arrived, 0's did not: 0 is resent. Chunks 33 to 39 were sent
+        // before chunk 5's resend too, but the acknowledgement could not say they are missing.
+        uploader.on_message(30, &chunk_ack(0, u32::MAX));
+        assert_eq!(sent(&mut uploader, 30), [Chunk(0)]);
+    }
+
+    #[test]
+    fn a_resend_on_timeout_is_no_proof_of_loss_for_the_chunks_sent_before_it() {
+        let mut uploader = in_chunks(UploadConfig::default(), 12 * CHUNK_POINTS, 5);
+        assert_eq!(sent(&mut uploader, 5), chunks(0..8));
+        assert_eq!(uploader.poll_timeout(), Some(255));
+        assert_eq!(sent(&mut uploader, 255), [Chunk(0)]);
+        // Chunk 0 acknowledged: its first transmission may be the one that arrived, so the
+        // chunks sent after it are not proven lost.
+        uploader.on_message(260, &chunk_ack(1, 0));
+        assert_eq!(sent(&mut uploader, 260), [Chunk(8)]);
+        assert_eq!(uploader.retransmissions(), 1);
     }
 
     #[test]
     fn a_lost_chunk_is_resent_once_per_expiry_and_the_upload_fails_after_the_last_attempt() {
-        let mut uploader = in_chunks(two_attempts(), 30, 10);
-        assert_eq!(sent_chunks(&mut uploader, 10), [0, 1]);
+        // A window of 2 keeps chunks unsent: timers, not the commit, find the losses.
+        let config = UploadConfig {
+            window: 2,
+            ..two_attempts()
+        };
+        let mut uploader = in_chunks(config, 12 * CHUNK_POINTS, 10);
+        assert_eq!(sent(&mut uploader, 10), [Chunk(0), Chunk(1)]);
         assert_eq!(uploader.poll_timeout(), Some(260));
-        assert_eq!(sent_chunks(&mut uploader, 259), []);
-        assert_eq!(sent_chunks(&mut uploader, 260), [0]);
+        assert_eq!(sent(&mut uploader, 259), []);
+        assert_eq!(sent(&mut uploader, 260), [Chunk(0)]);
         // Chunk 1's timer restarts at that resend; chunk 0 waits twice as long.
         assert_eq!(uploader.poll_timeout(), Some(510));
-        assert_eq!(sent_chunks(&mut uploader, 509), []);
-        assert_eq!(sent_chunks(&mut uploader, 510), [1]);
+        assert_eq!(sent(&mut uploader, 509), []);
+        assert_eq!(sent(&mut uploader, 510), [Chunk(1)]);
         assert_eq!(uploader.retransmissions(), 2);
         assert_eq!(uploader.poll_timeout(), Some(1010));
-        assert_eq!(sent_chunks(&mut uploader, 1009), []);
-        assert_eq!(uploader.status(), uploading(0, 30));
-        assert_eq!(sent_chunks(&mut uploader, 1010), []);
+        assert_eq!(sent(&mut uploader, 1009), []);
+        assert_eq!(uploader.status(), uploading(0, 288));
+        assert_eq!(sent(&mut uploader, 1010), []);
         assert_eq!(
             uploader.status(),
             UploadStatus::Failed {
@@ -1485,28 +1775,45 @@ mod uploader_tests {
     #[test]
     fn the_window_refills_as_chunks_are_acknowledged() {
         let mut uploader = in_chunks(UploadConfig::default(), 12 * CHUNK_POINTS, 5);
-        assert_eq!(sent_chunks(&mut uploader, 5), [0, 1, 2, 3, 4, 5, 6, 7]);
+        assert_eq!(sent(&mut uploader, 5), chunks(0..8));
         uploader.on_message(30, &chunk_ack(1, 0));
-        assert_eq!(sent_chunks(&mut uploader, 30), [8]);
+        assert_eq!(sent(&mut uploader, 30), [Chunk(8)]);
         uploader.on_message(31, &chunk_ack(3, 0));
-        assert_eq!(sent_chunks(&mut uploader, 31), [9, 10]);
+        assert_eq!(sent(&mut uploader, 31), [Chunk(9), Chunk(10)]);
         assert_eq!(uploader.status(), uploading(72, 288));
-        // Chunk 11 is still to be sent, so the regular timeout applies, not the tail's:
-        // round trips 25, 26, 26 give 25.23 + 4 × 7.44 = 54 ms from the last progress.
+        // Chunk 11 is still to be sent, so chunk timers run: round trips 25, 26, 26 give
+        // 25.23 + 4 × 7.44 = 54 ms from the last progress.
         assert_eq!(uploader.poll_timeout(), Some(31 + 54));
     }
 
     #[test]
-    fn a_chunk_at_its_last_attempt_is_not_resent_early_when_overtaken() {
+    fn a_chunk_at_its_last_attempt_is_not_resent_when_overtaken_and_fails_when_refused() {
         let mut uploader = in_chunks(two_attempts(), 12 * CHUNK_POINTS, 5);
-        assert_eq!(sent_chunks(&mut uploader, 10), [0, 1, 2, 3, 4, 5, 6, 7]);
+        assert_eq!(sent(&mut uploader, 10), chunks(0..8));
         uploader.on_message(20, &chunk_ack(0, 0b111));
-        assert_eq!(sent_chunks(&mut uploader, 20), [0, 8, 9, 10]);
-        // Chunks 1 to 10 arrived, three of them sent after chunk 0's second transmission:
-        // overtaken again, but that was its last attempt, so only its timeout ends it.
+        assert_eq!(
+            sent(&mut uploader, 20),
+            [Chunk(0), Chunk(8), Chunk(9), Chunk(10)]
+        );
+        // Chunks 1 to 10 arrived, some sent after chunk 0's second transmission: overtaken
+        // again, but that was its last attempt.
         uploader.on_message(22, &chunk_ack(0, 0x3ff));
-        assert_eq!(sent_chunks(&mut uploader, 22), [11]);
+        assert_eq!(sent(&mut uploader, 22), [Chunk(11), Commit]);
         assert_eq!(uploader.retransmissions(), 1);
+        assert!(matches!(uploader.status(), UploadStatus::Uploading { .. }));
+        // The commit finds it missing: nothing left to send.
+        uploader.on_message(24, &incomplete(0));
+        assert_eq!(sent(&mut uploader, 24), []);
+        assert_eq!(
+            uploader.status(),
+            UploadStatus::Failed {
+                mission_id: 1,
+                error: UploadError::Timeout {
+                    stage: "chunk",
+                    attempts: 2
+                }
+            }
+        );
     }
 
     #[test]
@@ -1515,11 +1822,12 @@ mod uploader_tests {
         assert_eq!(uploader.poll_timeout(), None);
         uploader.on_message(6, &chunk_ack(2, u32::MAX));
         assert_eq!(uploader.status(), uploading(0, 30));
-        assert_eq!(sent_chunks(&mut uploader, 6), [0, 1]);
+        assert_eq!(sent(&mut uploader, 6), [Chunk(0), Chunk(1), Commit]);
         uploader.on_message(8, &chunk_ack(0, u32::MAX));
         assert_eq!(uploader.status(), uploading(6, 30));
         uploader.on_message(9, &chunk_ack(1, 0));
-        assert_eq!(uploader.poll_transmit(9), COMMIT);
+        assert_eq!(uploader.status(), uploading(30, 30));
+        assert_eq!(uploader.poll_timeout(), Some(9 + 50));
     }
 
     #[test]

@@ -283,15 +283,8 @@ fn chunk_ack(next_missing: u16) -> RobotMessage {
     }
 }
 
-fn sent_chunk(message: Option<GroundMessage>) -> Option<u16> {
-    match message? {
-        GroundMessage::MissionChunk { chunk, .. } => Some(chunk),
-        other => panic!("unexpected {other:?}"),
-    }
-}
-
 #[test]
-fn a_lost_last_chunk_is_resent_after_an_empty_wires_round_trip() {
+fn a_lost_last_chunk_is_named_by_the_commit_and_resent_at_once() {
     let mut uploader = MissionUploader::new(UploadConfig::default());
     uploader.start(0, 1, waypoints(5 * CHUNK_POINTS, 1), 1024);
     assert!(uploader.poll_transmit(0).is_some());
@@ -302,29 +295,44 @@ fn a_lost_last_chunk_is_resent_after_an_empty_wires_round_trip() {
             refusal: None,
         },
     );
-    let sent: Vec<u16> = std::iter::from_fn(|| sent_chunk(uploader.poll_transmit(1))).collect();
-    assert_eq!(sent, [0, 1, 2, 3, 4]);
+    let sent: Vec<GroundMessage> = std::iter::from_fn(|| uploader.poll_transmit(1)).collect();
+    let chunks: Vec<u16> = sent
+        .iter()
+        .filter_map(|message| match message {
+            GroundMessage::MissionChunk { chunk, .. } => Some(*chunk),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(chunks, [0, 1, 2, 3, 4]);
+    assert_eq!(
+        sent.last(),
+        Some(&GroundMessage::MissionCommit { mission_id: 1 }),
+        "the commit follows the last chunk"
+    );
     // A paced wire: one acknowledgement every 20 ms, the first 20 ms after sending; the last
-    // chunk is lost. The round trips measured grow with the queue (20 to 80 ms), so the
-    // regular timeout is well over 100 ms.
+    // chunk is lost, and the commit behind it is answered 2 ms after chunk 4 would have been.
     for (i, at) in [21, 41, 61, 81].into_iter().enumerate() {
         uploader.on_message(at, &chunk_ack(i as u16 + 1));
         assert_eq!(uploader.poll_transmit(at), None);
     }
-    // At the tail: an empty wire's round trip (20 ms) plus two ack intervals (40 ms) after
-    // the last progress.
-    assert_eq!(uploader.poll_timeout(), Some(141));
-    assert_eq!(sent_chunk(uploader.poll_transmit(140)), None);
-    assert_eq!(sent_chunk(uploader.poll_transmit(141)), Some(4));
-    // Lost again: the retry waits twice as long.
-    assert_eq!(uploader.poll_timeout(), Some(261));
-    assert_eq!(sent_chunk(uploader.poll_transmit(260)), None);
-    assert_eq!(sent_chunk(uploader.poll_transmit(261)), Some(4));
-    uploader.on_message(281, &chunk_ack(5));
+    let incomplete = RobotMessage::MissionCommitAck {
+        mission_id: 1,
+        refusal: Some(MissionRefusal::Incomplete {
+            first_missing_chunk: 4,
+        }),
+    };
+    uploader.on_message(103, &incomplete);
+    // Resent at once (a timer after the last progress waited until 141 before).
     assert!(matches!(
-        uploader.poll_transmit(281),
-        Some(GroundMessage::MissionCommit { mission_id: 1 })
+        uploader.poll_transmit(103),
+        Some(GroundMessage::MissionChunk { chunk: 4, .. })
     ));
+    assert_eq!(uploader.poll_transmit(103), None);
+    uploader.on_message(123, &chunk_ack(5));
+    assert_eq!(
+        uploader.poll_transmit(123),
+        Some(GroundMessage::MissionCommit { mission_id: 1 })
+    );
     assert_eq!(uploader.retransmissions(), 2);
 }
 

@@ -22,6 +22,21 @@ pub struct Pair {
     pub now: u64,
     pub switches: usize,
     pub bytes_up: u64,
+    pub timeline: Timeline,
+}
+
+/// When an upload passed its stages and how busy the wire to the robot was, ms.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Timeline {
+    /// The first chunk was sent (the begin was answered).
+    pub first_chunk: Option<u64>,
+    /// Every chunk was acknowledged.
+    pub all_acked: Option<u64>,
+    /// Milliseconds from the first chunk to the last acknowledgement (or the end) with
+    /// nothing on the wire to the robot.
+    pub idle_wire: u64,
+    /// Commits sent.
+    pub commits: u64,
 }
 
 impl Pair {
@@ -38,6 +53,7 @@ impl Pair {
             now: 0,
             switches: 0,
             bytes_up: 0,
+            timeline: Timeline::default(),
         }
     }
 
@@ -45,7 +61,21 @@ impl Pair {
     pub fn step(&mut self) {
         let now = self.now;
         let mut buf = [0u8; MAX_FRAME_LEN];
+        let timeline = &mut self.timeline;
+        if timeline.first_chunk.is_some()
+            && timeline.all_acked.is_none()
+            && self.up.wire_free_at() < now
+        {
+            timeline.idle_wire += 1;
+        }
         while let Some(message) = self.uploader.poll_transmit(now) {
+            match message {
+                GroundMessage::MissionChunk { .. } => {
+                    timeline.first_chunk = timeline.first_chunk.or(Some(now));
+                }
+                GroundMessage::MissionCommit { .. } => timeline.commits += 1,
+                _ => {}
+            }
             let frame = self.ground_encoder.encode(&message, &mut buf).unwrap();
             self.bytes_up += frame.len() as u64;
             self.up.send(now, frame);
@@ -71,11 +101,17 @@ impl Pair {
                 }
             }
         }
+        if let UploadStatus::Uploading { acked, total, .. } = self.uploader.status()
+            && acked == total
+        {
+            self.timeline.all_acked = self.timeline.all_acked.or(Some(now));
+        }
         self.now += 1;
     }
 
     /// Runs an upload to its end (or `limit_ms`) and returns its final status.
     pub fn upload(&mut self, mission_id: u32, points: Vec<Point>, limit_ms: u64) -> UploadStatus {
+        self.timeline = Timeline::default();
         self.uploader
             .start(self.now, mission_id, points, self.receiver.capacity());
         let deadline = self.now + limit_ms;
