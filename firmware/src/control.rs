@@ -6,10 +6,13 @@
 //! (eq 8), pose error (eqs 5–6), Kanayama law (eq 7), user limits (eqs 9–16), motor limit
 //! (eqs 17–24), wheel increments (eqs 4, 26), pipelined by the command delay. At every tick
 //! ([`Drive::tick`]): stepper accumulators (eqs 27–30) and dead reckoning (eqs 3, 31).
-//! [`Drive::run_period`] runs a whole period at once, for the simulator.
+//! A board runs them as such, one tick at a time, to emit each step's pulse.
+//! [`Drive::run_period`] runs a whole period at once for the simulator, in work per step
+//! rather than per tick ([`Drive::run_period_stepped`]), with the same results bit for bit.
 
 use core::f64::consts::PI;
 
+use crate::metrics::Segment;
 use crate::params::{IncrementMode, MAX_COMMAND_DELAY, RobotParams};
 
 /// A point of the path, mm.
@@ -39,6 +42,13 @@ pub trait Waypoints {
     fn count(&self) -> usize;
     /// Waypoint `index`, if there is one.
     fn waypoint(&self, index: usize) -> Option<Point>;
+    /// The segments from each waypoint to the next, `count() − 1` of them, if the list keeps
+    /// them ready (the simulator's does, for the metrics of every period); `None` by default,
+    /// and the metrics compute each from its two waypoints.
+    #[inline]
+    fn kept_segments(&self) -> Option<&[Segment]> {
+        None
+    }
 }
 
 impl Waypoints for [Point] {
@@ -83,6 +93,11 @@ pub fn sin_cos(theta: f64) -> (f64, f64) {
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(angle: f64) -> f64 {
+    // Already in range: `%` would return the angle unchanged (|angle| < 2π) and neither
+    // correction applies, so this is the same result without the remainder's cost.
+    if angle > -PI && angle <= PI {
+        return angle;
+    }
     let mut a = angle % (2.0 * PI);
     if a > PI {
         a -= 2.0 * PI;
@@ -181,10 +196,18 @@ pub fn motor_limit(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
     let a = p.motor_speed_limit();
     let s = v + (p.track_width * omega / 2.0).abs();
     if s > a {
-        (v * a / s, omega * a / s)
+        scale_to_limit(v, omega, a, s)
     } else {
         (v, omega)
     }
+}
+
+/// The scaling of [`motor_limit`], apart: the limit is rarely reached (never with the
+/// paper's limits), and out of line the divisions stay off the path of every other period.
+#[cold]
+#[inline(never)]
+fn scale_to_limit(v: f64, omega: f64, a: f64, s: f64) -> (f64, f64) {
+    (v * a / s, omega * a / s)
 }
 
 /// Eq 4: body velocities to wheel angular velocities (ω1 right, ω2 left), rad/s.
@@ -232,7 +255,7 @@ pub struct WheelCommand {
 }
 
 /// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26.
-#[inline]
+#[inline(always)]
 pub fn command_for(
     pose: &Pose,
     cos_theta: f64,
@@ -274,9 +297,63 @@ pub struct PeriodReport {
     pub completed: bool,
 }
 
-/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
+/// Where a [`Drive`] takes the sine and cosine of each new heading from.
+pub trait HeadingTrig {
+    /// `(sin θ, cos θ)`, bit for bit [`sin_cos`]`(theta)`.
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64);
+}
+
+/// Computes the sine and cosine at every turn: a board's choice, no memory spent.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Computed;
+
+impl HeadingTrig for Computed {
+    #[inline]
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
+        sin_cos(theta)
+    }
+}
+
+/// Slots of [`Remembered`].
+const REMEMBERED_SLOTS: usize = 16;
+
+/// Remembers the sine and cosine of recent headings, 16 slots chosen by the heading's bits
+/// (384 bytes): the simulator's choice. A robot holding a line turns back and forth between
+/// a few headings, and the same bits give the same [`sin_cos`], so a remembered pair is the
+/// one computing it would give; on the paper's paths about two turns in three find theirs.
+#[derive(Debug, Clone, Copy)]
+pub struct Remembered {
+    slots: [(u64, f64, f64); REMEMBERED_SLOTS],
+}
+
+impl Default for Remembered {
+    fn default() -> Self {
+        let (sin, cos) = sin_cos(0.0);
+        Self {
+            slots: [(0.0f64.to_bits(), sin, cos); REMEMBERED_SLOTS],
+        }
+    }
+}
+
+impl HeadingTrig for Remembered {
+    #[inline]
+    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
+        let bits = theta.to_bits();
+        let slot =
+            &mut self.slots[((bits ^ (bits >> 17) ^ (bits >> 31)) as usize) % REMEMBERED_SLOTS];
+        if slot.0 != bits {
+            let (sin, cos) = sin_cos(theta);
+            *slot = (bits, sin, cos);
+        }
+        (slot.1, slot.2)
+    }
+}
+
+/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose. `T`
+/// gives the sine and cosine of each new heading ([`Computed`] unless chosen otherwise).
 #[derive(Debug, Clone)]
-pub struct Drive {
+pub struct Drive<T = Computed> {
+    trig: T,
     params: RobotParams,
     beta: f64,
     half_step: f64,
@@ -295,7 +372,16 @@ pub struct Drive {
 impl Drive {
     /// A drive at `pose` with the first target P_w1.
     pub fn new(params: RobotParams, pose: Pose) -> Self {
+        Self::with_trig(params, pose, Computed)
+    }
+}
+
+impl<T: HeadingTrig + Clone> Drive<T> {
+    /// A drive at `pose` with the first target P_w1, taking each new heading's sine and
+    /// cosine from `trig`.
+    pub fn with_trig(params: RobotParams, pose: Pose, trig: T) -> Self {
         let mut drive = Self {
+            trig,
             params,
             beta: params.step_angle(),
             half_step: params.step_size / 2.0,
@@ -322,7 +408,7 @@ impl Drive {
     /// Replaces the parameters (between missions); pending motion is discarded.
     pub fn set_params(&mut self, params: RobotParams) {
         let (pose, steps, target) = (self.pose, self.steps, self.target);
-        *self = Self::new(params, pose);
+        *self = Self::with_trig(params, pose, self.trig.clone());
         self.steps = steps;
         self.target = target;
     }
@@ -338,7 +424,7 @@ impl Drive {
             theta: wrap_angle(pose.theta),
             ..pose
         };
-        (self.sin_theta, self.cos_theta) = sin_cos(self.pose.theta);
+        (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
     }
 
     /// The current target index.
@@ -367,6 +453,7 @@ impl Drive {
     /// The controller's part of a control period along `path` (P_w0 is the start, the first
     /// target P_w1), run at its first tick: eqs 8, 5–7, 9–24, 4 and 26, and the command delay.
     /// The period's [`tick`](Self::tick)s follow; none do once the report says `completed`.
+    #[inline(always)]
     pub fn begin_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
         let pose = self.pose;
         let previous_target = self.target;
@@ -392,8 +479,14 @@ impl Drive {
         );
         let slots = self.params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
-        let applied = self.pipeline[(self.pipeline_head + 1) % slots];
-        self.pipeline_head = (self.pipeline_head + 1) % slots;
+        // The next slot of the ring, without a division: pipeline_head < slots.
+        let next = if self.pipeline_head + 1 == slots {
+            0
+        } else {
+            self.pipeline_head + 1
+        };
+        let applied = self.pipeline[next];
+        self.pipeline_head = next;
         match self.params.increment {
             IncrementMode::PerPeriod => {
                 self.accumulators[0] += applied.dtheta_right;
@@ -422,24 +515,40 @@ impl Drive {
     pub fn tick(&mut self) -> [i32; 2] {
         self.accumulators[0] += self.per_tick[0];
         self.accumulators[1] += self.per_tick[1];
-        let right = stepper_tick(&mut self.accumulators[0], self.beta);
-        let left = stepper_tick(&mut self.accumulators[1], self.beta);
-        if right != 0 || left != 0 {
-            self.steps[0] += i64::from(right);
-            self.steps[1] += i64::from(left);
-            self.integrate(right, left);
+        let steps = self.stepper_ticks();
+        if steps != [0, 0] {
+            self.take_steps(steps);
         }
-        [right, left]
+        steps
+    }
+
+    /// Eqs 28–29 for both wheels.
+    #[inline]
+    fn stepper_ticks(&mut self) -> [i32; 2] {
+        [
+            stepper_tick(&mut self.accumulators[0], self.beta),
+            stepper_tick(&mut self.accumulators[1], self.beta),
+        ]
+    }
+
+    /// The rest of a tick with a step: the step counts and the dead reckoning.
+    #[inline]
+    fn take_steps(&mut self, [right, left]: [i32; 2]) {
+        self.steps[0] += i64::from(right);
+        self.steps[1] += i64::from(left);
+        self.integrate(right, left);
     }
 
     /// Runs one whole control period along `path`: [`begin_period`](Self::begin_period) and
-    /// its ticks.
+    /// its ticks, in work per step ([`run_period_stepped`](Self::run_period_stepped)).
     pub fn run_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
-        self.run_period_observed(path, |_, _| {})
+        self.run_period_stepped(path, |_, _| {})
     }
 
-    /// As [`run_period`](Self::run_period), calling `on_tick(right, left)` with every tick's
-    /// steps (for a true-pose model beside the dead-reckoned one).
+    /// Runs one whole control period along `path` tick by tick, as a board runs it
+    /// ([`begin_period`](Self::begin_period), then [`tick`](Self::tick) after tick), calling
+    /// `on_tick(right, left)` with every tick's steps (for a true-pose model beside the
+    /// dead-reckoned one).
     pub fn run_period_observed<W: Waypoints + ?Sized>(
         &mut self,
         path: &W,
@@ -458,6 +567,53 @@ impl Drive {
         report
     }
 
+    /// The period of [`run_period_observed`](Self::run_period_observed), bit for bit, in work
+    /// per step instead of per tick: `on_step(right, left)` is called for the ticks with a
+    /// step only, in order (a tick without one changes nothing but the accumulators).
+    ///
+    /// With [`IncrementMode::PerPeriod`] a wheel's accumulator changes only when the wheel
+    /// steps (the per-tick increment is +0.0, and adding +0.0 leaves every accumulator value
+    /// as it is: they are never −0.0), so the first tick at which neither wheel steps is
+    /// followed by no step until the next period, and the ticks from there are skipped. With
+    /// [`IncrementMode::PerTick`] the accumulators are summed tick by tick exactly as
+    /// [`tick`](Self::tick) sums them, and only a tick at which one reaches ±β does the rest
+    /// of a tick's work.
+    pub fn run_period_stepped<W: Waypoints + ?Sized>(
+        &mut self,
+        path: &W,
+        mut on_step: impl FnMut(i32, i32),
+    ) -> PeriodReport {
+        let mut report = self.begin_period(path);
+        if report.completed {
+            return report;
+        }
+        let per_period = self.params.increment == IncrementMode::PerPeriod;
+        for _ in 0..self.params.ticks_per_period {
+            if !per_period {
+                self.accumulators[0] += self.per_tick[0];
+                self.accumulators[1] += self.per_tick[1];
+            }
+            let steps = self.stepper_ticks();
+            if steps == [0, 0] {
+                if per_period {
+                    break;
+                }
+                continue;
+            }
+            self.take_steps(steps);
+            report.steps[0] += steps[0];
+            report.steps[1] += steps[1];
+            on_step(steps[0], steps[1]);
+        }
+        report
+    }
+
+    /// `(sin θ, cos θ)` of the dead-reckoned heading as the drive keeps them: bit for bit
+    /// [`sin_cos`] of [`pose`](Self::pose)'s θ, without computing it again.
+    pub fn heading_sin_cos(&self) -> (f64, f64) {
+        (self.sin_theta, self.cos_theta)
+    }
+
     /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
     /// from the start of the tick. (v·Δt = d_w/4·β·(s1+s2) = step/2·(s1+s2);
     /// ω·Δt = d_w·β·(s1−s2)/(2 w_T) = step·(s1−s2)/w_T.)
@@ -469,7 +625,7 @@ impl Drive {
         let turn = right - left;
         if turn != 0 {
             self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(turn));
-            (self.sin_theta, self.cos_theta) = sin_cos(self.pose.theta);
+            (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
         }
     }
 }
@@ -481,6 +637,8 @@ pub struct Odometry {
     pose: Pose,
     half_step: f64,
     turn_step: f64,
+    /// `sin_cos(pose.theta)`, recomputed when θ's bits change.
+    sin_cos: (f64, f64),
 }
 
 impl Odometry {
@@ -490,6 +648,7 @@ impl Odometry {
             pose,
             half_step: params.step_size / 2.0,
             turn_step: params.step_size / params.track_width,
+            sin_cos: sin_cos(pose.theta),
         }
     }
 
@@ -505,10 +664,14 @@ impl Odometry {
             return;
         }
         let advance = self.half_step * f64::from(right + left);
-        let (sin, cos) = sin_cos(self.pose.theta);
+        let (sin, cos) = self.sin_cos;
         self.pose.x += advance * cos;
         self.pose.y += advance * sin;
-        self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+        let theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+        if theta.to_bits() != self.pose.theta.to_bits() {
+            self.sin_cos = sin_cos(theta);
+        }
+        self.pose.theta = theta;
     }
 }
 
@@ -564,19 +727,24 @@ impl StallDetector {
     /// been missing for the timeout.
     #[inline]
     pub fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<Stall> {
-        let heading = error.theta().abs();
         if target != self.target {
             self.reset();
             self.target = target;
         }
         let closer = error.distance <= self.best_distance - STALL_PROGRESS_MM;
-        let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
         if closer {
             self.best_distance = error.distance;
         }
-        if aimed {
-            self.best_heading = heading;
-        }
+        // Once the best heading is under STALL_PROGRESS_RAD, the bound below is negative and
+        // no |θ_e| can reach it: the answer is known without the arctangent.
+        let aimed = self.best_heading >= STALL_PROGRESS_RAD && {
+            let heading = error.theta().abs();
+            let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+            if aimed {
+                self.best_heading = heading;
+            }
+            aimed
+        };
         if closer || aimed {
             self.since_ms = now_ms;
             return None;
@@ -611,6 +779,28 @@ mod tests {
         assert!(close(wrap_angle(3.0 * PI / 2.0), -PI / 2.0));
         assert!(close(wrap_angle(7.0), 7.0 - 2.0 * PI));
         assert!(close(wrap_angle(-7.0), 2.0 * PI - 7.0));
+    }
+
+    #[test]
+    fn an_angle_in_range_is_returned_as_it_is() {
+        let mut angle = -PI;
+        while angle <= PI {
+            let wrapped = wrap_angle(angle);
+            if angle == -PI {
+                assert_eq!(wrapped, PI);
+            } else {
+                assert_eq!(wrapped.to_bits(), angle.to_bits(), "{angle}");
+                // The remainder the fast path skips would give the same bits.
+                assert_eq!((angle % (2.0 * PI)).to_bits(), angle.to_bits());
+            }
+            angle += 0.001_234_567;
+        }
+        assert_eq!(wrap_angle(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(wrap_angle(PI), PI);
+        // Just past π the remainder and its correction run.
+        let above = f64::from_bits(PI.to_bits() + 1);
+        assert_eq!(wrap_angle(above), above % (2.0 * PI) - 2.0 * PI);
+        assert!(wrap_angle(above) < -PI + 1e-15);
     }
 
     #[test]
@@ -992,6 +1182,213 @@ mod tests {
         assert!(
             total.iter().any(|s| s[1] < 0),
             "left wheel steps backward: {total:?}"
+        );
+    }
+
+    /// The bits of a pose, for comparisons that tell −0.0 from 0.0.
+    fn bits(pose: Pose) -> [u64; 3] {
+        [pose.x.to_bits(), pose.y.to_bits(), pose.theta.to_bits()]
+    }
+
+    #[test]
+    fn the_stepped_period_is_the_tick_by_tick_period_bit_for_bit() {
+        let points = |list: &[(f64, f64)]| -> std::vec::Vec<Point> {
+            list.iter().map(|&(x, y)| Point { x, y }).collect()
+        };
+        let paths = [
+            // Straight ahead, then a corner.
+            points(&[(0.0, 0.0), (300.0, 0.0), (300.0, 200.0)]),
+            // A target behind: a pivot, single-wheel and backward steps.
+            points(&[(0.0, 0.0), (-300.0, 10.0), (-300.0, -200.0)]),
+            // A zigzag of short legs.
+            points(&[
+                (0.0, 0.0),
+                (60.0, 40.0),
+                (120.0, -40.0),
+                (180.0, 40.0),
+                (240.0, -40.0),
+            ]),
+        ];
+        let base = p();
+        let fast = RobotParams {
+            v_r: 90.0,
+            v_max: 100.0,
+            omega_max: 3.0,
+            max_motor_speed: 6.0,
+            ..base
+        };
+        let mut compared = 0;
+        for increment in [IncrementMode::PerPeriod, IncrementMode::PerTick] {
+            for (ticks_per_period, command_delay) in [(5, 1), (1, 0), (10, 3)] {
+                for robot in [base, fast] {
+                    let params = RobotParams {
+                        increment,
+                        ticks_per_period,
+                        command_delay,
+                        ..robot
+                    };
+                    for path in &paths {
+                        let start = Pose {
+                            x: 0.0,
+                            y: 0.0,
+                            theta: 0.2,
+                        };
+                        let mut by_tick = Drive::new(params, start);
+                        let mut by_step = Drive::with_trig(params, start, Remembered::default());
+                        for _ in 0..20_000 / ticks_per_period {
+                            let mut ticked = std::vec::Vec::new();
+                            let a = by_tick.run_period_observed(&path[..], |right, left| {
+                                if (right, left) != (0, 0) {
+                                    ticked.push((right, left));
+                                }
+                            });
+                            let mut stepped = std::vec::Vec::new();
+                            let b = by_step.run_period_stepped(&path[..], |right, left| {
+                                stepped.push((right, left));
+                            });
+                            assert_eq!(a, b);
+                            assert_eq!(ticked, stepped);
+                            assert_eq!(bits(by_tick.pose()), bits(by_step.pose()));
+                            assert_eq!(by_tick.heading_sin_cos(), by_step.heading_sin_cos());
+                            assert_eq!(by_tick.steps(), by_step.steps());
+                            compared += 1;
+                            if a.completed {
+                                break;
+                            }
+                        }
+                        assert!(by_tick.target() > 1, "{params:?} got nowhere");
+                    }
+                }
+            }
+        }
+        assert!(compared > 20_000, "{compared} periods");
+    }
+
+    #[test]
+    fn remembered_sines_and_cosines_are_the_computed_ones() {
+        let mut remembered = Remembered::default();
+        let mut angle = -PI;
+        // Sweeps over (−π, π] several times, back and forth, in steps that collide in slots.
+        for sweep in 0..6 {
+            for i in 0..5000 {
+                let theta = if sweep % 2 == 0 {
+                    angle + f64::from(i) * 0.000_125_7
+                } else {
+                    angle - f64::from(i) * 0.000_125_7
+                };
+                let got = remembered.sin_cos(theta);
+                let want = sin_cos(theta);
+                assert_eq!(
+                    (got.0.to_bits(), got.1.to_bits()),
+                    (want.0.to_bits(), want.1.to_bits())
+                );
+            }
+            angle = -angle;
+        }
+        assert_eq!(remembered.sin_cos(0.0), sin_cos(0.0));
+        assert_eq!(
+            remembered.sin_cos(-0.0).0.to_bits(),
+            sin_cos(-0.0).0.to_bits()
+        );
+    }
+
+    #[test]
+    fn the_heading_trigonometry_kept_is_that_of_the_pose() {
+        let path = [Point { x: 0.0, y: 0.0 }, Point { x: -300.0, y: 10.0 }];
+        let mut drive = Drive::new(p(), Pose::default());
+        for _ in 0..500 {
+            drive.run_period(&path);
+            let (sin, cos) = sin_cos(drive.pose().theta);
+            assert_eq!(drive.heading_sin_cos(), (sin, cos));
+        }
+        assert!(drive.pose().theta.abs() > 1.0, "{:?}", drive.pose());
+    }
+
+    /// The stall detector's test as written before the arctangent was skipped, for comparison.
+    struct PlainStallDetector {
+        target: usize,
+        best_distance: f64,
+        best_heading: f64,
+        since_ms: u64,
+    }
+
+    impl PlainStallDetector {
+        fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<u64> {
+            let heading = error.theta().abs();
+            if target != self.target {
+                *self = Self {
+                    target,
+                    best_distance: f64::INFINITY,
+                    best_heading: f64::INFINITY,
+                    since_ms: 0,
+                };
+            }
+            let closer = error.distance <= self.best_distance - STALL_PROGRESS_MM;
+            let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+            if closer {
+                self.best_distance = error.distance;
+            }
+            if aimed {
+                self.best_heading = heading;
+            }
+            if closer || aimed {
+                self.since_ms = now_ms;
+                return None;
+            }
+            let stalled_ms = now_ms.saturating_sub(self.since_ms);
+            (stalled_ms >= 500).then_some(stalled_ms)
+        }
+    }
+
+    #[test]
+    fn skipping_the_arctangent_changes_no_stall_decision() {
+        let mut detector = StallDetector::new(500);
+        let mut plain = PlainStallDetector {
+            target: usize::MAX,
+            best_distance: f64::INFINITY,
+            best_heading: f64::INFINITY,
+            since_ms: 0,
+        };
+        // A heading that swings toward the target and away, across 0.01 rad and 0, and a
+        // distance that creeps, with a new target now and then; a xorshift draws the noise.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut target, mut stalls, mut updates) = (1, 0, 0);
+        for tick in 0..200_000u64 {
+            if tick % 7000 == 0 {
+                target += 1;
+            }
+            let phase = (tick % 7000) as f64;
+            let heading =
+                0.6 * libm::exp(-phase / 800.0) * libm::cos(phase / 300.0) + 0.004 * noise();
+            let distance = 300.0 - phase * 0.001 + noise();
+            let error = PoseError {
+                x: distance * libm::cos(heading),
+                y: distance * libm::sin(heading),
+                distance,
+            };
+            let before = detector.best_heading;
+            let found = detector.observe(tick, target, &error);
+            assert_eq!(
+                found.map(|s| s.stalled_ms),
+                plain.observe(tick, target, &error)
+            );
+            assert_eq!(
+                detector.best_heading.to_bits(),
+                plain.best_heading.to_bits()
+            );
+            assert_eq!(detector.since_ms, plain.since_ms);
+            stalls += usize::from(found.is_some());
+            updates += usize::from(detector.best_heading != before);
+        }
+        assert!(
+            stalls > 100 && updates > 100,
+            "{stalls} stalls, {updates} updates"
         );
     }
 }
