@@ -1,22 +1,32 @@
 //! Daemon load, measured on a separate `waylinkd` process over loopback:
-//! 1. one emulated robot at 200 Hz telemetry fanned out to 100 WebSocket clients: daemon CPU
-//!    time per second and fan-out latency (daemon receive → client receive) p50/p99;
-//! 2. 50 emulated robots at 50 Hz in one daemon: CPU time per second and peak memory;
-//! 3. with `--features foxglove`: the same robot to 10 Foxglove clients of the live server,
-//!    subscribed to pose, transform and metrics: daemon CPU and latency (receive → client).
+//! 1. `fanout`: one emulated robot at 200 Hz telemetry fanned out to 100 WebSocket clients:
+//!    daemon CPU time per second and per delivered pose, fan-out latency (daemon receive →
+//!    client receive) p50/p99, and the same daemon's CPU with no client (what the emulated
+//!    robot itself costs);
+//! 2. `robots`: 50 emulated robots at 50 Hz in one daemon: CPU time per second and peak memory;
+//! 3. `foxglove`, with `--features foxglove`: the same robot to 10 Foxglove clients of the live
+//!    server, subscribed to pose, transform and metrics: daemon CPU and latency.
 //!
-//! `cargo bench -p waylinkd --bench fanout [--features foxglove]`
+//! `cargo bench -p waylinkd --bench fanout [--features foxglove] -- [SCENARIO…] [OPTIONS]`
+//!
+//! With no scenario named all of them run. Options of `fanout`: `--clients N` (100),
+//! `--seconds S` (10), `--format json|cbor` (json), `--runs N` (1; the daemon is started anew
+//! for each run), `--perf FILE` (records the daemon with `perf record -e cpu-clock
+//! --call-graph dwarf` over the measured window into FILE). `WAYLINKD_BIN` runs another
+//! `waylinkd` binary than the one this bench was built with (for an A/B comparison).
 
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use futures_util::StreamExt;
+use serde::Deserialize;
 use tokio_tungstenite::tungstenite::Message;
 
 struct Daemon {
     child: Child,
     addr: String,
-    dir: std::path::PathBuf,
+    dir: PathBuf,
 }
 
 impl Drop for Daemon {
@@ -37,8 +47,12 @@ fn free_port() -> u16 {
 
 async fn start(robots: &[String], args: &[&str]) -> Daemon {
     let port = free_port();
-    let dir = std::env::temp_dir().join(format!("waylinkd-bench-{}", std::process::id()));
-    let mut command = Command::new(env!("CARGO_BIN_EXE_waylinkd"));
+    let dir = std::env::temp_dir().join(format!("waylinkd-bench-{}-{port}", std::process::id()));
+    let binary = std::env::var_os("WAYLINKD_BIN").map_or_else(
+        || PathBuf::from(env!("CARGO_BIN_EXE_waylinkd")),
+        PathBuf::from,
+    );
+    let mut command = Command::new(binary);
     command
         .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
         .arg(&dir);
@@ -110,6 +124,14 @@ fn peak_rss_mib(pid: u32) -> f64 {
         / 1024.0
 }
 
+/// The machine's load average over the last minute.
+fn load_average() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
 fn now_us() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -117,45 +139,160 @@ fn now_us() -> u64 {
         .as_micros() as u64
 }
 
-async fn fanout(clients: usize, seconds: u64) {
+/// What a client reads of each message: its type and, for a pose, when the daemon received it
+/// and how many poses this client skipped.
+#[derive(Deserialize)]
+struct Fields {
+    #[serde(rename = "type")]
+    kind: String,
+    received_at_us: Option<u64>,
+    missed: Option<u64>,
+}
+
+/// The encoding the clients ask for.
+#[derive(Clone, Copy, PartialEq)]
+enum Format {
+    Json,
+    Cbor,
+}
+
+fn decode(message: &Message) -> Option<Fields> {
+    match message {
+        Message::Text(text) => serde_json::from_str(text).ok(),
+        Message::Binary(bytes) => ciborium::from_reader(&bytes[..]).ok(),
+        _ => None,
+    }
+}
+
+/// `perf record` of a process until dropped.
+struct Profile(Child);
+
+impl Profile {
+    fn start(pid: u32, file: &std::path::Path) -> Self {
+        let child = Command::new("perf")
+            .args([
+                "record",
+                "-e",
+                "cpu-clock",
+                "-F",
+                "999",
+                "--call-graph",
+                "dwarf",
+            ])
+            .arg("-o")
+            .arg(file)
+            .args(["-p", &pid.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("perf is installed");
+        Self(child)
+    }
+}
+
+impl Drop for Profile {
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.0.id().to_string()])
+            .status();
+        let _ = self.0.wait();
+    }
+}
+
+struct FanoutOptions {
+    clients: usize,
+    seconds: u64,
+    format: Format,
+    perf: Option<PathBuf>,
+}
+
+async fn fanout(options: &FanoutOptions) {
+    let FanoutOptions {
+        clients, seconds, ..
+    } = *options;
     let daemon = start(&["emu=emulator:telemetry_hz=200".to_string()], &[]).await;
-    let url = format!("ws://{}/api/robots/emu/telemetry", daemon.addr);
+    let pid = daemon.child.id();
+    let idle_before = cpu_seconds(pid);
+    tokio::time::sleep(Duration::from_secs(seconds)).await;
+    let idle = cpu_seconds(pid) - idle_before;
+    let query = match options.format {
+        Format::Json => "",
+        Format::Cbor => "?format=cbor",
+    };
+    let url = format!("ws://{}/api/robots/emu/telemetry{query}", daemon.addr);
     let mut tasks = Vec::new();
-    let (start_tx, _) = tokio::sync::broadcast::channel::<()>(1);
+    // Clients read from the moment they connect (so no pose waits in a socket buffer for the
+    // others to connect) and count what arrives once every client is connected.
+    let (start_tx, start_rx) = tokio::sync::watch::channel(None::<tokio::time::Instant>);
     for _ in 0..clients {
         let (mut socket, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
-        let mut go = start_tx.subscribe();
+        let start = start_rx.clone();
         tasks.push(tokio::spawn(async move {
-            let _ = go.recv().await;
-            let end = tokio::time::Instant::now() + Duration::from_secs(seconds);
             let mut latencies = Vec::new();
-            while let Ok(Some(Ok(message))) = tokio::time::timeout_at(end, socket.next()).await {
-                if let Message::Text(text) = message {
-                    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-                    if v["type"] == "pose" {
-                        latencies
-                            .push(now_us().saturating_sub(v["received_at_us"].as_u64().unwrap()));
+            let mut missed = 0;
+            loop {
+                let window = *start.borrow();
+                let next = match window {
+                    Some(at) => {
+                        let end = at + Duration::from_secs(seconds);
+                        match tokio::time::timeout_at(end, socket.next()).await {
+                            Ok(next) => next,
+                            Err(_) => break,
+                        }
                     }
+                    None => socket.next().await,
+                };
+                let Some(Ok(message)) = next else { break };
+                if let Some(fields) = decode(&message)
+                    && fields.kind == "pose"
+                    && window.is_some_and(|at| at <= tokio::time::Instant::now())
+                {
+                    latencies.push(now_us().saturating_sub(fields.received_at_us.unwrap()));
+                    missed += fields.missed.unwrap();
                 }
             }
-            latencies
+            (latencies, missed)
         }));
     }
-    let pid = daemon.child.id();
+    let load = load_average();
     let cpu_before = cpu_seconds(pid);
-    let _ = start_tx.send(());
+    let profile = options
+        .perf
+        .as_deref()
+        .map(|file| Profile::start(pid, file));
+    let _ = start_tx.send(Some(tokio::time::Instant::now()));
     let mut all = Vec::new();
+    let mut missed = 0;
     for task in tasks {
-        all.extend(task.await.unwrap());
+        let (latencies, skipped) = task.await.unwrap();
+        all.extend(latencies);
+        missed += skipped;
     }
     let cpu = cpu_seconds(pid) - cpu_before;
+    drop(profile);
+    let format = match options.format {
+        Format::Json => "JSON",
+        Format::Cbor => "CBOR",
+    };
+    let per_s = |seconds_of_cpu: f64| seconds_of_cpu * 1000.0 / seconds as f64;
+    if clients == 0 {
+        println!(
+            "1 robot at 200 Hz, no client, {seconds} s: daemon CPU {:.0} ms per s (load {load:.1})",
+            per_s(cpu)
+        );
+        return;
+    }
     all.sort_unstable();
     let pct = |p: f64| all[((all.len() - 1) as f64 * p) as usize] as f64 / 1000.0;
     println!(
-        "1 robot at 200 Hz → {clients} WebSocket clients, {seconds} s: {:.0} poses/s per client, daemon CPU {:.0} ms per s, \
-         fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB",
+        "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client ({missed} skipped), \
+         daemon CPU {:.0} ms per s ({:.0} with no client; {:.1} µs per pose sent, {:.1} µs above idle), \
+         fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB (load {load:.1})",
         all.len() as f64 / clients as f64 / seconds as f64,
-        cpu * 1000.0 / seconds as f64,
+        per_s(cpu),
+        per_s(idle),
+        cpu * 1e6 / all.len() as f64,
+        (cpu - idle) * 1e6 / all.len() as f64,
         pct(0.5),
         pct(0.99),
         peak_rss_mib(pid)
@@ -250,10 +387,58 @@ async fn foxglove_fanout(clients: usize, seconds: u64) {
     );
 }
 
+/// The scenarios named on the command line (all if none) and the options of `fanout`.
+fn parse_args() -> (Vec<String>, FanoutOptions, usize) {
+    let mut scenarios = Vec::new();
+    let mut options = FanoutOptions {
+        clients: 100,
+        seconds: 10,
+        format: Format::Json,
+        perf: None,
+    };
+    let mut runs = 1;
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        let mut value = |name: &str| {
+            args.next()
+                .unwrap_or_else(|| panic!("{name} needs a value"))
+        };
+        match arg.as_str() {
+            // Passed by `cargo bench` to every bench binary.
+            "--bench" => {}
+            "--clients" => options.clients = value("--clients").parse().expect("--clients N"),
+            "--seconds" => options.seconds = value("--seconds").parse().expect("--seconds S"),
+            "--runs" => runs = value("--runs").parse().expect("--runs N"),
+            "--perf" => options.perf = Some(PathBuf::from(value("--perf"))),
+            "--format" => {
+                options.format = match value("--format").as_str() {
+                    "json" => Format::Json,
+                    "cbor" => Format::Cbor,
+                    other => panic!("--format {other}: give json or cbor"),
+                }
+            }
+            "fanout" | "robots" | "foxglove" => scenarios.push(arg),
+            other => panic!("unknown argument {other}: give fanout, robots, foxglove or options"),
+        }
+    }
+    if scenarios.is_empty() {
+        scenarios = ["fanout", "robots", "foxglove"].map(String::from).to_vec();
+    }
+    (scenarios, options, runs)
+}
+
 #[tokio::main]
 async fn main() {
-    fanout(100, 10).await;
-    many_robots(50, 10).await;
-    #[cfg(feature = "foxglove")]
-    foxglove_fanout(10, 10).await;
+    let (scenarios, options, runs) = parse_args();
+    for scenario in &scenarios {
+        for _ in 0..runs {
+            match scenario.as_str() {
+                "fanout" => fanout(&options).await,
+                "robots" => many_robots(50, 10).await,
+                #[cfg(feature = "foxglove")]
+                "foxglove" => foxglove_fanout(10, 10).await,
+                _ => {}
+            }
+        }
+    }
 }

@@ -25,6 +25,15 @@ use crate::session::task::SessionHandle;
 /// per millisecond (the robot sends at most 200 a second).
 pub const HZ_RANGE: std::ops::RangeInclusive<f64> = 0.01..=1000.0;
 
+/// Largest message a client may send, bytes: clients send nothing but control frames (close,
+/// ping), so a longer message closes the connection.
+pub const MAX_CLIENT_MESSAGE: usize = 4096;
+
+/// Bytes read from a client's socket at a time. The WebSocket library zeroes this much of its
+/// read buffer each time it polls the socket, once per message sent here; at its default
+/// (128 KiB) that was half the daemon's CPU with 100 clients.
+const READ_BUFFER: usize = 4096;
+
 /// Query of the telemetry route.
 #[derive(Debug, Deserialize)]
 pub struct TelemetryQuery {
@@ -59,6 +68,10 @@ pub async fn telemetry(
         }
     };
     let clients = state.ws_clients.clone();
+    let upgrade = upgrade
+        .read_buffer_size(READ_BUFFER)
+        .max_message_size(MAX_CLIENT_MESSAGE)
+        .max_frame_size(MAX_CLIENT_MESSAGE);
     Ok(upgrade.on_upgrade(move |socket| async move {
         clients.fetch_add(1, Ordering::Relaxed);
         stream(socket, session, interval).await;
