@@ -1,15 +1,17 @@
 //! Daemon load, measured on a separate `waylinkd` process over loopback:
 //! 1. `fanout`: one emulated robot at 200 Hz telemetry fanned out to 100 WebSocket clients:
-//!    daemon CPU time per second and per delivered pose, fan-out latency (daemon receive →
-//!    client receive) p50/p99, and the same daemon's CPU with no client (what the emulated
-//!    robot itself costs);
+//!    daemon CPU time per second and per delivered pose (and the kernel's share of it),
+//!    fan-out latency (daemon receive → client receive) p50/p99, and the same daemon's CPU
+//!    with no client (what the emulated robot itself costs);
+//!    `floor`: the same clients fed by the least a sender can do, one `write` per pose and
+//!    client ([`floor_writer`]), to tell the socket writes from the daemon's own work;
 //! 2. `robots`: 50 emulated robots at 50 Hz in one daemon: CPU time per second and peak memory;
 //! 3. `foxglove`, with `--features foxglove`: the same robot to 10 Foxglove clients of the live
 //!    server, subscribed to pose, transform and metrics: daemon CPU and latency.
 //!
 //! `cargo bench -p waylinkd --bench fanout [--features foxglove] -- [SCENARIO…] [OPTIONS]`
 //!
-//! With no scenario named all of them run. Options of `fanout`: `--clients N` (100),
+//! With no scenario named all of them run. Options of `fanout` (and `floor`): `--clients N` (100),
 //! `--seconds S` (10), `--format json|cbor` (json), `--runs N` (1; the daemon is started anew
 //! for each run), `--perf FILE` (records the daemon with `perf record -e cpu-clock
 //! --call-graph dwarf` over the measured window into FILE). `WAYLINKD_BIN` runs another
@@ -101,6 +103,12 @@ async fn http_get(addr: &str, path: &str) -> std::io::Result<String> {
 
 /// User plus system CPU time of a process, s.
 fn cpu_seconds(pid: u32) -> f64 {
+    let (user, system) = cpu_split(pid);
+    user + system
+}
+
+/// User and system CPU time of a process, s.
+fn cpu_split(pid: u32) -> (f64, f64) {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
     let fields: Vec<&str> = stat
         .rsplit(')')
@@ -108,8 +116,8 @@ fn cpu_seconds(pid: u32) -> f64 {
         .unwrap()
         .split_whitespace()
         .collect();
-    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
-    ticks / 100.0
+    let seconds = |field: &str| field.parse::<f64>().unwrap() / 100.0;
+    (seconds(fields[11]), seconds(fields[12]))
 }
 
 /// Peak resident memory of a process, MiB.
@@ -206,6 +214,81 @@ struct FanoutOptions {
     perf: Option<PathBuf>,
 }
 
+/// WebSocket clients that read from the moment they connect (so no pose waits in a socket
+/// buffer for the others to connect) and count what arrives once all are connected.
+struct Clients {
+    tasks: Vec<tokio::task::JoinHandle<(Vec<u64>, u64)>>,
+    start: tokio::sync::watch::Sender<Option<tokio::time::Instant>>,
+}
+
+/// What the clients received in the window: latencies (µs) and the poses they were told
+/// they missed.
+struct Received {
+    latencies: Vec<u64>,
+    missed: u64,
+}
+
+impl Received {
+    /// Latency percentile, ms.
+    fn percentile(&self, p: f64) -> f64 {
+        self.latencies[((self.latencies.len() - 1) as f64 * p) as usize] as f64 / 1000.0
+    }
+}
+
+impl Clients {
+    async fn connect(url: &str, clients: usize, seconds: u64) -> Self {
+        let (start, start_rx) = tokio::sync::watch::channel(None::<tokio::time::Instant>);
+        let mut tasks = Vec::new();
+        for _ in 0..clients {
+            let (mut socket, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+            let start = start_rx.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut latencies = Vec::new();
+                let mut missed = 0;
+                loop {
+                    let window = *start.borrow();
+                    let next = match window {
+                        Some(at) => {
+                            let end = at + Duration::from_secs(seconds);
+                            match tokio::time::timeout_at(end, socket.next()).await {
+                                Ok(next) => next,
+                                Err(_) => break,
+                            }
+                        }
+                        None => socket.next().await,
+                    };
+                    let Some(Ok(message)) = next else { break };
+                    if let Some(fields) = decode(&message)
+                        && fields.kind == "pose"
+                        && window.is_some_and(|at| at <= tokio::time::Instant::now())
+                    {
+                        latencies.push(now_us().saturating_sub(fields.received_at_us.unwrap()));
+                        missed += fields.missed.unwrap();
+                    }
+                }
+                (latencies, missed)
+            }));
+        }
+        Self { tasks, start }
+    }
+
+    /// Opens the window and waits for its end.
+    async fn run(self) -> Received {
+        let _ = self.start.send(Some(tokio::time::Instant::now()));
+        let mut received = Received {
+            latencies: Vec::new(),
+            missed: 0,
+        };
+        for task in self.tasks {
+            let (latencies, missed) = task.await.unwrap();
+            received.latencies.extend(latencies);
+            received.missed += missed;
+        }
+        received.latencies.sort_unstable();
+        received
+    }
+}
+
 async fn fanout(options: &FanoutOptions) {
     let FanoutOptions {
         clients, seconds, ..
@@ -220,56 +303,18 @@ async fn fanout(options: &FanoutOptions) {
         Format::Cbor => "?format=cbor",
     };
     let url = format!("ws://{}/api/robots/emu/telemetry{query}", daemon.addr);
-    let mut tasks = Vec::new();
-    // Clients read from the moment they connect (so no pose waits in a socket buffer for the
-    // others to connect) and count what arrives once every client is connected.
-    let (start_tx, start_rx) = tokio::sync::watch::channel(None::<tokio::time::Instant>);
-    for _ in 0..clients {
-        let (mut socket, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
-        let start = start_rx.clone();
-        tasks.push(tokio::spawn(async move {
-            let mut latencies = Vec::new();
-            let mut missed = 0;
-            loop {
-                let window = *start.borrow();
-                let next = match window {
-                    Some(at) => {
-                        let end = at + Duration::from_secs(seconds);
-                        match tokio::time::timeout_at(end, socket.next()).await {
-                            Ok(next) => next,
-                            Err(_) => break,
-                        }
-                    }
-                    None => socket.next().await,
-                };
-                let Some(Ok(message)) = next else { break };
-                if let Some(fields) = decode(&message)
-                    && fields.kind == "pose"
-                    && window.is_some_and(|at| at <= tokio::time::Instant::now())
-                {
-                    latencies.push(now_us().saturating_sub(fields.received_at_us.unwrap()));
-                    missed += fields.missed.unwrap();
-                }
-            }
-            (latencies, missed)
-        }));
-    }
+    let clients_set = Clients::connect(&url, clients, seconds).await;
     let load = load_average();
-    let cpu_before = cpu_seconds(pid);
+    let (user_before, system_before) = cpu_split(pid);
     let profile = options
         .perf
         .as_deref()
         .map(|file| Profile::start(pid, file));
-    let _ = start_tx.send(Some(tokio::time::Instant::now()));
-    let mut all = Vec::new();
-    let mut missed = 0;
-    for task in tasks {
-        let (latencies, skipped) = task.await.unwrap();
-        all.extend(latencies);
-        missed += skipped;
-    }
-    let cpu = cpu_seconds(pid) - cpu_before;
+    let received = clients_set.run().await;
+    let (user, system) = cpu_split(pid);
     drop(profile);
+    let cpu = user - user_before + system - system_before;
+    let kernel = (system - system_before) / cpu * 100.0;
     let format = match options.format {
         Format::Json => "JSON",
         Format::Cbor => "CBOR",
@@ -282,21 +327,97 @@ async fn fanout(options: &FanoutOptions) {
         );
         return;
     }
-    all.sort_unstable();
-    let pct = |p: f64| all[((all.len() - 1) as f64 * p) as usize] as f64 / 1000.0;
+    let sent = received.latencies.len() as f64;
     println!(
-        "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client ({missed} skipped), \
-         daemon CPU {:.0} ms per s ({:.0} with no client; {:.1} µs per pose sent, {:.1} µs above idle), \
+        "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client ({} skipped), \
+         daemon CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.0} with no client; {:.1} µs per pose sent, {:.1} µs above idle), \
          fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB (load {load:.1})",
-        all.len() as f64 / clients as f64 / seconds as f64,
+        sent / clients as f64 / seconds as f64,
+        received.missed,
         per_s(cpu),
         per_s(idle),
-        cpu * 1e6 / all.len() as f64,
-        (cpu - idle) * 1e6 / all.len() as f64,
-        pct(0.5),
-        pct(0.99),
+        cpu * 1e6 / sent,
+        (cpu - idle) * 1e6 / sent,
+        received.percentile(0.5),
+        received.percentile(0.99),
         peak_rss_mib(pid)
     );
+}
+
+/// The floor of the fan-out on this machine: a process of its own (this bench, started
+/// again with `--floor-writer`) that sends a pose message of the daemon's size at 200 Hz to
+/// every client with one blocking `write` per message and client, the frame encoded once,
+/// with no async runtime and no WebSocket library on the sending side.
+async fn floor(clients: usize, seconds: u64) {
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--floor-writer", &clients.to_string()])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut port = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+        &mut port,
+    )
+    .unwrap();
+    let url = format!("ws://127.0.0.1:{}/", port.trim());
+    let clients_set = Clients::connect(&url, clients, seconds).await;
+    let pid = child.id();
+    let load = load_average();
+    let (user_before, system_before) = cpu_split(pid);
+    let received = clients_set.run().await;
+    let (user, system) = cpu_split(pid);
+    let cpu = user - user_before + system - system_before;
+    let kernel = (system - system_before) / cpu * 100.0;
+    let _ = child.kill();
+    let _ = child.wait();
+    let sent = received.latencies.len() as f64;
+    println!(
+        "floor: one write per pose and client, 200 Hz → {clients} clients, {seconds} s: {:.0} poses/s per client, \
+         writer CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.1} µs per pose sent), latency p50 {:.2} ms, p99 {:.2} ms (load {load:.1})",
+        sent / clients as f64 / seconds as f64,
+        cpu * 1000.0 / seconds as f64,
+        cpu * 1e6 / sent,
+        received.percentile(0.5),
+        received.percentile(0.99),
+    );
+}
+
+/// The writer of [`floor`]: accepts `clients` WebSocket clients, prints its port first.
+fn floor_writer(clients: usize) {
+    use std::io::Write;
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    println!("{}", listener.local_addr().unwrap().port());
+    let mut sockets: Vec<std::net::TcpStream> = (0..clients)
+        .map(|_| {
+            let (stream, _) = listener.accept().unwrap();
+            tokio_tungstenite::tungstenite::accept(stream)
+                .unwrap()
+                .into_inner()
+        })
+        .collect();
+    let period = Duration::from_millis(5);
+    let mut next = Instant::now();
+    for seq in 1u64.. {
+        next += period;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+        let payload = format!(
+            "{{\"type\":\"pose\",\"missed\":0,\"seq\":{seq},\"t_ms\":{},\"x\":123.456,\"y\":-78.901,\
+             \"theta\":1.23456,\"v_cmd\":40.0,\"omega_cmd\":-0.1234,\"v_meas\":39.871,\"omega_meas\":-0.1201,\
+             \"target\":3,\"cross_track_error_mm\":0.125,\"received_at_us\":{}}}",
+            seq * 5,
+            now_us()
+        );
+        // A final text frame from the server: unmasked, 16-bit length.
+        let mut frame = vec![0x81, 126];
+        frame.extend_from_slice(&(payload.len() as u16).to_be_bytes());
+        frame.extend_from_slice(payload.as_bytes());
+        for socket in &mut sockets {
+            if socket.write_all(&frame).is_err() {
+                return;
+            }
+        }
+    }
 }
 
 async fn many_robots(robots: usize, seconds: u64) {
@@ -417,23 +538,38 @@ fn parse_args() -> (Vec<String>, FanoutOptions, usize) {
                     other => panic!("--format {other}: give json or cbor"),
                 }
             }
-            "fanout" | "robots" | "foxglove" => scenarios.push(arg),
-            other => panic!("unknown argument {other}: give fanout, robots, foxglove or options"),
+            "fanout" | "floor" | "robots" | "foxglove" => scenarios.push(arg),
+            other => {
+                panic!("unknown argument {other}: give fanout, floor, robots, foxglove or options")
+            }
         }
     }
     if scenarios.is_empty() {
-        scenarios = ["fanout", "robots", "foxglove"].map(String::from).to_vec();
+        scenarios = ["fanout", "floor", "robots", "foxglove"]
+            .map(String::from)
+            .to_vec();
     }
     (scenarios, options, runs)
 }
 
-#[tokio::main]
-async fn main() {
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let [_, flag, clients] = &args[..]
+        && flag == "--floor-writer"
+    {
+        floor_writer(clients.parse().unwrap());
+        return;
+    }
+    tokio::runtime::Runtime::new().unwrap().block_on(run());
+}
+
+async fn run() {
     let (scenarios, options, runs) = parse_args();
     for scenario in &scenarios {
         for _ in 0..runs {
             match scenario.as_str() {
                 "fanout" => fanout(&options).await,
+                "floor" => floor(options.clients, options.seconds).await,
                 "robots" => many_robots(50, 10).await,
                 #[cfg(feature = "foxglove")]
                 "foxglove" => foxglove_fanout(10, 10).await,

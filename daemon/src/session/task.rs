@@ -23,6 +23,7 @@ use super::effect::Effect;
 use super::outbox::Outbox;
 use super::status::{PoseView, RobotStatus, SessionEvent};
 use crate::address::Address;
+use crate::api::ws::SharedPose;
 use crate::clock::unix_time;
 use crate::ids::{MissionId, RandomIds};
 use crate::mission::StoredMission;
@@ -80,9 +81,9 @@ pub struct PoseSample {
     pub pose: PoseView,
     /// When the daemon received it, µs since the Unix epoch.
     pub received_at_us: u64,
-    /// This sample as a JSON object, serialised once for every viewer.
+    /// Its telemetry WebSocket messages, encoded once for every viewer that keeps up.
     #[serde(skip)]
-    pub json: Arc<str>,
+    pub shared: SharedPose,
 }
 
 /// A running session, as the API sees it.
@@ -351,15 +352,12 @@ impl Shell {
         if self.core.pose_seq() != self.published_seq {
             self.published_seq = self.core.pose_seq();
             if let Some(pose) = status.pose {
-                let received_at_us = unix_time().as_micros() as u64;
-                let mut sample = PoseSample {
+                self.poses.send_replace(Some(PoseSample {
                     seq: self.published_seq,
                     pose,
-                    received_at_us,
-                    json: Arc::from(""),
-                };
-                sample.json = serde_json::to_string(&sample).unwrap_or_default().into();
-                self.poses.send_replace(Some(sample));
+                    received_at_us: unix_time().as_micros() as u64,
+                    shared: SharedPose::default(),
+                }));
             }
         }
         self.status.send_replace(status);
