@@ -1,6 +1,6 @@
 //! Daemon load, measured on a separate `waylinkd` process over loopback:
 //! 1. `fanout`: one emulated robot at 200 Hz telemetry fanned out to 100 WebSocket clients:
-//!    daemon CPU time per second and per delivered pose (and the kernel's share of it),
+//!    daemon CPU time per second and per pose sent (and the kernel's share of it),
 //!    fan-out latency (daemon receive → client receive) p50/p99, and the same daemon's CPU
 //!    with no client (what the emulated robot itself costs);
 //!    `floor`: the same clients fed by the least a sender can do, one `write` per pose and
@@ -147,14 +147,15 @@ fn now_us() -> u64 {
         .as_micros() as u64
 }
 
-/// What a client reads of each message: its type and, for a pose, when the daemon received it
-/// and how many poses this client skipped.
+/// What a client reads of each message: its type and, for a pose, when the daemon received it,
+/// how many poses this client skipped and its sequence number.
 #[derive(Deserialize)]
 struct Fields {
     #[serde(rename = "type")]
     kind: String,
     received_at_us: Option<u64>,
     missed: Option<u64>,
+    seq: Option<u64>,
 }
 
 /// The encoding the clients ask for.
@@ -217,18 +218,37 @@ struct FanoutOptions {
 /// WebSocket clients that read from the moment they connect (so no pose waits in a socket
 /// buffer for the others to connect) and count what arrives once all are connected.
 struct Clients {
-    tasks: Vec<tokio::task::JoinHandle<(Vec<u64>, u64)>>,
+    tasks: Vec<tokio::task::JoinHandle<Received>>,
     start: tokio::sync::watch::Sender<Option<tokio::time::Instant>>,
 }
 
-/// What the clients received in the window: latencies (µs) and the poses they were told
-/// they missed.
+/// What the clients received in the window: latencies (µs), the poses they were told they
+/// missed, the first and last sequence numbers seen.
+#[derive(Default)]
 struct Received {
     latencies: Vec<u64>,
     missed: u64,
+    seqs: Option<(u64, u64)>,
 }
 
 impl Received {
+    fn add(&mut self, other: Self) {
+        self.latencies.extend(other.latencies);
+        self.missed += other.missed;
+        self.seqs = match (self.seqs, other.seqs) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (a, b) => a.or(b),
+        };
+    }
+
+    /// Poses the sender wrote in the window: every pose published then, to every client,
+    /// less those the clients were told they missed (so a client that reads behind the
+    /// sender does not make the sender look dearer per pose).
+    fn sent(&self, clients: usize) -> f64 {
+        let published = self.seqs.map_or(0, |(first, last)| last - first + 1);
+        (published * clients as u64).saturating_sub(self.missed) as f64
+    }
+
     /// Latency percentile, ms.
     fn percentile(&self, p: f64) -> f64 {
         self.latencies[((self.latencies.len() - 1) as f64 * p) as usize] as f64 / 1000.0
@@ -243,8 +263,7 @@ impl Clients {
             let (mut socket, _) = tokio_tungstenite::connect_async(url).await.unwrap();
             let start = start_rx.clone();
             tasks.push(tokio::spawn(async move {
-                let mut latencies = Vec::new();
-                let mut missed = 0;
+                let mut received = Received::default();
                 loop {
                     let window = *start.borrow();
                     let next = match window {
@@ -262,11 +281,15 @@ impl Clients {
                         && fields.kind == "pose"
                         && window.is_some_and(|at| at <= tokio::time::Instant::now())
                     {
-                        latencies.push(now_us().saturating_sub(fields.received_at_us.unwrap()));
-                        missed += fields.missed.unwrap();
+                        let sent_at = fields.received_at_us.unwrap();
+                        received.latencies.push(now_us().saturating_sub(sent_at));
+                        received.missed += fields.missed.unwrap();
+                        let seq = fields.seq.unwrap();
+                        let (first, _) = received.seqs.unwrap_or((seq, seq));
+                        received.seqs = Some((first, seq));
                     }
                 }
-                (latencies, missed)
+                received
             }));
         }
         Self { tasks, start }
@@ -275,14 +298,9 @@ impl Clients {
     /// Opens the window and waits for its end.
     async fn run(self) -> Received {
         let _ = self.start.send(Some(tokio::time::Instant::now()));
-        let mut received = Received {
-            latencies: Vec::new(),
-            missed: 0,
-        };
+        let mut received = Received::default();
         for task in self.tasks {
-            let (latencies, missed) = task.await.unwrap();
-            received.latencies.extend(latencies);
-            received.missed += missed;
+            received.add(task.await.unwrap());
         }
         received.latencies.sort_unstable();
         received
@@ -327,12 +345,13 @@ async fn fanout(options: &FanoutOptions) {
         );
         return;
     }
-    let sent = received.latencies.len() as f64;
+    let delivered = received.latencies.len() as f64;
+    let sent = received.sent(clients);
     println!(
-        "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client ({} skipped), \
+        "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client read ({} skipped), \
          daemon CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.0} with no client; {:.1} µs per pose sent, {:.1} µs above idle), \
          fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB (load {load:.1})",
-        sent / clients as f64 / seconds as f64,
+        delivered / clients as f64 / seconds as f64,
         received.missed,
         per_s(cpu),
         per_s(idle),
@@ -371,11 +390,12 @@ async fn floor(clients: usize, seconds: u64) {
     let kernel = (system - system_before) / cpu * 100.0;
     let _ = child.kill();
     let _ = child.wait();
-    let sent = received.latencies.len() as f64;
+    let delivered = received.latencies.len() as f64;
+    let sent = received.sent(clients);
     println!(
-        "floor: one write per pose and client, 200 Hz → {clients} clients, {seconds} s: {:.0} poses/s per client, \
+        "floor: one write per pose and client, 200 Hz → {clients} clients, {seconds} s: {:.0} poses/s per client read, \
          writer CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.1} µs per pose sent), latency p50 {:.2} ms, p99 {:.2} ms (load {load:.1})",
-        sent / clients as f64 / seconds as f64,
+        delivered / clients as f64 / seconds as f64,
         cpu * 1000.0 / seconds as f64,
         cpu * 1e6 / sent,
         received.percentile(0.5),

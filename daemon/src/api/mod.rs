@@ -45,6 +45,8 @@ pub struct AppState {
     pub hosts: Arc<HostRules>,
     /// Open WebSocket connections.
     pub ws_clients: Arc<AtomicUsize>,
+    /// The telemetry fan-out of each robot with clients.
+    pub telemetry: Arc<ws::Hubs>,
     /// Upload and run outcome counters for `/metrics`.
     pub counters: Arc<metrics::Counters>,
 }
@@ -67,6 +69,7 @@ impl AppState {
             token: token.map(Arc::from),
             hosts: Arc::new(hosts),
             ws_clients: Arc::new(AtomicUsize::new(0)),
+            telemetry: Arc::default(),
             counters,
         }
     }
