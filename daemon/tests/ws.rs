@@ -1,29 +1,34 @@
 //! The telemetry WebSocket over real loopback TCP: hello, poses at the telemetry rate,
-//! per-client decimation with missed counts, events, the origin check, and a client that
-//! never reads not holding back the others.
+//! per-client decimation with missed counts, events, the origin check, a client that never
+//! reads not holding back the others, a slow client told what it missed, CBOR with the
+//! fields of JSON, the shared pose bytes, pings, and the robot's fan-out restarting.
 
 mod common;
 
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use common::*;
 use futures_util::{SinkExt, StreamExt};
 use serde_json::Value;
+use tokio_tungstenite::WebSocketStream;
 use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
 
 async fn serve(d: &TestDaemon) -> std::net::SocketAddr {
     d.serve()
 }
 
-type Socket =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+type Socket = WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 async fn connect(addr: std::net::SocketAddr, query: &str) -> Socket {
     let url = format!("ws://{addr}/api/robots/emu/telemetry{query}");
     tokio_tungstenite::connect_async(url).await.unwrap().0
 }
 
-async fn next_json(socket: &mut Socket) -> Value {
+async fn next_json<S>(socket: &mut WebSocketStream<S>) -> Value
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
     loop {
         let message = tokio::time::timeout(Duration::from_secs(5), socket.next())
             .await
@@ -203,4 +208,250 @@ async fn a_rate_out_of_range_is_refused_with_its_range() {
     }
     // The daemon still serves: a valid rate upgrades.
     let _ = connect(addr, "?hz=0.01").await;
+}
+
+/// The next pose of a CBOR client, decoded to the same JSON value model.
+async fn next_cbor(socket: &mut Socket) -> Value {
+    loop {
+        let message = tokio::time::timeout(Duration::from_secs(5), socket.next())
+            .await
+            .expect("no message within 5 s")
+            .unwrap()
+            .unwrap();
+        match message {
+            Message::Binary(bytes) => return ciborium::from_reader(&bytes[..]).unwrap(),
+            Message::Text(text) => panic!("a CBOR client got a text message: {text}"),
+            _ => {}
+        }
+    }
+}
+
+/// Poses read until the `count`th, by sequence number.
+async fn poses_by_seq(
+    socket: &mut Socket,
+    cbor: bool,
+    count: usize,
+) -> std::collections::BTreeMap<u64, Value> {
+    let mut poses = std::collections::BTreeMap::new();
+    while poses.len() < count {
+        let value = if cbor {
+            next_cbor(socket).await
+        } else {
+            next_json(socket).await
+        };
+        if value["type"] == "pose" {
+            poses.insert(value["seq"].as_u64().unwrap(), value);
+        }
+    }
+    poses
+}
+
+#[tokio::test]
+async fn cbor_clients_get_the_same_fields_as_json_clients() {
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None).await;
+    d.connected("emu").await;
+    let addr = serve(&d).await;
+    let mut json = connect(addr, "?format=json").await;
+    let mut cbor = connect(addr, "?format=cbor").await;
+    let mut cbor_too = connect(addr, "?format=cbor").await;
+    let hello = next_cbor(&mut cbor).await;
+    assert_eq!(hello["type"], "hello");
+    assert_eq!(hello["robot"]["name"], "emu");
+    assert_eq!(next_json(&mut json).await["type"], "hello");
+    let (from_json, from_cbor, _) = tokio::join!(
+        poses_by_seq(&mut json, false, 100),
+        poses_by_seq(&mut cbor, true, 100),
+        poses_by_seq(&mut cbor_too, true, 100),
+    );
+    let common: Vec<u64> = from_json
+        .keys()
+        .filter(|seq| from_cbor.contains_key(seq))
+        .copied()
+        .collect();
+    assert!(common.len() > 50, "{} poses in common", common.len());
+    for seq in common {
+        let (j, c) = (&from_json[&seq], &from_cbor[&seq]);
+        assert_eq!(j.as_object().unwrap().len(), 14, "{j}");
+        // `missed` is this client's own; every other field is the sample's.
+        let without_missed = |v: &Value| {
+            let mut v = v.clone();
+            v.as_object_mut().unwrap().remove("missed");
+            v
+        };
+        assert_eq!(without_missed(c), without_missed(j), "seq {seq}");
+    }
+}
+
+#[tokio::test]
+async fn clients_that_keep_up_get_the_same_bytes_for_a_pose() {
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None).await;
+    d.connected("emu").await;
+    let addr = serve(&d).await;
+    let mut sockets = Vec::new();
+    for _ in 0..3 {
+        sockets.push(connect(addr, "").await);
+    }
+    let texts = futures_util::future::join_all(sockets.iter_mut().map(|socket| async move {
+        let mut texts = std::collections::BTreeMap::new();
+        while texts.len() < 100 {
+            let message = tokio::time::timeout(Duration::from_secs(5), socket.next())
+                .await
+                .expect("no message within 5 s")
+                .unwrap()
+                .unwrap();
+            if let Message::Text(text) = message
+                && text.starts_with("{\"type\":\"pose\",\"missed\":0,")
+            {
+                let value: Value = serde_json::from_str(&text).unwrap();
+                texts.insert(value["seq"].as_u64().unwrap(), text.to_string());
+            }
+        }
+        texts
+    }))
+    .await;
+    let mut compared = 0;
+    for (seq, text) in &texts[0] {
+        for other in &texts[1..] {
+            if let Some(same) = other.get(seq) {
+                assert_eq!(same, text, "seq {seq}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 100, "{compared} poses compared");
+}
+
+/// A telemetry client of `d` through an in-memory pipe that holds `capacity` bytes each way,
+/// so the daemon's writes to it stall as soon as it stops reading (a socket's send buffer is
+/// megabytes here).
+async fn connect_through_pipe(
+    d: &TestDaemon,
+    capacity: usize,
+) -> WebSocketStream<tokio::io::DuplexStream> {
+    let (client, server) = tokio::io::duplex(capacity);
+    let service = hyper_util::service::TowerToHyperService::new(d.router.clone());
+    tokio::spawn(
+        hyper::server::conn::http1::Builder::new()
+            .serve_connection(hyper_util::rt::TokioIo::new(server), service)
+            .with_upgrades(),
+    );
+    let url = format!("ws://{}/api/robots/emu/telemetry", d.addr);
+    tokio_tungstenite::client_async(url, client)
+        .await
+        .unwrap()
+        .0
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_is_told_how_many_poses_it_missed() {
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None).await;
+    d.connected("emu").await;
+    let addr = serve(&d).await;
+    let mut slow = connect_through_pipe(&d, 2048).await;
+    let mut reader = connect(addr, "").await;
+    let mut previous = None;
+    let mut skipped = 0;
+    for _ in 0..3 {
+        // The slow client reads nothing while the reader sees 100 poses go by…
+        let seen = collect_poses(&mut reader, 100).await;
+        let target = seen.last().unwrap()["seq"].as_u64().unwrap();
+        // …then it reads up to where the reader was: each pose says how many it skipped.
+        loop {
+            let pose = next_json(&mut slow).await;
+            if pose["type"] != "pose" {
+                continue;
+            }
+            let seq = pose["seq"].as_u64().unwrap();
+            let missed = pose["missed"].as_u64().unwrap();
+            if let Some(previous) = previous {
+                assert_eq!(missed, seq - previous - 1, "seq {seq} after {previous}");
+            }
+            previous = Some(seq);
+            skipped += missed;
+            if seq >= target {
+                break;
+            }
+        }
+    }
+    // 300 poses went by; the pipe holds a few.
+    assert!(skipped > 200, "skipped {skipped}");
+    // The reader missed none.
+    let poses = collect_poses(&mut reader, 10).await;
+    assert!(poses.iter().all(|p| p["missed"] == 0));
+}
+
+/// The next `count` poses.
+async fn collect_poses<S>(socket: &mut WebSocketStream<S>, count: usize) -> Vec<Value>
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
+    let mut poses = Vec::new();
+    while poses.len() < count {
+        let value = next_json(socket).await;
+        if value["type"] == "pose" {
+            poses.push(value);
+        }
+    }
+    poses
+}
+
+#[tokio::test]
+async fn a_ping_is_answered_and_the_fan_out_restarts_after_the_last_client_left() {
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=200")], None).await;
+    d.connected("emu").await;
+    let addr = serve(&d).await;
+    for round in 0..2 {
+        let mut socket = connect(addr, "").await;
+        assert_eq!(
+            collect_poses(&mut socket, 5).await.len(),
+            5,
+            "round {round}"
+        );
+        socket
+            .send(Message::Ping(b"are you there".to_vec().into()))
+            .await
+            .unwrap();
+        let pong = loop {
+            let message = tokio::time::timeout(Duration::from_secs(5), socket.next())
+                .await
+                .expect("no pong within 5 s")
+                .unwrap()
+                .unwrap();
+            if let Message::Pong(payload) = message {
+                break payload;
+            }
+        };
+        assert_eq!(&pong[..], b"are you there");
+        socket.send(Message::Close(None)).await.unwrap();
+        // Wait until the daemon has let the client go, checking at every status update.
+        let mut updates = d.session("emu").status_watch();
+        tokio::time::timeout(Duration::from_secs(5), async {
+            while d.state.ws_clients.load(Ordering::Relaxed) != 0 {
+                updates.changed().await.unwrap();
+            }
+        })
+        .await
+        .expect("the daemon let the client go within 5 s");
+    }
+}
+
+#[tokio::test]
+async fn an_unknown_format_is_refused_with_the_formats() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
+    let addr = serve(&d).await;
+    for format in ["xml", "CBOR", ""] {
+        let url = format!("ws://{addr}/api/robots/emu/telemetry?format={format}");
+        match tokio_tungstenite::connect_async(url).await {
+            Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+                assert_eq!(response.status(), 400, "format={format}");
+                let body =
+                    String::from_utf8_lossy(response.body().as_deref().unwrap_or(b"")).into_owned();
+                assert!(
+                    body.contains("give json or cbor"),
+                    "format={format}: {body}"
+                );
+            }
+            other => panic!("format={format}: {:?}", other.map(|_| "upgraded")),
+        }
+    }
 }
