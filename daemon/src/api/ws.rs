@@ -1,22 +1,36 @@
 //! `GET /api/robots/{name}/telemetry`: the live WebSocket stream of one robot.
 //!
-//! Each client has its own task. Poses come from a `watch` channel (newest wins: a slow
-//! client skips samples and each pose message says how many it missed); events come from a
-//! bounded broadcast (a client that lags is told how many events it missed); a status
-//! summary is sent every second. A client that never reads blocks only its own task.
+//! Poses come from a `watch` channel (newest wins: a slow client skips samples and each pose
+//! message says how many it missed); events come from a bounded broadcast (a client that lags
+//! is told how many events it missed); a status summary is sent every second. A client that
+//! never reads holds back nobody else.
+//!
+//! Each client has its own task, for its events, its status summary and what it sends, while
+//! one task per robot writes each pose to every client that keeps up ([`hub`]): a pose costs
+//! such a client one socket write and no wake-up of its own task, and its message is encoded
+//! once per sample and shared ([`format`]). A client whose socket cannot take a pose at once
+//! is served by its own task until it has caught up: the newest pose, with the number
+//! missed, and the events due, with one flush.
 
+mod format;
+mod hub;
+
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::response::Response;
 use serde::Deserialize;
 use serde_json::json;
-use tokio::sync::broadcast::error::RecvError;
-use tokio::time::Instant;
+use tokio::sync::broadcast::error::{RecvError, TryRecvError};
+use tokio::time::{Instant, MissedTickBehavior};
 
+pub use self::format::{FORMATS, Format, SharedPose};
+pub use self::hub::Hubs;
+use self::hub::{Cursor, Slot};
 use super::AppState;
 use super::error::ApiError;
 use crate::session::task::SessionHandle;
@@ -25,11 +39,28 @@ use crate::session::task::SessionHandle;
 /// per millisecond (the robot sends at most 200 a second).
 pub const HZ_RANGE: std::ops::RangeInclusive<f64> = 0.01..=1000.0;
 
+/// Largest message a client may send, bytes: clients send nothing but control frames (close,
+/// ping), so a longer message closes the connection.
+pub const MAX_CLIENT_MESSAGE: usize = 4096;
+
+/// Bytes read from a client's socket at a time. The WebSocket library zeroes this much of its
+/// read buffer each time it polls the socket; at its default (128 KiB), polled once per pose
+/// sent, that was half the daemon's CPU with 100 clients.
+const READ_BUFFER: usize = 4096;
+
+/// Most events written with one flush; more that are due wait for the next.
+const BATCH_LIMIT: usize = 64;
+
+/// Period of the status summary.
+const STATS_PERIOD: Duration = Duration::from_secs(1);
+
 /// Query of the telemetry route.
 #[derive(Debug, Deserialize)]
 pub struct TelemetryQuery {
     /// Poses per second at most for this client (decimation); all of them by default.
     pub hz: Option<f64>,
+    /// `json` (text messages, the default) or `cbor` (binary messages).
+    pub format: Option<String>,
 }
 
 /// The upgrade handler.
@@ -44,116 +75,98 @@ pub async fn telemetry(
         .get(&name)
         .cloned()
         .ok_or_else(|| ApiError::unknown_robot(&name))?;
+    let bad_request = |message: String| ApiError::new(axum::http::StatusCode::BAD_REQUEST, message);
     let interval = match query.hz {
         None => None,
         Some(hz) if HZ_RANGE.contains(&hz) => Some(Duration::from_secs_f64(1.0 / hz)),
         Some(hz) => {
-            return Err(ApiError::new(
-                axum::http::StatusCode::BAD_REQUEST,
-                format!(
-                    "hz={hz} is out of range: give {} to {} poses per second",
-                    HZ_RANGE.start(),
-                    HZ_RANGE.end()
-                ),
-            ));
+            return Err(bad_request(format!(
+                "hz={hz} is out of range: give {} to {} poses per second",
+                HZ_RANGE.start(),
+                HZ_RANGE.end()
+            )));
         }
     };
+    let format = match query.format.as_deref() {
+        None => Format::default(),
+        Some(name) => Format::parse(name).ok_or_else(|| {
+            bad_request(format!(
+                "format={name} is not offered: give {}",
+                FORMATS.join(" or ")
+            ))
+        })?,
+    };
     let clients = state.ws_clients.clone();
+    let hubs = state.telemetry.clone();
+    let upgrade = upgrade
+        .read_buffer_size(READ_BUFFER)
+        .max_message_size(MAX_CLIENT_MESSAGE)
+        .max_frame_size(MAX_CLIENT_MESSAGE);
     Ok(upgrade.on_upgrade(move |socket| async move {
         clients.fetch_add(1, Ordering::Relaxed);
-        stream(socket, session, interval).await;
+        stream(socket, session, hubs, interval, format).await;
         clients.fetch_sub(1, Ordering::Relaxed);
     }))
 }
 
-fn text(value: serde_json::Value) -> Message {
-    Message::Text(Utf8Bytes::from(value.to_string()))
-}
-
-async fn stream(mut socket: WebSocket, session: SessionHandle, interval: Option<Duration>) {
-    let mut poses = session.poses();
-    let mut events = session.events();
-    let mut stats = tokio::time::interval(Duration::from_secs(1));
-    let status = session.status();
-    if socket
-        .send(text(json!({ "type": "hello", "robot": status })))
-        .await
-        .is_err()
-    {
+async fn stream(
+    mut socket: WebSocket,
+    session: SessionHandle,
+    hubs: Arc<Hubs>,
+    interval: Option<Duration>,
+    format: Format,
+) {
+    let hello = format.message(&json!({ "type": "hello", "robot": session.status() }));
+    if socket.send(hello).await.is_err() {
         return;
     }
-    let mut last_seq = poses.borrow().as_ref().map_or(0, |p| p.seq);
-    let mut next_pose_at = Instant::now();
-    let mut held = false;
+    let mut events = session.events();
+    let poses = session.poses();
+    let cursor = Cursor {
+        last_seq: poses.borrow().as_ref().map_or(0, |p| p.seq),
+        interval,
+        next_at: Instant::now(),
+    };
+    let slot = Arc::new(Slot::new(socket, format, cursor, poses));
+    let _membership = hubs.join(&session, slot.clone());
+    let mut stats = tokio::time::interval(STATS_PERIOD);
+    stats.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut batch = VecDeque::new();
     loop {
-        let decimation = async {
-            if held {
-                tokio::time::sleep_until(next_pose_at).await
-            } else {
-                std::future::pending().await
-            }
-        };
-        let send_pose = tokio::select! {
-            changed = poses.changed() => {
-                if changed.is_err() {
-                    return;
-                }
-                match interval {
-                    Some(_) if Instant::now() < next_pose_at => {
-                        held = true;
-                        false
-                    }
-                    _ => true,
-                }
-            }
-            _ = decimation => { held = false; true }
-            event = events.recv() => {
-                let message = match event {
-                    Ok(event) => serde_json::to_value(Arc::unwrap_or_clone(event)).unwrap_or_default(),
-                    Err(RecvError::Lagged(missed)) => json!({ "type": "lagged", "missed_events": missed }),
-                    Err(RecvError::Closed) => return,
-                };
-                if socket.send(text(message)).await.is_err() {
-                    return;
-                }
-                false
-            }
-            _ = stats.tick() => {
-                let s = session.status();
-                let message = json!({ "type": "stats", "link": s.link, "reason": s.reason, "robot": s.robot, "mission": s.mission, "run_id": s.run_id, "stats": s.stats });
-                if socket.send(text(message)).await.is_err() {
-                    return;
-                }
-                false
-            }
-            incoming = socket.recv() => match incoming {
-                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return,
-                Some(Ok(_)) => false,
+        tokio::select! {
+            biased;
+            _ = std::future::poll_fn(|cx| slot.poll_socket(cx)) => return,
+            event = events.recv() => match event {
+                Ok(event) => batch.push_back(format.message(&*event)),
+                Err(RecvError::Lagged(missed)) => batch.push_back(lagged(format, missed)),
+                Err(RecvError::Closed) => return,
             },
-        };
-        if send_pose {
-            let Some((seq, json)) = poses
-                .borrow_and_update()
-                .as_ref()
-                .map(|p| (p.seq, p.json.clone()))
-            else {
-                continue;
-            };
-            let missed = seq.saturating_sub(last_seq + 1);
-            last_seq = seq;
-            if let Some(every) = interval {
-                next_pose_at = Instant::now() + every;
-            }
-            // The sample's JSON, serialised once for all viewers, with this client's fields in front.
-            let body = json.strip_prefix('{').unwrap_or("}");
-            let message = format!("{{\"type\":\"pose\",\"missed\":{missed},{body}");
-            if socket
-                .send(Message::Text(Utf8Bytes::from(message)))
-                .await
-                .is_err()
-            {
-                return;
+            _ = stats.tick() => batch.push_back(stats_message(&session, format)),
+        }
+        // Events that came meanwhile go out with the same flush.
+        while batch.len() < BATCH_LIMIT {
+            match events.try_recv() {
+                Ok(event) => batch.push_back(format.message(&*event)),
+                Err(TryRecvError::Lagged(missed)) => batch.push_back(lagged(format, missed)),
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Closed) => return,
             }
         }
+        if std::future::poll_fn(|cx| slot.poll_send(cx, &mut batch))
+            .await
+            .is_err()
+        {
+            return;
+        }
     }
+}
+
+fn lagged(format: Format, missed: u64) -> Message {
+    format.message(&json!({ "type": "lagged", "missed_events": missed }))
+}
+
+/// The status summary.
+fn stats_message(session: &SessionHandle, format: Format) -> Message {
+    let s = session.status();
+    format.message(&json!({ "type": "stats", "link": s.link, "reason": s.reason, "robot": s.robot, "mission": s.mission, "run_id": s.run_id, "stats": s.stats }))
 }
