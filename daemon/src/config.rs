@@ -9,11 +9,20 @@ use serde::Deserialize;
 
 use crate::access::{AllowedHost, InvalidHost};
 use crate::address::Address;
+use crate::fleet::mqtt::{BrokerError, BrokerUrl};
 
 /// Default HTTP listen address.
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
 /// Environment variable holding the API bearer token.
 pub const TOKEN_ENV: &str = "WAYLINK_TOKEN";
+/// Environment variable holding the MQTT broker password.
+pub const MQTT_PASSWORD_ENV: &str = "WAYLINK_MQTT_PASSWORD";
+/// Default VDA 5050 manufacturer.
+pub const DEFAULT_MANUFACTURER: &str = "waylink";
+/// Default VDA 5050 map id of the robots' positions.
+pub const DEFAULT_MAP_ID: &str = "arena";
+/// Default rate of VDA 5050 visualization messages, Hz.
+pub const DEFAULT_VISUALIZATION_HZ: f64 = 10.0;
 
 /// Why the settings do not hold. Each message names the file, flag or value at fault.
 #[derive(Debug, thiserror::Error)]
@@ -63,6 +72,29 @@ pub enum ConfigError {
         /// The address.
         address: SocketAddr,
     },
+    /// The broker URL does not parse.
+    #[error(transparent)]
+    Broker(#[from] BrokerError),
+    /// An MQTT password without a user name.
+    #[error("an MQTT password needs a user name: set --mqtt-username or `username` in [mqtt]")]
+    PasswordWithoutUser,
+    /// A VDA 5050 name (manufacturer, serial number, map id) breaks the naming rule.
+    #[error("VDA 5050 {what} `{value}` must be 1 to 64 letters, digits, _ - . or :")]
+    Vda5050Name {
+        /// Which name.
+        what: &'static str,
+        /// The value given.
+        value: String,
+    },
+    /// A serial number is given for a robot that is not configured.
+    #[error("[vda5050.serial_numbers] names robot `{0}`, which is not configured")]
+    UnknownSerialRobot(String),
+    /// Two robots would be the same VDA 5050 vehicle.
+    #[error("robots `{0}` and `{1}` have the same VDA 5050 serial number `{2}`")]
+    SameSerial(String, String, String),
+    /// The visualization rate is out of range.
+    #[error("VDA 5050 visualization rate {0} Hz is outside 0.1 Hz to 50 Hz")]
+    VisualizationRate(f64),
     /// The link timeout is out of range.
     #[error("link timeout {0} ms is outside 100 ms to 10 min")]
     LinkTimeout(u32),
@@ -126,6 +158,58 @@ pub struct FileConfig {
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
+    /// The MQTT broker of the VDA 5050 gateway.
+    pub mqtt: Option<MqttFile>,
+    /// The VDA 5050 names and rates.
+    pub vda5050: Option<Vda5050File>,
+}
+
+/// `[mqtt]` of the configuration file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MqttFile {
+    /// `mqtt://HOST:PORT` or `mqtts://HOST:PORT`.
+    pub url: Option<String>,
+    /// User name.
+    pub username: Option<String>,
+    /// Password.
+    pub password: Option<String>,
+    /// CA certificates (PEM) that verify an `mqtts://` broker, instead of the system's.
+    pub ca_file: Option<PathBuf>,
+}
+
+/// `[vda5050]` of the configuration file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Vda5050File {
+    /// The `manufacturer` of topics and headers.
+    pub manufacturer: Option<String>,
+    /// The map the robots' positions are on.
+    pub map_id: Option<String>,
+    /// Rate of `visualization` messages, Hz.
+    pub visualization_hz: Option<f64>,
+    /// Serial numbers by robot name (default: the robot's name).
+    #[serde(default)]
+    pub serial_numbers: BTreeMap<String, String>,
+}
+
+/// The VDA 5050 gateway's settings in effect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetSettings {
+    /// The broker.
+    pub url: BrokerUrl,
+    /// User name and password, if any.
+    pub credentials: Option<(String, String)>,
+    /// CA certificates of an `mqtts://` broker.
+    pub ca_file: Option<PathBuf>,
+    /// `manufacturer`.
+    pub manufacturer: String,
+    /// The map id of positions.
+    pub map_id: String,
+    /// Rate of `visualization` messages, Hz.
+    pub visualization_hz: f64,
+    /// Serial number of every robot, by robot name.
+    pub serial_numbers: BTreeMap<String, String>,
 }
 
 impl FileConfig {
@@ -171,6 +255,8 @@ pub struct Settings {
     pub idle_timeout_ms: u64,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
+    /// The VDA 5050 gateway, with `--mqtt`.
+    pub fleet: Option<FleetSettings>,
 }
 
 /// The default data directory: `$XDG_DATA_HOME/waylink`, else `~/.local/share/waylink`,
@@ -206,6 +292,20 @@ pub struct Overrides {
     pub allowed_hosts: Vec<String>,
     /// `--robot NAME=ADDRESS`, in order.
     pub robots: Vec<String>,
+    /// `--mqtt URL`.
+    pub mqtt: Option<String>,
+    /// `--mqtt-username`.
+    pub mqtt_username: Option<String>,
+    /// The MQTT password from [`MQTT_PASSWORD_ENV`] (there is no flag: a flag shows in `ps`).
+    pub mqtt_password: Option<String>,
+    /// `--mqtt-ca FILE`.
+    pub mqtt_ca: Option<PathBuf>,
+    /// `--vda5050-manufacturer`.
+    pub vda5050_manufacturer: Option<String>,
+    /// `--vda5050-map-id`.
+    pub vda5050_map_id: Option<String>,
+    /// `--vda5050-visualization-hz`.
+    pub vda5050_visualization_hz: Option<f64>,
 }
 
 fn limit(name: &'static str, value: u64, min: u64, max: u64) -> Result<u64, ConfigError> {
@@ -219,6 +319,96 @@ fn limit(name: &'static str, value: u64, min: u64, max: u64) -> Result<u64, Conf
             max,
         })
     }
+}
+
+/// A VDA 5050 identifier: 1 to 64 of the characters the specification recommends (no `/`,
+/// `$`, `+` or `#`, which MQTT topics reserve).
+fn vda5050_name(what: &'static str, value: String) -> Result<String, ConfigError> {
+    let valid = !value.is_empty()
+        && value.len() <= 64
+        && value
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.' | b':'));
+    if valid {
+        Ok(value)
+    } else {
+        Err(ConfigError::Vda5050Name { what, value })
+    }
+}
+
+/// The gateway's settings, if `--mqtt` (or `[mqtt] url`) asks for it.
+fn resolve_fleet(
+    file_mqtt: Option<MqttFile>,
+    file_vda: Option<Vda5050File>,
+    flags: &Overrides,
+    robots: &[(String, Address)],
+) -> Result<Option<FleetSettings>, ConfigError> {
+    let mqtt = file_mqtt.unwrap_or_default();
+    let vda = file_vda.unwrap_or_default();
+    let Some(url) = flags.mqtt.clone().or(mqtt.url) else {
+        return Ok(None);
+    };
+    let url: BrokerUrl = url.parse()?;
+    let username = flags.mqtt_username.clone().or(mqtt.username);
+    let password = flags.mqtt_password.clone().or(mqtt.password);
+    let credentials = match (username, password) {
+        (Some(user), password) => Some((user, password.unwrap_or_default())),
+        (None, Some(_)) => return Err(ConfigError::PasswordWithoutUser),
+        (None, None) => None,
+    };
+    let manufacturer = vda5050_name(
+        "manufacturer",
+        flags
+            .vda5050_manufacturer
+            .clone()
+            .or(vda.manufacturer)
+            .unwrap_or_else(|| DEFAULT_MANUFACTURER.into()),
+    )?;
+    let map_id = vda5050_name(
+        "map id",
+        flags
+            .vda5050_map_id
+            .clone()
+            .or(vda.map_id)
+            .unwrap_or_else(|| DEFAULT_MAP_ID.into()),
+    )?;
+    let visualization_hz = flags
+        .vda5050_visualization_hz
+        .or(vda.visualization_hz)
+        .unwrap_or(DEFAULT_VISUALIZATION_HZ);
+    if !(0.1..=50.0).contains(&visualization_hz) {
+        return Err(ConfigError::VisualizationRate(visualization_hz));
+    }
+    if let Some(unknown) = vda
+        .serial_numbers
+        .keys()
+        .find(|name| !robots.iter().any(|(robot, _)| robot == *name))
+    {
+        return Err(ConfigError::UnknownSerialRobot(unknown.clone()));
+    }
+    let mut serial_numbers = BTreeMap::new();
+    let mut owners: BTreeMap<String, String> = BTreeMap::new();
+    for (name, _) in robots {
+        let serial = vda
+            .serial_numbers
+            .get(name)
+            .cloned()
+            .unwrap_or_else(|| name.clone());
+        let serial = vda5050_name("serial number", serial)?;
+        if let Some(other) = owners.insert(serial.clone(), name.clone()) {
+            return Err(ConfigError::SameSerial(other, name.clone(), serial));
+        }
+        serial_numbers.insert(name.clone(), serial);
+    }
+    Ok(Some(FleetSettings {
+        url,
+        credentials,
+        ca_file: flags.mqtt_ca.clone().or(mqtt.ca_file),
+        manufacturer,
+        map_id,
+        visualization_hz,
+        serial_numbers,
+    }))
 }
 
 fn valid_name(name: &str) -> bool {
@@ -258,6 +448,7 @@ impl Settings {
                 }
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let fleet = resolve_fleet(file.mqtt, file.vda5050, &flags, &robots)?;
         let listen = match flags.listen.or(file.listen) {
             Some(listen) => listen,
             None => DEFAULT_LISTEN.parse().expect("default listen address"),
@@ -342,6 +533,7 @@ impl Settings {
             header_timeout_ms,
             idle_timeout_ms,
             robots,
+            fleet,
         })
     }
 }
@@ -484,6 +676,71 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(error, "max_connections = 0 is outside 1 to 65536");
+    }
+
+    #[test]
+    fn without_mqtt_there_is_no_gateway() {
+        let file: FileConfig = toml::from_str("[vda5050]\nmanufacturer = \"acme\"\n").unwrap();
+        let s = Settings::resolve(file, Overrides::default(), None).unwrap();
+        assert_eq!(s.fleet, None);
+    }
+
+    #[test]
+    fn the_gateway_takes_flags_over_the_file_and_the_password_from_the_environment() {
+        let file: FileConfig = toml::from_str(concat!(
+            "[robots]\nr1 = \"emulator:\"\nr2 = \"emulator:\"\n",
+            "[mqtt]\nurl = \"mqtt://broker.lan\"\nusername = \"lab1\"\npassword = \"from-file\"\n",
+            "[vda5050]\nmanufacturer = \"acme\"\nvisualization_hz = 2\n",
+            "[vda5050.serial_numbers]\nr2 = \"SN-0002\"\n",
+        ))
+        .unwrap();
+        let flags = Overrides {
+            mqtt: Some("mqtts://broker.lan:8884".into()),
+            mqtt_password: Some("from-env".into()),
+            vda5050_map_id: Some("hall.2".into()),
+            ..Overrides::default()
+        };
+        let fleet = Settings::resolve(file, flags, None).unwrap().fleet.unwrap();
+        assert_eq!(fleet.url.to_string(), "mqtts://broker.lan:8884");
+        assert_eq!(fleet.credentials, Some(("lab1".into(), "from-env".into())));
+        assert_eq!(fleet.manufacturer, "acme");
+        assert_eq!(fleet.map_id, "hall.2");
+        assert_eq!(fleet.visualization_hz, 2.0);
+        assert_eq!(fleet.serial_numbers["r1"], "r1");
+        assert_eq!(fleet.serial_numbers["r2"], "SN-0002");
+    }
+
+    #[test]
+    fn bad_gateway_settings_say_what_is_wrong() {
+        let resolve = |text: &str, flags: Overrides| {
+            let file: FileConfig = toml::from_str(text).unwrap();
+            Settings::resolve(file, flags, None)
+                .unwrap_err()
+                .to_string()
+        };
+        let mqtt = |url: &str| Overrides {
+            mqtt: Some(url.into()),
+            robots: vec!["r1=emulator:".into(), "r2=emulator:".into()],
+            ..Overrides::default()
+        };
+        assert!(resolve("", mqtt("http://x")).contains("mqtt://HOST[:PORT]"));
+        let error = resolve("[vda5050]\nmanufacturer = \"a/b\"\n", mqtt("mqtt://x"));
+        assert_eq!(
+            error,
+            "VDA 5050 manufacturer `a/b` must be 1 to 64 letters, digits, _ - . or :"
+        );
+        let error = resolve("[vda5050.serial_numbers]\nr3 = \"x\"\n", mqtt("mqtt://x"));
+        assert!(error.contains("names robot `r3`"), "{error}");
+        let error = resolve("[vda5050.serial_numbers]\nr1 = \"r2\"\n", mqtt("mqtt://x"));
+        assert_eq!(
+            error,
+            "robots `r1` and `r2` have the same VDA 5050 serial number `r2`"
+        );
+        let error = resolve("[vda5050]\nvisualization_hz = 100\n", mqtt("mqtt://x"));
+        assert!(error.contains("0.1 Hz to 50 Hz"), "{error}");
+        let error = resolve("[mqtt]\npassword = \"p\"\n", mqtt("mqtt://x"));
+        assert!(error.contains("needs a user name"), "{error}");
+        assert!(toml::from_str::<FileConfig>("[mqtt]\npasword = \"p\"\n").is_err());
     }
 
     #[test]

@@ -17,6 +17,7 @@
 //! - [`clock`]: the wall clock for outgoing timestamps.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
+//! - [`fleet`]: the VDA 5050 gateway over MQTT (`--mqtt`).
 //! - [`ids`]: mission and run ids, their hex form, and where new ones come from.
 //! - `live` (feature `foxglove`): the live Foxglove WebSocket server.
 //! - [`mission`]: missions as the daemon keeps them.
@@ -33,6 +34,7 @@ pub mod api;
 pub mod clock;
 pub mod config;
 pub mod connections;
+pub mod fleet;
 pub mod ids;
 #[cfg(feature = "foxglove")]
 pub mod live;

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use waylink_host::logging::{self, LogFormat};
 use waylink_host::signal::shutdown_signal;
-use waylinkd::config::{FileConfig, Overrides, Settings, TOKEN_ENV};
+use waylinkd::config::{FileConfig, MQTT_PASSWORD_ENV, Overrides, Settings, TOKEN_ENV};
 
 #[derive(Parser)]
 #[command(
@@ -55,6 +55,27 @@ struct Cli {
     /// Past it writes fail as on a full disk: finished runs are kept in memory and retried.
     #[arg(long, value_name = "MIB")]
     database_max_mib: Option<u64>,
+    /// Connect every robot to this MQTT broker as a VDA 5050 vehicle: mqtt://HOST[:PORT] or
+    /// mqtts://HOST[:PORT] (TLS). Off by default. The password comes from the config file or
+    /// WAYLINK_MQTT_PASSWORD (there is no flag for it: a flag shows in `ps`).
+    #[arg(long, value_name = "URL")]
+    mqtt: Option<String>,
+    /// MQTT user name.
+    #[arg(long, value_name = "NAME")]
+    mqtt_username: Option<String>,
+    /// CA certificates (PEM) that verify an mqtts:// broker [default: the system's].
+    #[arg(long, value_name = "FILE")]
+    mqtt_ca: Option<PathBuf>,
+    /// VDA 5050 manufacturer of the topics and headers [default: waylink]; the serial number
+    /// is the robot's name unless [vda5050.serial_numbers] says otherwise.
+    #[arg(long, value_name = "NAME")]
+    vda5050_manufacturer: Option<String>,
+    /// VDA 5050 map id of the robots' positions [default: arena].
+    #[arg(long, value_name = "ID")]
+    vda5050_map_id: Option<String>,
+    /// VDA 5050 visualization messages per second, 0.1 to 50 [default: 10].
+    #[arg(long, value_name = "HZ")]
+    vda5050_visualization_hz: Option<f64>,
     /// Log to standard error as text (coloured only on a terminal) or as one JSON object a
     /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
@@ -139,6 +160,13 @@ fn resolve_settings(cli: Cli) -> Result<Settings> {
         database_max_mib: cli.database_max_mib,
         allowed_hosts: cli.allowed_hosts,
         robots: cli.robots,
+        mqtt: cli.mqtt,
+        mqtt_username: cli.mqtt_username,
+        mqtt_password: std::env::var(MQTT_PASSWORD_ENV).ok(),
+        mqtt_ca: cli.mqtt_ca,
+        vda5050_manufacturer: cli.vda5050_manufacturer,
+        vda5050_map_id: cli.vda5050_map_id,
+        vda5050_visualization_hz: cli.vda5050_visualization_hz,
     };
     let settings =
         Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok()).map_err(anyhow::Error::from);
@@ -178,8 +206,32 @@ fn check_config(cli: Cli) -> std::process::ExitCode {
         Some(address) => println!("foxglove: {address}"),
         None => println!("foxglove: off"),
     }
+    match &settings.fleet {
+        Some(fleet) => {
+            let login = match &fleet.credentials {
+                Some((user, password)) if password.is_empty() => {
+                    format!("user {user}, no password")
+                }
+                Some((user, _)) => format!("user {user}, password set"),
+                None => "anonymous".into(),
+            };
+            println!("mqtt: {} ({login})", fleet.url);
+            println!(
+                "vda5050: manufacturer {}, map {}, visualization {} Hz",
+                fleet.manufacturer, fleet.map_id, fleet.visualization_hz
+            );
+        }
+        None => println!("mqtt: off"),
+    }
     for (name, address) in &settings.robots {
-        println!("robot {name}: {address}");
+        match settings
+            .fleet
+            .as_ref()
+            .and_then(|f| f.serial_numbers.get(name))
+        {
+            Some(serial) => println!("robot {name}: {address} (VDA 5050 serial number {serial})"),
+            None => println!("robot {name}: {address}"),
+        }
     }
     if settings.robots.is_empty() {
         println!("robots: none");

@@ -45,6 +45,9 @@ pub enum ServerError {
         /// Cause.
         source: SessionError,
     },
+    /// The MQTT broker settings do not hold (TLS certificates).
+    #[error(transparent)]
+    Broker(#[from] crate::fleet::mqtt::BrokerError),
     /// The live Foxglove server could not start.
     #[cfg(feature = "foxglove")]
     #[error(transparent)]
@@ -103,6 +106,29 @@ impl Daemon {
             tracing::info!(robot = %name, %address, "robot");
             sessions.push(session);
             tasks.push(task);
+        }
+        if let Some(fleet) = &settings.fleet {
+            let broker = crate::fleet::mqtt::Broker::new(
+                fleet.url.clone(),
+                fleet.credentials.clone(),
+                fleet.ca_file.as_deref(),
+            )?;
+            for session in &sessions {
+                let config = crate::fleet::vehicle::VehicleConfig {
+                    manufacturer: fleet.manufacturer.clone(),
+                    serial_number: fleet.serial_numbers[&session.name].clone(),
+                    map_id: fleet.map_id.clone(),
+                    visualization_ms: (1000.0 / fleet.visualization_hz).round() as u64,
+                    start_distance_mm: settings.start_distance_mm,
+                };
+                tasks.push(crate::fleet::mqtt::spawn_vehicle(
+                    &broker,
+                    config,
+                    session.clone(),
+                    stop_rx.clone(),
+                ));
+            }
+            tracing::info!(broker = %fleet.url, manufacturer = %fleet.manufacturer, vehicles = sessions.len(), "VDA 5050 gateway");
         }
         #[cfg(feature = "foxglove")]
         let live = match settings.foxglove {
