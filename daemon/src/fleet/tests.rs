@@ -236,6 +236,22 @@ fn an_order_is_uploaded_from_the_robot_started_and_tracked_to_its_last_node() {
 }
 
 #[test]
+fn the_first_pose_is_a_relevant_change_but_later_ones_are_not() {
+    let mut rig = Rig::new();
+    rig.status(|v| v.pose = None);
+    let states = rig.published(Topic::State);
+    rig.status(|v| v.pose = Some((1.0, 2.0, 0.0)));
+    assert_eq!(rig.published(Topic::State), states + 1);
+    assert_eq!(rig.state().agv_position.unwrap().position_initialized, true);
+    rig.status(|v| v.pose = Some((3.0, 2.0, 0.0)));
+    assert_eq!(
+        rig.published(Topic::State),
+        states + 1,
+        "a pose alone goes to visualization"
+    );
+}
+
+#[test]
 fn a_run_that_completes_before_the_status_shows_it_running_still_finishes() {
     let mut rig = Rig::new();
     rig.order(three_nodes());

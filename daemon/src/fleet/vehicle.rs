@@ -152,6 +152,7 @@ enum ActionKind {
 struct Relevant {
     link: LinkState,
     connected: bool,
+    positioned: bool,
     mission_id: Option<MissionId>,
     state: MissionStateView,
     reason: Option<String>,
@@ -166,6 +167,7 @@ impl Relevant {
         Self {
             link: view.link,
             connected: view.connected(),
+            positioned: view.pose.is_some(),
             mission_id: view.mission_id,
             state: view.mission_state,
             reason: view.mission_reason.clone(),

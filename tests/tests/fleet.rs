@@ -1,0 +1,377 @@
+//! A fleet over a real broker: two `waylinkd` with three emulated robots each on one mosquitto,
+//! and a fleet master (an MQTT client) that sends every robot a VDA 5050 order and watches it
+//! finish through the state messages, cancels one mid-run, sees a `kill -9` of a daemon turn its
+//! robots' connection to CONNECTIONBROKEN and its restart bring them ONLINE, and sees orders
+//! driven across a broker restart finish. Every message captured on the broker is checked
+//! against the VDA 5050 2.1.0 test schemas.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use serde_json::{Value, json};
+use waylink_e2e::broker::Broker;
+use waylink_e2e::vda5050::validate_published;
+use waylink_e2e::{Process, TempDir, bin, free_port, http, wait_until};
+
+/// Robot time per wall time of the emulated robots.
+const SPEED: &str = "20";
+/// Longest wait for any one step.
+const STEP: Duration = Duration::from_secs(20);
+
+/// What the master has seen: the latest state and connection of each vehicle, every
+/// connection state in order, and what broke the schemas.
+#[derive(Default)]
+struct Seen {
+    states: HashMap<String, Value>,
+    connections: HashMap<String, Vec<String>>,
+    messages: usize,
+    violations: Vec<String>,
+    connects: usize,
+}
+
+/// A fleet master: one MQTT connection to the broker, subscribed to every vehicle's topics.
+struct Master {
+    client: Client,
+    seen: Arc<Mutex<Seen>>,
+}
+
+impl Master {
+    fn connect(port: u16) -> Self {
+        let mut options = MqttOptions::new("fleet-master", "127.0.0.1", port);
+        options
+            .set_keep_alive(Duration::from_secs(5))
+            .set_max_packet_size(1 << 20, 1 << 20);
+        let (client, mut connection) = Client::new(options, 256);
+        let seen = Arc::new(Mutex::new(Seen::default()));
+        let (subscriber, record) = (client.clone(), seen.clone());
+        std::thread::spawn(move || {
+            for event in connection.iter() {
+                match event {
+                    Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                        // A clean session: subscribe again after every (re)connection.
+                        let _ = subscriber.try_subscribe("uagv/v2/waylink/+/+", QoS::AtLeastOnce);
+                        record.lock().unwrap().connects += 1;
+                    }
+                    Ok(Event::Incoming(Packet::Publish(publish))) => {
+                        let mut seen = record.lock().unwrap();
+                        seen.messages += 1;
+                        if let Err(violation) = validate_published(&publish.topic, &publish.payload)
+                        {
+                            seen.violations.push(violation);
+                        }
+                        let parts: Vec<&str> = publish.topic.split('/').collect();
+                        let Ok(message) = serde_json::from_slice::<Value>(&publish.payload) else {
+                            continue;
+                        };
+                        let serial = parts[3].to_string();
+                        match parts[4] {
+                            "state" => {
+                                seen.states.insert(serial, message);
+                            }
+                            "connection" => {
+                                let state = message["connectionState"].as_str().unwrap_or("");
+                                seen.connections
+                                    .entry(serial)
+                                    .or_default()
+                                    .push(state.to_string());
+                            }
+                            _ => {}
+                        }
+                    }
+                    Ok(_) => {}
+                    // The broker is away (restarting): try again shortly.
+                    Err(_) => std::thread::sleep(Duration::from_millis(100)),
+                }
+            }
+        });
+        Self { client, seen }
+    }
+
+    fn send(&self, serial: &str, topic: &str, mut message: Value) {
+        let header = json!({
+            "headerId": 1, "timestamp": "2026-12-15T10:00:00.00Z", "version": "2.1.0",
+            "manufacturer": "waylink", "serialNumber": serial
+        });
+        message
+            .as_object_mut()
+            .unwrap()
+            .extend(header.as_object().unwrap().clone());
+        self.client
+            .publish(
+                format!("uagv/v2/waylink/{serial}/{topic}"),
+                QoS::AtMostOnce,
+                false,
+                message.to_string(),
+            )
+            .unwrap();
+    }
+
+    fn order(&self, serial: &str, order_id: &str, points: &[(f64, f64)]) {
+        let nodes: Vec<Value> = points
+            .iter()
+            .enumerate()
+            .map(|(i, (x, y))| {
+                json!({
+                    "nodeId": format!("n{i}"), "sequenceId": 2 * i, "released": true, "actions": [],
+                    "nodePosition": {"x": x, "y": y, "mapId": "arena", "allowedDeviationXY": 0.05}
+                })
+            })
+            .collect();
+        let edges: Vec<Value> = (1..points.len())
+            .map(|i| {
+                json!({
+                    "edgeId": format!("e{i}"), "sequenceId": 2 * i - 1, "released": true,
+                    "startNodeId": format!("n{}", i - 1), "endNodeId": format!("n{i}"),
+                    "actions": []
+                })
+            })
+            .collect();
+        let order =
+            json!({"orderId": order_id, "orderUpdateId": 0, "nodes": nodes, "edges": edges});
+        self.send(serial, "order", order);
+    }
+
+    fn instant(&self, serial: &str, action_type: &str, action_id: &str) {
+        let actions = json!({"actions": [
+            {"actionType": action_type, "actionId": action_id, "blockingType": "HARD"}
+        ]});
+        self.send(serial, "instantActions", actions);
+    }
+
+    /// Waits until the latest state of `serial` satisfies `condition`.
+    fn wait_state(&self, serial: &str, what: &str, condition: impl Fn(&Value) -> bool) -> Value {
+        wait_until(STEP, &format!("{serial}: {what}"), || {
+            let seen = self.seen.lock().unwrap();
+            seen.states.get(serial).filter(|s| condition(s)).cloned()
+        })
+    }
+
+    /// Waits until the latest connection state of `serial` is `state`.
+    fn wait_connection(&self, serial: &str, state: &str) {
+        wait_until(STEP, &format!("{serial} {state}"), || {
+            let seen = self.seen.lock().unwrap();
+            let latest = seen.connections.get(serial)?.last()?;
+            (latest == state).then_some(())
+        });
+    }
+
+    fn connects(&self) -> usize {
+        self.seen.lock().unwrap().connects
+    }
+}
+
+/// A `waylinkd` with three emulated robots on the broker.
+struct FleetDaemon {
+    process: Process,
+    addr: String,
+}
+
+impl FleetDaemon {
+    fn start(dir: &Path, broker: &str, robots: &[&str]) -> Self {
+        let port = free_port();
+        let mut command = Command::new(bin("waylinkd"));
+        command
+            .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
+            .arg(dir)
+            .args(["--mqtt", broker]);
+        for robot in robots {
+            command.args(["--robot", &format!("{robot}=emulator:speed={SPEED}")]);
+        }
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(dir.join("waylinkd.log"))
+            .unwrap();
+        let child = command
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        let addr = format!("127.0.0.1:{port}");
+        wait_until(STEP, "waylinkd to answer /healthz", || {
+            http(&addr, "GET", "/healthz", None, b"")
+                .ok()
+                .filter(|(status, _)| *status == 200)
+        });
+        Self {
+            process: Process(child),
+            addr,
+        }
+    }
+
+    fn mission_state(&self, robot: &str) -> String {
+        let (_, status) = http(
+            &self.addr,
+            "GET",
+            &format!("/api/robots/{robot}"),
+            None,
+            b"",
+        )
+        .unwrap_or((0, Value::Null));
+        status["mission"]["state"]
+            .as_str()
+            .unwrap_or("")
+            .to_string()
+    }
+}
+
+fn finished(order_id: &str, last: &str) -> impl Fn(&Value) -> bool {
+    let (order_id, last) = (order_id.to_string(), last.to_string());
+    move |s| {
+        s["orderId"] == order_id.as_str()
+            && s["nodeStates"].as_array().is_some_and(Vec::is_empty)
+            && s["lastNodeId"] == last.as_str()
+            && s["driving"] == false
+    }
+}
+
+/// Where the emulated robots start, m.
+const HOME: (f64, f64) = (0.2, 0.2);
+
+#[test]
+fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_restart() {
+    let Some(mut broker) = Broker::start("fleet") else {
+        return;
+    };
+    let started = Instant::now();
+    let master = Master::connect(broker.port());
+    wait_until(STEP, "the master to connect", || {
+        (master.connects() >= 1).then_some(())
+    });
+    let (dir_a, dir_b) = (TempDir::new("fleet-a"), TempDir::new("fleet-b"));
+    let robots_a = ["a1", "a2", "a3"];
+    let robots_b = ["b1", "b2", "b3"];
+    let mut daemon_a = FleetDaemon::start(&dir_a.0, &broker.url(), &robots_a);
+    let daemon_b = FleetDaemon::start(&dir_b.0, &broker.url(), &robots_b);
+    let all: Vec<&str> = robots_a.iter().chain(&robots_b).copied().collect();
+    for serial in &all {
+        master.wait_connection(serial, "ONLINE");
+        master.wait_state(serial, "its position", |s| {
+            s["agvPosition"]["positionInitialized"] == true
+        });
+    }
+
+    // Every robot but b3 gets a short order; b3 a long one, cancelled once it drives.
+    let short = [HOME, (0.5, 0.2), (0.5, 0.4)];
+    for serial in all.iter().filter(|s| **s != "b3") {
+        master.order(serial, &format!("{serial}-1"), &short);
+    }
+    master.order("b3", "b3-long", &[HOME, (2.2, 0.2), (2.2, 2.2)]);
+    master.wait_state("b3", "driving its long order", |s| s["driving"] == true);
+    master.instant("b3", "cancelOrder", "cancel-b3");
+    for serial in all.iter().filter(|s| **s != "b3") {
+        let state = master.wait_state(
+            serial,
+            "its order finished",
+            finished(&format!("{serial}-1"), "n2"),
+        );
+        assert_eq!(state["lastNodeSequenceId"], 4, "{state}");
+        assert!(state["errors"].as_array().unwrap().is_empty(), "{state}");
+    }
+    let cancelled = master.wait_state("b3", "the cancel finished", |s| {
+        s["actionStates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a["actionId"] == "cancel-b3" && a["actionStatus"] == "FINISHED")
+    });
+    assert_eq!(cancelled["orderId"], "b3-long");
+    assert!(
+        cancelled["nodeStates"].as_array().unwrap().is_empty(),
+        "{cancelled}"
+    );
+    assert_ne!(
+        cancelled["lastNodeId"], "n2",
+        "stopped mid-run: {cancelled}"
+    );
+    assert_eq!(cancelled["driving"], false);
+    assert_eq!(daemon_b.mission_state("b3"), "aborted");
+
+    // kill -9 of daemon A: the broker publishes its robots' wills; a restart brings them back.
+    daemon_a.process.kill();
+    for serial in &robots_a {
+        master.wait_connection(serial, "CONNECTIONBROKEN");
+    }
+    assert!(
+        robots_b
+            .iter()
+            .all(|s| master.seen.lock().unwrap().connections[*s].last().unwrap() == "ONLINE"),
+        "daemon B's robots stay online"
+    );
+    daemon_a = FleetDaemon::start(&dir_a.0, &broker.url(), &robots_a);
+    for serial in &robots_a {
+        master.wait_connection(serial, "ONLINE");
+    }
+
+    // Orders under way across a broker restart: the outcome reaches the master afterwards.
+    let long = [HOME, (1.2, 0.2), (1.2, 0.9), (0.5, 0.9)];
+    let across = ["a1", "b1", "b2"];
+    for serial in across {
+        let last = master.wait_state(serial, "a state", |_| true)["lastNodeId"].clone();
+        let from = if last == "n2" { (0.5, 0.4) } else { HOME };
+        let mut points = long.to_vec();
+        points[0] = from;
+        master.order(serial, &format!("{serial}-2"), &points);
+        master.wait_state(serial, "driving its second order", |s| s["driving"] == true);
+    }
+    let connects = master.connects();
+    broker.restart();
+    wait_until(STEP, "the master to reconnect", || {
+        (master.connects() > connects).then_some(())
+    });
+    for serial in across {
+        // A master asks for the state after its own reconnection (an order that finished while
+        // the daemon was away is republished on the daemon's reconnection too).
+        wait_until(
+            STEP,
+            &format!("{serial}: its second order finished"),
+            || {
+                master.instant(
+                    serial,
+                    "stateRequest",
+                    &format!("state-{serial}-{}", rand_tag()),
+                );
+                let deadline = Instant::now() + Duration::from_millis(500);
+                while Instant::now() < deadline {
+                    let done = {
+                        let seen = master.seen.lock().unwrap();
+                        seen.states
+                            .get(serial)
+                            .is_some_and(finished(&format!("{serial}-2"), "n3"))
+                    };
+                    if done {
+                        return Some(());
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                None
+            },
+        );
+    }
+
+    let seen = master.seen.lock().unwrap();
+    assert!(
+        seen.violations.is_empty(),
+        "{} of {} messages break the schemas, first: {}",
+        seen.violations.len(),
+        seen.messages,
+        seen.violations[0]
+    );
+    assert!(seen.messages > 100, "{} messages", seen.messages);
+    eprintln!(
+        "fleet test: {} messages checked in {:.1} s",
+        seen.messages,
+        started.elapsed().as_secs_f64()
+    );
+    drop(daemon_a);
+}
+
+/// A short tag that makes an action id unique.
+fn rand_tag() -> u32 {
+    rand::random::<u32>()
+}
