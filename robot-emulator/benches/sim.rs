@@ -1,4 +1,5 @@
-//! Simulator speed in stepper ticks per second (one core).
+//! Simulator speed in stepper ticks per second (one core): the event-driven loop the
+//! simulator runs, and the tick-by-tick loop a board runs, on the same paths.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -12,12 +13,22 @@ fn sim(c: &mut Criterion) {
         ("rectangle", paths::rectangle()),
         ("trapezoid", paths::trapezoid()),
     ] {
-        let config = SimConfig::default();
-        let ticks = simulate(&path, &config).ticks;
-        group.throughput(Throughput::Elements(ticks));
-        group.bench_function(name, |b| {
-            b.iter(|| black_box(simulate(black_box(&path), &config).ticks))
-        });
+        for tick_by_tick in [false, true] {
+            let config = SimConfig {
+                tick_by_tick,
+                ..SimConfig::default()
+            };
+            let ticks = simulate(&path, &config).ticks;
+            group.throughput(Throughput::Elements(ticks));
+            let label = if tick_by_tick {
+                format!("{name}, tick by tick")
+            } else {
+                name.to_string()
+            };
+            group.bench_function(label, |b| {
+                b.iter(|| black_box(simulate(black_box(&path), &config).ticks))
+            });
+        }
     }
     group.finish();
 }
