@@ -229,12 +229,15 @@ struct Received {
     latencies: Vec<u64>,
     missed: u64,
     seqs: Option<(u64, u64)>,
+    /// Bytes of the pose messages' payloads.
+    bytes: u64,
 }
 
 impl Received {
     fn add(&mut self, other: Self) {
         self.latencies.extend(other.latencies);
         self.missed += other.missed;
+        self.bytes += other.bytes;
         self.seqs = match (self.seqs, other.seqs) {
             (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
             (a, b) => a.or(b),
@@ -284,6 +287,7 @@ impl Clients {
                         let sent_at = fields.received_at_us.unwrap();
                         received.latencies.push(now_us().saturating_sub(sent_at));
                         received.missed += fields.missed.unwrap();
+                        received.bytes += message.len() as u64;
                         let seq = fields.seq.unwrap();
                         let (first, _) = received.seqs.unwrap_or((seq, seq));
                         received.seqs = Some((first, seq));
@@ -349,10 +353,11 @@ async fn fanout(options: &FanoutOptions) {
     let sent = received.sent(clients);
     println!(
         "1 robot at 200 Hz → {clients} WebSocket clients ({format}), {seconds} s: {:.0} poses/s per client read ({} skipped), \
-         daemon CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.0} with no client; {:.1} µs per pose sent, {:.1} µs above idle), \
-         fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB (load {load:.1})",
+         {:.0} bytes each, daemon CPU {:.0} ms per s ({kernel:.0} % in the kernel; {:.0} with no client; {:.1} µs per pose sent, \
+         {:.1} µs above idle), fan-out latency p50 {:.2} ms, p99 {:.2} ms, peak RSS {:.1} MiB (load {load:.1})",
         delivered / clients as f64 / seconds as f64,
         received.missed,
+        received.bytes as f64 / delivered,
         per_s(cpu),
         per_s(idle),
         cpu * 1e6 / sent,

@@ -142,7 +142,7 @@ mod tests {
                 t_ms: 1234,
                 x: 200.0,
                 y: -12.345,
-                theta: 1.5708,
+                theta: 1.2345,
                 v_cmd: 40.0,
                 omega_cmd: -0.25,
                 v_meas: 39.871,
@@ -177,7 +177,7 @@ mod tests {
         assert_eq!(
             text.as_str(),
             "{\"type\":\"pose\",\"missed\":7,\"seq\":42,\"t_ms\":1234,\"x\":200.0,\"y\":-12.345,\
-             \"theta\":1.5708,\"v_cmd\":40.0,\"omega_cmd\":-0.25,\"v_meas\":39.871,\
+             \"theta\":1.2345,\"v_cmd\":40.0,\"omega_cmd\":-0.25,\"v_meas\":39.871,\
              \"omega_meas\":null,\"target\":3,\"cross_track_error_mm\":0.125,\
              \"received_at_us\":1700000000123456}"
         );
