@@ -345,7 +345,7 @@ async fn fanout(options: &FanoutOptions) {
     if clients == 0 {
         println!(
             "1 robot at 200 Hz, no client, {seconds} s: daemon CPU {:.0} ms per s (load {load:.1})",
-            per_s(cpu)
+            per_s(idle)
         );
         return;
     }
