@@ -6,7 +6,7 @@
 //! never reads holds back nobody else.
 //!
 //! Each client has its own task, for its events, its status summary and what it sends, while
-//! one task per robot writes each pose to every client that keeps up ([`hub`]): a pose costs
+//! one task per robot writes each pose to every client that keeps up (`ws/hub.rs`): a pose costs
 //! such a client one socket write and no wake-up of its own task, and its message is encoded
 //! once per sample and shared ([`format`]). A client whose socket cannot take a pose at once
 //! is served by its own task until it has caught up: the newest pose, with the number
