@@ -94,9 +94,7 @@ async fn fan_out(
             let mut robots = lock(&hubs.robots);
             // A client may have joined meanwhile: it did so under the same lock.
             if lock(&hub.slots).is_empty() {
-                if robots.get(&name).is_some_and(|h| Arc::ptr_eq(h, &hub)) {
-                    robots.remove(&name);
-                }
+                remove(&mut robots, &name, &hub);
                 return;
             }
             continue;
@@ -105,9 +103,13 @@ async fn fan_out(
             lock(&slot.state).offer(&sample, &mut now);
         }
     }
-    let mut robots = lock(&hubs.robots);
-    if robots.get(&name).is_some_and(|h| Arc::ptr_eq(h, &hub)) {
-        robots.remove(&name);
+    remove(&mut lock(&hubs.robots), &name, &hub);
+}
+
+/// Forgets `hub` as the hub of robot `name` (unless another has taken its place).
+fn remove(robots: &mut HashMap<String, Arc<Hub>>, name: &str, hub: &Arc<Hub>) {
+    if robots.get(name).is_some_and(|h| Arc::ptr_eq(h, hub)) {
+        robots.remove(name);
     }
 }
 
