@@ -16,13 +16,16 @@ fn the_example_config_is_valid() {
 fn the_example_gateway_settings_are_valid_once_uncommented() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../waylink.example.toml");
     let text = std::fs::read_to_string(path).unwrap();
-    // Uncomment the [mqtt] and [vda5050] tables (lines `# [mqtt]` … up to `# Robots by name.`).
+    // Uncomment the settings of the [mqtt] and [vda5050] tables (from `# [mqtt]` up to
+    // `# Robots by name.`): tables and `key = value` lines, not the prose.
     let start = text.find("# [mqtt]").unwrap();
     let end = text.find("# Robots by name.").unwrap();
     let uncommented: String = text[start..end]
         .lines()
-        .map(|line| line.strip_prefix("# ").unwrap_or(line))
-        .filter(|line| *line != "#")
+        .map(|line| match line.strip_prefix("# ") {
+            Some(setting) if setting.starts_with('[') || setting.contains(" = ") => setting,
+            _ => line,
+        })
         .map(|line| format!("{line}\n"))
         .collect();
     let text = format!("{}{uncommented}{}", &text[..start], &text[end..])
