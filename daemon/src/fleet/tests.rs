@@ -242,7 +242,7 @@ fn the_first_pose_is_a_relevant_change_but_later_ones_are_not() {
     let states = rig.published(Topic::State);
     rig.status(|v| v.pose = Some((1.0, 2.0, 0.0)));
     assert_eq!(rig.published(Topic::State), states + 1);
-    assert_eq!(rig.state().agv_position.unwrap().position_initialized, true);
+    assert!(rig.state().agv_position.unwrap().position_initialized);
     rig.status(|v| v.pose = Some((3.0, 2.0, 0.0)));
     assert_eq!(
         rig.published(Topic::State),
