@@ -14,7 +14,7 @@
 //! - [`access`]: the `Host`, `Origin` and token rules of the API and the Foxglove gate.
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
-//! - [`clock`]: the wall clock for outgoing timestamps.
+//! - [`clock`]: the wall clock for outgoing timestamps, and a sleep to an optional deadline.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
 //! - [`fleet`]: the VDA 5050 gateway over MQTT (`--mqtt`).

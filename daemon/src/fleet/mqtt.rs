@@ -25,7 +25,7 @@ use super::messages::{ConnectionState, Topic};
 use super::order::MAX_PACKET_BYTES;
 use super::state::RobotView;
 use super::vehicle::{Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig};
-use crate::clock::unix_time;
+use crate::clock::{sleep_until_or_never, unix_time};
 use crate::session::outcome::describe;
 use crate::session::task::{Request, SessionHandle};
 
@@ -363,12 +363,7 @@ impl Shell {
                     let now = self.now();
                     self.vehicle.on_status(now, view);
                 }
-                _ = async {
-                    match deadline {
-                        Some(at) => tokio::time::sleep_until(at).await,
-                        None => std::future::pending().await,
-                    }
-                } => {
+                () = sleep_until_or_never(deadline) => {
                     let now = self.now();
                     self.vehicle.on_tick(now);
                 }

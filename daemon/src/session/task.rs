@@ -24,7 +24,7 @@ use super::outbox::Outbox;
 use super::status::{PoseView, RobotStatus, SessionEvent};
 use crate::address::Address;
 use crate::api::ws::SharedPose;
-use crate::clock::unix_time;
+use crate::clock::{sleep_until_or_never, unix_time};
 use crate::ids::{MissionId, RandomIds};
 use crate::mission::StoredMission;
 use crate::recording::RecordingError;
@@ -488,12 +488,7 @@ impl Shell {
                     self.outbox.send_held(permit);
                 }
                 Some(request) = self.requests.recv() => self.handle(request),
-                _ = async {
-                    match deadline {
-                        Some(at) => tokio::time::sleep_until(at).await,
-                        None => std::future::pending().await,
-                    }
-                } => {
+                () = sleep_until_or_never(deadline) => {
                     let now = self.now();
                     self.core.poll(now);
                 }
