@@ -165,21 +165,57 @@ pub struct Daemon {
     pub addr: String,
 }
 
+/// How a [`Daemon`] starts, past its data directory and robots.
+#[derive(Clone, Copy, Debug)]
+pub struct DaemonOptions<'a> {
+    /// The broker of the VDA 5050 gateway (`--mqtt URL`), if any.
+    pub mqtt: Option<&'a str>,
+    /// The daemon's `RUST_LOG`.
+    pub log_level: &'a str,
+    /// How long it may take to answer `/healthz`.
+    pub ready_within: Duration,
+}
+
+impl Default for DaemonOptions<'_> {
+    /// No broker, `info` logs, 30 s to be ready.
+    fn default() -> Self {
+        Self {
+            mqtt: None,
+            log_level: "info",
+            ready_within: Duration::from_secs(30),
+        }
+    }
+}
+
 impl Daemon {
-    /// Starts `waylinkd` on a free port with `data_dir` and `robots` (`NAME=ADDRESS`), and waits
-    /// until it answers `/healthz`.
+    /// Starts `waylinkd` on a free port with `data_dir` and `robots` (`NAME=ADDRESS`) and the
+    /// default [`DaemonOptions`], and waits until it answers `/healthz`.
     pub fn start(data_dir: &Path, robots: &[String]) -> Self {
+        Self::start_with(data_dir, robots, DaemonOptions::default())
+    }
+
+    /// Starts `waylinkd` on a free port with `data_dir`, `robots` (`NAME=ADDRESS`) and
+    /// `options`, its standard error appended to `waylinkd-PORT.log` in `data_dir`, and waits
+    /// until it answers `/healthz`.
+    pub fn start_with(data_dir: &Path, robots: &[String], options: DaemonOptions<'_>) -> Self {
         let port = free_port();
         let mut command = Command::new(bin("waylinkd"));
         command
             .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
             .arg(data_dir);
+        if let Some(broker) = options.mqtt {
+            command.args(["--mqtt", broker]);
+        }
         for robot in robots {
             command.args(["--robot", robot]);
         }
-        let log = std::fs::File::create(data_dir.join(format!("waylinkd-{port}.log"))).unwrap();
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(data_dir.join(format!("waylinkd-{port}.log")))
+            .unwrap();
         let child = command
-            .env("RUST_LOG", "info")
+            .env("RUST_LOG", options.log_level)
             .stdout(Stdio::null())
             .stderr(log)
             .spawn()
@@ -188,17 +224,13 @@ impl Daemon {
             process: Process(child),
             addr: format!("127.0.0.1:{port}"),
         };
-        wait_until(
-            Duration::from_secs(30),
-            "waylinkd to answer /healthz",
-            || {
-                daemon
-                    .get("/healthz")
-                    .ok()
-                    .filter(|(s, _)| *s == 200)
-                    .map(|_| ())
-            },
-        );
+        wait_until(options.ready_within, "waylinkd to answer /healthz", || {
+            daemon
+                .get("/healthz")
+                .ok()
+                .filter(|(s, _)| *s == 200)
+                .map(|_| ())
+        });
         daemon
     }
 

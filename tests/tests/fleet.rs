@@ -7,7 +7,6 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -15,7 +14,7 @@ use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 use serde_json::{Value, json};
 use waylink_e2e::broker::Broker;
 use waylink_e2e::vda5050::validate_published;
-use waylink_e2e::{Process, TempDir, bin, free_port, http, wait_until};
+use waylink_e2e::{Daemon, DaemonOptions, TempDir, wait_until};
 
 /// Robot time per wall time of the emulated robots.
 const SPEED: &str = "20";
@@ -164,60 +163,18 @@ impl Master {
     }
 }
 
-/// A `waylinkd` with three emulated robots on the broker.
-struct FleetDaemon {
-    process: Process,
-    addr: String,
-}
-
-impl FleetDaemon {
-    fn start(dir: &Path, broker: &str, robots: &[&str]) -> Self {
-        let port = free_port();
-        let mut command = Command::new(bin("waylinkd"));
-        command
-            .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
-            .arg(dir)
-            .args(["--mqtt", broker]);
-        for robot in robots {
-            command.args(["--robot", &format!("{robot}=emulator:speed={SPEED}")]);
-        }
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(dir.join("waylinkd.log"))
-            .unwrap();
-        let child = command
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(log)
-            .spawn()
-            .unwrap();
-        let addr = format!("127.0.0.1:{port}");
-        wait_until(STEP, "waylinkd to answer /healthz", || {
-            http(&addr, "GET", "/healthz", None, b"")
-                .ok()
-                .filter(|(status, _)| *status == 200)
-        });
-        Self {
-            process: Process(child),
-            addr,
-        }
-    }
-
-    fn mission_state(&self, robot: &str) -> String {
-        let (_, status) = http(
-            &self.addr,
-            "GET",
-            &format!("/api/robots/{robot}"),
-            None,
-            b"",
-        )
-        .unwrap_or((0, Value::Null));
-        status["mission"]["state"]
-            .as_str()
-            .unwrap_or("")
-            .to_string()
-    }
+/// Starts a `waylinkd` on the broker with emulated `robots` (names).
+fn fleet_daemon(dir: &Path, broker: &str, robots: &[&str]) -> Daemon {
+    let robots: Vec<String> = robots
+        .iter()
+        .map(|robot| format!("{robot}=emulator:speed={SPEED}"))
+        .collect();
+    let options = DaemonOptions {
+        mqtt: Some(broker),
+        ready_within: STEP,
+        ..DaemonOptions::default()
+    };
+    Daemon::start_with(dir, &robots, options)
 }
 
 fn finished(order_id: &str, last: &str) -> impl Fn(&Value) -> bool {
@@ -246,8 +203,8 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     let (dir_a, dir_b) = (TempDir::new("fleet-a"), TempDir::new("fleet-b"));
     let robots_a = ["a1", "a2", "a3"];
     let robots_b = ["b1", "b2", "b3"];
-    let mut daemon_a = FleetDaemon::start(&dir_a.0, &broker.url(), &robots_a);
-    let daemon_b = FleetDaemon::start(&dir_b.0, &broker.url(), &robots_b);
+    let mut daemon_a = fleet_daemon(&dir_a.0, &broker.url(), &robots_a);
+    let daemon_b = fleet_daemon(&dir_b.0, &broker.url(), &robots_b);
     let all: Vec<&str> = robots_a.iter().chain(&robots_b).copied().collect();
     for serial in &all {
         master.wait_connection(serial, "ONLINE");
@@ -290,7 +247,7 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
         "stopped mid-run: {cancelled}"
     );
     assert_eq!(cancelled["driving"], false);
-    assert_eq!(daemon_b.mission_state("b3"), "aborted");
+    assert_eq!(daemon_b.robot("b3")["mission"]["state"], "aborted");
 
     // kill -9 of daemon A: the broker publishes its robots' wills; a restart brings them back.
     daemon_a.process.kill();
@@ -303,7 +260,7 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
             .all(|s| master.seen.lock().unwrap().connections[*s].last().unwrap() == "ONLINE"),
         "daemon B's robots stay online"
     );
-    daemon_a = FleetDaemon::start(&dir_a.0, &broker.url(), &robots_a);
+    daemon_a = fleet_daemon(&dir_a.0, &broker.url(), &robots_a);
     for serial in &robots_a {
         master.wait_connection(serial, "ONLINE");
     }

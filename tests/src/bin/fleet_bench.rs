@@ -13,14 +13,13 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 use serde_json::{Value, json};
 use waylink_e2e::broker::Broker;
-use waylink_e2e::{Process, TempDir, bin, free_port, http, memory_mib, wait_until};
+use waylink_e2e::{Daemon, DaemonOptions, TempDir, memory_mib, wait_until};
 
 #[derive(Default)]
 struct Counts {
@@ -52,30 +51,16 @@ fn cpu_time(pid: u32) -> Duration {
     Duration::from_millis((ticks(11) + ticks(12)) * 1000 / hz)
 }
 
-fn start_daemon(dir: &Path, broker: &str, index: usize, robots: usize) -> Process {
-    let port = free_port();
-    let mut command = Command::new(bin("waylinkd"));
-    command
-        .args(["--listen", &format!("127.0.0.1:{port}"), "--data-dir"])
-        .arg(dir)
-        .args(["--mqtt", broker]);
-    for robot in 0..robots {
-        command.args(["--robot", &format!("d{index}r{robot}=emulator:")]);
-    }
-    let log = std::fs::File::create(dir.join("waylinkd.log")).unwrap();
-    let child = command
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .unwrap();
-    let addr = format!("127.0.0.1:{port}");
-    wait_until(Duration::from_secs(60), "waylinkd to answer", || {
-        http(&addr, "GET", "/healthz", None, b"")
-            .ok()
-            .filter(|(status, _)| *status == 200)
-    });
-    Process(child)
+fn start_daemon(dir: &Path, broker: &str, index: usize, robots: usize) -> Daemon {
+    let robots: Vec<String> = (0..robots)
+        .map(|robot| format!("d{index}r{robot}=emulator:"))
+        .collect();
+    let options = DaemonOptions {
+        mqtt: Some(broker),
+        log_level: "warn",
+        ready_within: Duration::from_secs(60),
+    };
+    Daemon::start_with(dir, &robots, options)
 }
 
 fn order(serial: &str) -> Value {
@@ -165,7 +150,7 @@ fn main() {
         .map(|i| TempDir::new(&format!("fleet-bench-{i}")))
         .collect();
     let started = Instant::now();
-    let processes: Vec<Process> = dirs
+    let running: Vec<Daemon> = dirs
         .iter()
         .enumerate()
         .map(|(i, dir)| start_daemon(&dir.0, &broker.url(), i, robots))
@@ -187,7 +172,7 @@ fn main() {
     );
     std::thread::sleep(Duration::from_secs(2));
     let broker_pid = broker.pid().expect("the broker runs");
-    let pids: Vec<u32> = processes.iter().map(|p| p.0.id()).collect();
+    let pids: Vec<u32> = running.iter().map(|d| d.process.0.id()).collect();
     let cpu_before: Vec<Duration> = pids.iter().map(|p| cpu_time(*p)).collect();
     let broker_before = cpu_time(broker_pid);
     let (vis_before, state_before) = {
