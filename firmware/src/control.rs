@@ -254,7 +254,8 @@ pub struct WheelCommand {
     pub dtheta_left: f64,
 }
 
-/// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26.
+/// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26. Returns the
+/// command and the tracking error it answers.
 #[inline(always)]
 pub fn command_for(
     pose: &Pose,
@@ -262,19 +263,20 @@ pub fn command_for(
     sin_theta: f64,
     target: Point,
     p: &RobotParams,
-) -> WheelCommand {
+) -> (WheelCommand, PoseError) {
     let error = pose_error(pose, cos_theta, sin_theta, target);
     let (v, omega) = kanayama(&error, p);
     let (v, omega) = user_limits(v, omega, p);
     let (v, omega) = motor_limit(v, omega, p);
     let (w1, w2) = wheel_speeds(v, omega, p);
     let period = p.period();
-    WheelCommand {
+    let command = WheelCommand {
         v,
         omega,
         dtheta_right: w1 * period,
         dtheta_left: w2 * period,
-    }
+    };
+    (command, error)
 }
 
 /// What one control period did.
@@ -288,6 +290,9 @@ pub struct PeriodReport {
     pub previous_target: usize,
     /// The command computed this period (output of the motor limit), or zero once complete.
     pub command: WheelCommand,
+    /// The tracking error toward the target (eqs 5–6) the command answers, from the pose at
+    /// the period's start; `None` once complete.
+    pub error: Option<PoseError>,
     /// The command driving the motors this period: the one computed `command_delay` periods
     /// earlier (zero once complete).
     pub applied: WheelCommand,
@@ -315,12 +320,14 @@ impl HeadingTrig for Computed {
 }
 
 /// Slots of [`Remembered`].
-const REMEMBERED_SLOTS: usize = 16;
+const REMEMBERED_SLOTS: usize = 64;
 
-/// Remembers the sine and cosine of recent headings, 16 slots chosen by the heading's bits
-/// (384 bytes): the simulator's choice. A robot holding a line turns back and forth between
+/// Remembers the sine and cosine of recent headings, 64 slots chosen by the heading's bits
+/// (1.5 KiB): the simulator's choice. A robot holding a line turns back and forth between
 /// a few headings, and the same bits give the same [`sin_cos`], so a remembered pair is the
-/// one computing it would give; on the paper's paths about two turns in three find theirs.
+/// one computing it would give. On the paper's paths about three turns in four find theirs
+/// (two in three with 16 slots; the rest are headings not met before, so more slots do not
+/// help).
 #[derive(Debug, Clone, Copy)]
 pub struct Remembered {
     slots: [(u64, f64, f64); REMEMBERED_SLOTS],
@@ -465,12 +472,13 @@ impl<T: HeadingTrig + Clone> Drive<T> {
                 target: self.target,
                 previous_target,
                 command: WheelCommand::default(),
+                error: None,
                 applied: WheelCommand::default(),
                 steps: [0; 2],
                 completed: true,
             };
         };
-        let command = command_for(
+        let (command, error) = command_for(
             &pose,
             self.cos_theta,
             self.sin_theta,
@@ -503,6 +511,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
             target: self.target,
             previous_target,
             command,
+            error: Some(error),
             applied,
             steps: [0; 2],
             completed: false,
@@ -1161,6 +1170,27 @@ mod tests {
         assert!(report.completed);
         assert_eq!(report.steps, [0, 0]);
         assert_eq!(report.target, 2);
+        assert_eq!(report.error, None);
+    }
+
+    #[test]
+    fn a_period_reports_the_error_its_command_answers() {
+        let path = [
+            Point { x: 0.0, y: 0.0 },
+            Point { x: 300.0, y: 40.0 },
+            Point { x: 300.0, y: 300.0 },
+        ];
+        let mut drive = Drive::new(p(), Pose::default());
+        for _ in 0..3000 {
+            let report = drive.run_period(&path);
+            if report.completed {
+                return;
+            }
+            let (sin, cos) = sin_cos(report.pose.theta);
+            let expected = pose_error(&report.pose, cos, sin, path[report.target]);
+            assert_eq!(report.error, Some(expected));
+        }
+        panic!("the path was not completed");
     }
 
     #[test]

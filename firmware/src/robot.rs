@@ -24,7 +24,7 @@ use waylink_protocol::{
 };
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
-use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector, pose_error, sin_cos};
+use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
 use crate::params::{ParamError, RobotParams};
 
@@ -574,11 +574,9 @@ impl<const N: usize> Firmware<N> {
             params.v_r,
         );
         self.last_period = Some(report);
-        let Some(target) = crate::control::Waypoints::waypoint(mission, report.target) else {
+        let Some(error) = report.error else {
             return;
         };
-        let (sin, cos) = sin_cos(report.pose.theta);
-        let error = pose_error(&report.pose, cos, sin, target);
         let now_ms = self.robot_ms();
         if let Some(stall) = self.stall.observe(now_ms, report.target, &error) {
             self.stalled(stall);

@@ -10,9 +10,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use waylink_firmware::control::{
-    Drive, Odometry, Remembered, Stall, StallDetector, Waypoints, pose_error,
-};
+use waylink_firmware::control::{Drive, Odometry, Remembered, Stall, StallDetector, Waypoints};
 use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
@@ -197,14 +195,18 @@ impl Waypoints for PreparedPath<'_> {
     }
 }
 
-/// `x.round() as u64`, for the clock of every period without the library call: below 2⁵²
-/// the fraction left by truncation is exact, so comparing it with 0.5 rounds half away from
-/// zero as `round` does.
+/// `x.round() as u64`, for the clock of every period without the library call or a
+/// saturating conversion. For 0 ≤ x < 2⁵², `x + 2⁵²` lies where the doubles are the integers
+/// (up to 2⁵³), so the addition rounds x to an integer, half to even, and the bits above 2⁵²'s
+/// hold it. `(x + 2⁵²) − 2⁵²` and its difference with x are exact (Sterbenz), so a tie
+/// rounded down shows as −0.5 and is rounded up instead: half away from zero, as `round`.
 #[inline]
 fn round_to_u64(x: f64) -> u64 {
-    if (0.0..4_503_599_627_370_496.0).contains(&x) {
-        let whole = x as u64;
-        whole + u64::from(x - whole as f64 >= 0.5)
+    const TWO_52: f64 = 4_503_599_627_370_496.0;
+    if (0.0..TWO_52).contains(&x) {
+        let shifted = x + TWO_52;
+        let whole = shifted.to_bits() - TWO_52.to_bits();
+        whole + u64::from(shifted - TWO_52 - x == -0.5)
     } else {
         x.round() as u64
     }
@@ -237,18 +239,20 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     };
     let step_velocity = params.step_velocity();
     let mut window = [0i32; WINDOW_PERIODS];
+    // The window's slot of this period: periods % WINDOW_PERIODS, without the division.
+    let mut slot = 0;
     let (mut window_sum, mut window_error_sum, mut window_samples) = (0i32, 0.0, 0u64);
     let mut trajectory = Vec::new();
     let mut driven = 0.0;
     let mut periods = 0u64;
+    // (periods + 1) as f64, counted in f64 (exact below 2⁵³) to spare the conversion.
+    let mut periods_ended = 1.0f64;
     let mut completed = false;
     let mut stalled = None;
     let mut stall = StallDetector::new(u64::from(config.stall_timeout_ms));
     let mut target = 1;
     while periods < max_periods {
         let before = truth.pose();
-        // The heading's sine and cosine at the period's start, for the pose error below.
-        let (sin, cos) = drive.heading_sin_cos();
         // Slip draws only for ticks with a step, so the tick-by-tick loop (which also passes
         // the ticks without one) and the event-driven one draw the same numbers.
         let slip = |right: i32, left: i32| {
@@ -274,9 +278,8 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             completed = true;
             break;
         }
-        if let Some(&aim) = path.get(report.target) {
-            let error = pose_error(&report.pose, cos, sin, aim);
-            let now_ms = round_to_u64((periods + 1) as f64 * period * 1000.0);
+        if let Some(error) = report.error {
+            let now_ms = round_to_u64(periods_ended * period * 1000.0);
             stalled = stall.observe(now_ms, report.target, &error);
         }
         let sample_pose = if ideal { report.pose } else { before };
@@ -284,9 +287,13 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         let v_meas = step_velocity * f64::from(steps);
         let mut v_window = 0.0;
         if full {
-            let slot = (periods % WINDOW_PERIODS as u64) as usize;
             window_sum += steps - window[slot];
             window[slot] = steps;
+            slot = if slot + 1 == WINDOW_PERIODS {
+                0
+            } else {
+                slot + 1
+            };
             // The window fills over the first 100 ms: until then it averages the periods so
             // far.
             let filled = (periods + 1).min(WINDOW_PERIODS as u64) as f64;
@@ -323,6 +330,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             driven += (after.x - sample_pose.x).hypot(after.y - sample_pose.y);
         }
         periods += 1;
+        periods_ended += 1.0;
         if stalled.is_some() {
             break;
         }
@@ -364,6 +372,7 @@ mod tests {
             half,
             f64::from_bits(half.to_bits() + 1),
             2.5,
+            4_503_599_627_370_494.5,
             4_503_599_627_370_495.5,
             4_503_599_627_370_496.0,
             1e300,
