@@ -26,6 +26,19 @@ fn profile_dir() -> PathBuf {
     }
 }
 
+/// The variables cargo sets for a test process about its own crate (cargo's reference,
+/// "Environment variables Cargo sets for crates"), which a nested build must not inherit.
+const TEST_ENV_PREFIXES: [&str; 8] = [
+    "CARGO_MANIFEST_",
+    "CARGO_PKG_",
+    "CARGO_CRATE_NAME",
+    "CARGO_BIN_",
+    "CARGO_PRIMARY_PACKAGE",
+    "CARGO_TARGET_TMPDIR",
+    "CARGO_RUSTC_CURRENT_DIR",
+    "OUT_DIR",
+];
+
 /// Path of a workspace binary, brought up to date (same profile) once per process: the e2e
 /// crate does not depend on the binaries' crates, so cargo would not rebuild them for it.
 pub fn bin(name: &str) -> PathBuf {
@@ -45,6 +58,18 @@ pub fn bin(name: &str) -> PathBuf {
         ]);
         if release {
             cargo.arg("--release");
+        }
+        // What cargo sets for this test process describes this crate, not the build: left in,
+        // it reaches build scripts that watch it (ring's watches CARGO_MANIFEST_DIR), which
+        // then rerun and rebuild half the workspace, and the next outer build back again.
+        for (key, _) in std::env::vars_os() {
+            let Some(key) = key.to_str() else { continue };
+            if TEST_ENV_PREFIXES
+                .iter()
+                .any(|prefix| key.starts_with(prefix))
+            {
+                cargo.env_remove(key);
+            }
         }
         let status = cargo.status().expect("cargo build");
         assert!(status.success(), "building the binaries failed");
