@@ -14,15 +14,15 @@ use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 use serde_json::{Value, json};
 use waylink_e2e::broker::Broker;
 use waylink_e2e::vda5050::validate_published;
-use waylink_e2e::{Daemon, DaemonOptions, TempDir, wait_until};
+use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
 
 /// Robot time per wall time of the emulated robots.
 const SPEED: &str = "20";
 /// Longest wait for any one step.
 const STEP: Duration = Duration::from_secs(20);
 
-/// What the master has seen: the latest state and connection of each vehicle, every
-/// connection state in order, and what broke the schemas.
+/// What the master has seen: the latest state of each vehicle since it last came ONLINE,
+/// every connection state in order, and what broke the schemas.
 #[derive(Default)]
 struct Seen {
     states: HashMap<String, Value>,
@@ -73,6 +73,11 @@ impl Master {
                             }
                             "connection" => {
                                 let state = message["connectionState"].as_str().unwrap_or("");
+                                // A new connection's state follows it: the one kept is of the
+                                // vehicle before (a killed daemon's robot, say), not of now.
+                                if state == "ONLINE" {
+                                    seen.states.remove(&serial);
+                                }
                                 seen.connections
                                     .entry(serial)
                                     .or_default()
@@ -195,6 +200,9 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     let Some(mut broker) = Broker::start("fleet") else {
         return;
     };
+    // Bring the binaries up to date before the broker's clients and their deadlines start (a
+    // build of its own when this test runs alone).
+    bin("waylinkd");
     let started = Instant::now();
     let master = Master::connect(broker.port());
     wait_until(STEP, "the master to connect", || {
@@ -263,6 +271,11 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     daemon_a = fleet_daemon(&dir_a.0, &broker.url(), &robots_a);
     for serial in &robots_a {
         master.wait_connection(serial, "ONLINE");
+        // An order before the new robot's first pose is refused (its first node cannot be
+        // checked), so a master waits for the position, as at the start.
+        master.wait_state(serial, "its position after the restart", |s| {
+            s["agvPosition"]["positionInitialized"] == true
+        });
     }
 
     // Orders under way across a broker restart: the outcome reaches the master afterwards.
