@@ -617,12 +617,6 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         report
     }
 
-    /// `(sin θ, cos θ)` of the dead-reckoned heading as the drive keeps them: bit for bit
-    /// [`sin_cos`] of [`pose`](Self::pose)'s θ, without computing it again.
-    pub fn heading_sin_cos(&self) -> (f64, f64) {
-        (self.sin_theta, self.cos_theta)
-    }
-
     /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
     /// from the start of the tick. (v·Δt = d_w/4·β·(s1+s2) = step/2·(s1+s2);
     /// ω·Δt = d_w·β·(s1−s2)/(2 w_T) = step·(s1−s2)/w_T.)
@@ -1174,7 +1168,7 @@ mod tests {
     }
 
     #[test]
-    fn a_period_reports_the_error_its_command_answers() {
+    fn a_period_reports_the_pose_error_at_its_start() {
         let path = [
             Point { x: 0.0, y: 0.0 },
             Point { x: 300.0, y: 40.0 },
@@ -1279,7 +1273,10 @@ mod tests {
                             assert_eq!(a, b);
                             assert_eq!(ticked, stepped);
                             assert_eq!(bits(by_tick.pose()), bits(by_step.pose()));
-                            assert_eq!(by_tick.heading_sin_cos(), by_step.heading_sin_cos());
+                            assert_eq!(
+                                (by_tick.sin_theta, by_tick.cos_theta),
+                                (by_step.sin_theta, by_step.cos_theta)
+                            );
                             assert_eq!(by_tick.steps(), by_step.steps());
                             compared += 1;
                             if a.completed {
@@ -1329,7 +1326,7 @@ mod tests {
         for _ in 0..500 {
             drive.run_period(&path);
             let (sin, cos) = sin_cos(drive.pose().theta);
-            assert_eq!(drive.heading_sin_cos(), (sin, cos));
+            assert_eq!((drive.sin_theta, drive.cos_theta), (sin, cos));
         }
         assert!(drive.pose().theta.abs() > 1.0, "{:?}", drive.pose());
     }

@@ -21,8 +21,8 @@ const SPEED: &str = "20";
 /// Longest wait for any one step.
 const STEP: Duration = Duration::from_secs(20);
 
-/// What the master has seen: the latest state of each vehicle since it last came ONLINE,
-/// every connection state in order, and what broke the schemas.
+/// What the master has seen: the latest state and connection of each vehicle, every
+/// connection state in order, and what broke the schemas.
 #[derive(Default)]
 struct Seen {
     states: HashMap<String, Value>,
@@ -73,11 +73,6 @@ impl Master {
                             }
                             "connection" => {
                                 let state = message["connectionState"].as_str().unwrap_or("");
-                                // A new connection's state follows it: the one kept is of the
-                                // vehicle before (a killed daemon's robot, say), not of now.
-                                if state == "ONLINE" {
-                                    seen.states.remove(&serial);
-                                }
                                 seen.connections
                                     .entry(serial)
                                     .or_default()
@@ -272,9 +267,10 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     for serial in &robots_a {
         master.wait_connection(serial, "ONLINE");
         // An order before the new robot's first pose is refused (its first node cannot be
-        // checked), so a master waits for the position, as at the start.
+        // checked), so a master waits for the position, as at the start: in a state of the
+        // new daemon, which knows no order yet (the one kept may be from before the kill).
         master.wait_state(serial, "its position after the restart", |s| {
-            s["agvPosition"]["positionInitialized"] == true
+            s["orderId"] == "" && s["agvPosition"]["positionInitialized"] == true
         });
     }
 
