@@ -541,6 +541,20 @@ mod tests {
         assert!((average - result.avg_measured_velocity_error_100ms_mm_s).abs() < 1e-9);
     }
 
+    /// Slip on both wheels and a start error: the realistic case of the bit-for-bit tests.
+    fn slip_with_start_error() -> Realism {
+        Realism {
+            slip_right: 0.04,
+            slip_left: 0.01,
+            start_error: Pose {
+                x: 5.0,
+                y: -3.0,
+                theta: 0.05,
+            },
+            seed: 7,
+        }
+    }
+
     #[test]
     fn the_event_driven_loop_gives_the_tick_by_tick_result_bit_for_bit() {
         let csv = "x,y\n100,100\n180,260\n260,100\n340,260\n420,100\n500,260\n";
@@ -555,16 +569,7 @@ mod tests {
             command_delay: 0,
             ..RobotParams::default()
         };
-        let slip = Realism {
-            slip_right: 0.04,
-            slip_left: 0.01,
-            start_error: Pose {
-                x: 5.0,
-                y: -3.0,
-                theta: 0.05,
-            },
-            seed: 7,
-        };
+        let slip = slip_with_start_error();
         let cases: Vec<(&str, Vec<Point>, RobotParams, Realism)> = vec![
             (
                 "rectangle",
@@ -708,16 +713,7 @@ mod tests {
         // simulator before the event-driven loop and the metrics' kept segments.
         let ideal = r#"{"avg_cross_track_error_mm":4.3450254158561314,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":2.8150215395290052,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"max_cross_track_error_mm":26.97841175876789,"path_length_mm":1341.0796482897458,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
         let slipping = r#"{"avg_cross_track_error_mm":37.959519285648035,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":39.877850943153,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-2.328370492364931,"x":153.53800702783627,"y":450.21973099472393},"max_cross_track_error_mm":152.5117185911501,"path_length_mm":1307.0198036097272,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
-        let slip = Realism {
-            slip_right: 0.04,
-            slip_left: 0.01,
-            start_error: Pose {
-                x: 5.0,
-                y: -3.0,
-                theta: 0.05,
-            },
-            seed: 7,
-        };
+        let slip = slip_with_start_error();
         for (realism, recorded) in [(Realism::default(), ideal), (slip, slipping)] {
             let config = SimConfig {
                 realism,
