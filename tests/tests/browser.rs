@@ -231,6 +231,54 @@ impl Page {
             .unwrap();
     }
 
+    /// Loads the page and waits until it is live with every robot of `names` placed.
+    async fn load(&self, names: &[&str]) {
+        self.client
+            .goto(&format!("http://{}/", self.daemon.addr))
+            .await
+            .unwrap();
+        self.wait_text("#link-badge", 10, "link badge", |t| t == "connected")
+            .await;
+        self.wait_text("#ws-state", 10, "telemetry", |t| t.ends_with("live"))
+            .await;
+        let names = json!(names);
+        self.wait_js(
+            &format!("return {names}.map((n) => !!window.waylink.robot(n)?.pose)"),
+            10,
+            "every robot's pose",
+            |v| {
+                v.as_array()
+                    .is_some_and(|a| a.iter().all(|p| *p == json!(true)))
+            },
+        )
+        .await;
+    }
+
+    /// Loads the page with nothing kept from before (drafts, obstacles), as [`Page::load`].
+    async fn load_fresh(&self, names: &[&str]) {
+        self.load(names).await;
+        self.js("localStorage.clear()").await;
+        self.load(names).await;
+    }
+
+    /// Picks robot `name` in the header's list, as an operator does.
+    async fn pick(&self, name: &str) {
+        self.js(&format!("const p = document.getElementById('robot-picker'); p.value = {name:?}; p.dispatchEvent(new Event('change'));")).await;
+        self.wait_js("return window.waylink.picked", 5, "the pick", |v| {
+            *v == json!(name)
+        })
+        .await;
+    }
+
+    /// The texts of the messages shown.
+    async fn messages(&self) -> String {
+        self.js("return window.waylink.messages.map((m) => m.text).join(' | ')")
+            .await
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    }
+
     async fn scene(&self, expression: &str) -> Value {
         self.js(&format!(
             "const s = window.waylink.scene; return {expression};"
@@ -358,30 +406,59 @@ impl FarRobot {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
+/// A daemon with its robots, and a browser for its page: what each test starts with.
+struct Launched {
+    page: Page,
+    _driver: Process,
+    _profile: TempDir,
+}
+
+/// Starts `waylinkd` with `robots` (`NAME=ADDRESS`) in `dir`, waits until each is connected,
+/// and starts the browser, its screenshots named from `prefix`; None (said loudly) if Chromium
+/// or axe-core is missing.
+async fn launch(dir: &Path, robots: &[String], prefix: &str) -> Option<Launched> {
     if !browser_available() {
-        return;
+        return None;
     }
-    let Some(axe) = axe_source() else { return };
-    let dir = TempDir::new("browser");
-    let mut far = FarRobot::start(&dir.0);
-    let daemon = Daemon::start(
-        &dir.0,
-        &[
-            "emu=emulator:speed=10,telemetry_hz=100".to_string(),
-            "second=emulator:telemetry_hz=20".to_string(),
-            format!("far=tcp:127.0.0.1:{}", far.port),
-        ],
-    );
-    for name in ["emu", "second", "far"] {
+    let axe = axe_source()?;
+    let daemon = Daemon::start(dir, robots);
+    for robot in robots {
+        let name = robot.split('=').next().unwrap();
         daemon.wait_robot(name, Duration::from_secs(10), "connected", |s| {
             s["link"] == "connected"
         });
     }
+    let (driver, client, profile) = start_browser().await;
+    let shots = repo_target().join("browser-screenshots");
+    std::fs::create_dir_all(&shots).unwrap();
+    Some(Launched {
+        page: Page {
+            client,
+            daemon,
+            shots,
+            prefix: prefix.to_string(),
+            axe,
+        },
+        _driver: driver,
+        _profile: profile,
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
+    let dir = TempDir::new("browser");
+    let mut far = FarRobot::start(&dir.0);
+    let robots = [
+        "emu=emulator:speed=10,telemetry_hz=100".to_string(),
+        "second=emulator:telemetry_hz=20".to_string(),
+        format!("far=tcp:127.0.0.1:{}", far.port),
+    ];
+    let Some(mut launched) = launch(&dir.0, &robots, "").await else {
+        return;
+    };
     // The second robot stands elsewhere on the arena, facing up.
     let (code, _) = http(
-        &daemon.addr,
+        &launched.page.daemon.addr,
         "POST",
         "/api/robots/second/pose",
         Some("application/json"),
@@ -389,22 +466,12 @@ async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
     )
     .unwrap();
     assert_eq!(code, 200);
-
-    let (_driver, client, _profile) = start_browser().await;
-    let shots = repo_target().join("browser-screenshots");
-    std::fs::create_dir_all(&shots).unwrap();
-    let mut page = Page {
-        client,
-        daemon,
-        shots,
-        prefix: String::new(),
-        axe,
-    };
+    let page = &mut launched.page;
     let started = Instant::now();
     for (k, (width, height)) in VIEWPORTS.into_iter().enumerate() {
         page.prefix = format!("{width}x{height}");
         let at = Instant::now();
-        one_viewport(&page, &mut far, &dir.0, k, width, height).await;
+        one_viewport(page, &mut far, &dir.0, k, width, height).await;
         eprintln!("{}: {:.1} s", page.prefix, at.elapsed().as_secs_f64());
     }
     eprintln!(
@@ -424,21 +491,8 @@ async fn one_viewport(
     height: u32,
 ) {
     page.viewport(width, height).await;
-    page.client
-        .goto(&format!("http://{}/", page.daemon.addr))
-        .await
-        .unwrap();
-    page.wait_text("#link-badge", 10, "link badge", |t| t == "connected")
-        .await;
-    page.wait_text("#ws-state", 10, "telemetry", |t| t.ends_with("live"))
-        .await;
-    page.wait_js(
-        "return ['emu', 'second', 'far'].map((n) => !!window.waylink.robot(n)?.pose)",
-        10,
-        "every robot's pose",
-        |v| *v == json!([true, true, true]),
-    )
-    .await;
+    // A fresh page at each size: no drafts or obstacles kept from the last one.
+    page.load_fresh(&["emu", "second", "far"]).await;
     page.shot("01-loaded").await;
     // Measured, not asserted: first paint and what the page loaded.
     let load = page
@@ -629,7 +683,7 @@ async fn arena_fitted(page: &Page) {
     );
 }
 
-/// Item 10: every robot drawn at once; clicking one picks it, and the panels follow.
+/// Item 10: every robot drawn at once; one picked by name, and the panels follow.
 async fn robots(page: &Page) {
     let drawn = page
         .scene("s.robots.map((r) => [r.name, r.picked, !!r.pose])")
@@ -651,14 +705,8 @@ async fn robots(page: &Page) {
         (num(&pose["x"]) - 800.0).abs() < 1.0 && (num(&pose["y"]) - 1200.0).abs() < 1.0,
         "{pose}"
     );
-    page.click_world(800.0, 1200.0).await;
-    page.wait_js(
-        "return [window.waylink.picked, document.getElementById('robot-picker').value]",
-        5,
-        "second picked",
-        |v| *v == json!(["second", "second"]),
-    )
-    .await;
+    page.pick("second").await;
+    assert_eq!(page.text("#start").await, "Start second");
     page.wait_text(
         "#link-panel [data-field=address]",
         5,
@@ -675,7 +723,7 @@ async fn robots(page: &Page) {
     )
     .await;
     page.shot("04-second-picked").await;
-    page.js("const p = document.getElementById('robot-picker'); p.value = 'emu'; p.dispatchEvent(new Event('change'));").await;
+    page.pick("emu").await;
     page.wait_text(
         "#link-panel [data-field=address]",
         5,
@@ -716,7 +764,7 @@ async fn accessibility(page: &Page) {
         .await;
     assert_eq!(
         m,
-        json!({ "help": "Keyboard shortcuts", "height": "arena height, mm", "progress": "upload progress",
+        json!({ "help": "Help: keyboard shortcuts", "height": "arena height, mm", "progress": "upload progress",
                 "csv": "Export CSV", "json": "Export JSON", "ring": "solid", "pressed": ["false", "true"],
                 "canvas": 0, "scrubber": "replay time" }),
         "{}",
@@ -774,7 +822,7 @@ async fn plans_and_table(page: &Page, k: usize) {
         .await;
     assert_eq!(num(&colour[3]), 255.0, "{colour}");
     // Insert after 1, delete it again, move 3 up and back.
-    page.click("#waypoint-table button[aria-label='insert a waypoint after 1']")
+    page.click("#waypoint-table button[aria-label$=' insert a waypoint after 1']")
         .await;
     page.wait_js(
         "return window.waylink.scene.draft.length",
@@ -789,7 +837,7 @@ async fn plans_and_table(page: &Page, k: usize) {
         "{}: halfway: {inserted}",
         page.prefix
     );
-    page.click("#waypoint-table button[aria-label='delete waypoint 2']")
+    page.click("#waypoint-table button[aria-label$=' delete waypoint 2']")
         .await;
     page.wait_js(
         "return window.waylink.scene.draft.length",
@@ -799,7 +847,7 @@ async fn plans_and_table(page: &Page, k: usize) {
     )
     .await;
     let before = page.scene("s.draft").await;
-    page.click("#waypoint-table button[aria-label='move waypoint 3 up']")
+    page.click("#waypoint-table button[aria-label$=' move waypoint 3 up']")
         .await;
     page.wait_js(
         "return window.waylink.scene.draft[2]",
@@ -808,7 +856,7 @@ async fn plans_and_table(page: &Page, k: usize) {
         |v| *v == before[3],
     )
     .await;
-    page.click("#waypoint-table button[aria-label='move waypoint 2 down']")
+    page.click("#waypoint-table button[aria-label$=' move waypoint 2 down']")
         .await;
     page.wait_js(
         "return window.waylink.scene.draft",
@@ -926,7 +974,8 @@ async fn start_run_and_charts(page: &Page) {
             t.starts_with("waypoint ")
         })
         .await;
-    assert!(progress.ends_with(" of 5"), "{}: {progress}", page.prefix);
+    // In the operator's numbering: the start the daemon added is "start", their 4 follow 0.
+    assert!(progress.ends_with(" of 4"), "{}: {progress}", page.prefix);
     page.shot("08-paused").await;
     page.key_on("#arena", "r").await;
     page.wait_text("#mission-state", 30, "completed", |t| t == "completed")
@@ -1169,9 +1218,8 @@ async fn planner(page: &Page, dir: &Path) {
         "{}: the planner refusal is gone",
         page.prefix
     );
-    // From the robot: one waypoint, the goal, is enough.
+    // From the robot (left ticked by "Plan example"): one waypoint, the goal, is enough.
     page.import("goal.csv", "x,y\n700,1400\n", dir).await;
-    page.click("#plan-from-robot").await;
     assert_eq!(
         page.js("return document.getElementById('plan-from-robot').checked")
             .await,
@@ -1195,7 +1243,7 @@ async fn planner(page: &Page, dir: &Path) {
 /// Item 8: the far robot runs, its link goes: the last known state with its age, keys as buttons,
 /// errors cleared on reconnect, its trail broken across the reboot.
 async fn link_loss(page: &Page, far: &mut FarRobot) {
-    page.js("const p = document.getElementById('robot-picker'); p.value = 'far'; p.dispatchEvent(new Event('change'));").await;
+    page.pick("far").await;
     page.wait_text(
         "#link-panel [data-field=address]",
         5,
@@ -1234,17 +1282,24 @@ async fn link_loss(page: &Page, far: &mut FarRobot) {
         .wait_text("#mission-state", 5, "the age growing", |t| t != text)
         .await;
     assert!(aged.starts_with("last known: running, "), "{aged}");
-    // Stop is disabled, and X does what the button does: nothing.
+    // Stop stays enabled, and X does what the button does: it is sent, and the page says it was
+    // not delivered.
     assert_eq!(
         page.js("return document.getElementById('stop').disabled")
             .await,
-        json!(true)
+        json!(false)
     );
-    let log = page
-        .js("return document.getElementById('command-log').children.length")
-        .await;
     page.key_on("#arena", "x").await;
-    assert_eq!(page.js("return [window.waylink.messages.length, document.getElementById('command-log').children.length]").await, json!([0, log]));
+    page.wait_js(
+        "return window.waylink.messages.map((m) => m.text).join(' ')",
+        5,
+        "the stop not delivered",
+        |v| {
+            v.as_str()
+                .is_some_and(|t| t.starts_with("Stop far was NOT delivered: "))
+        },
+    )
+    .await;
     // A refusal during the outage (setting the pose: 503), cleared when the link comes back.
     page.js("document.querySelectorAll('#side details').forEach((d) => { if (d.querySelector('#set-pose')) d.open = true; })").await;
     page.click("#set-pose").await;
@@ -1278,4 +1333,419 @@ async fn link_loss(page: &Page, far: &mut FarRobot) {
         .await;
     assert!(num(&trail["trailPoints"]) >= 3.0, "{trail}");
     page.shot("14-link-back").await;
+}
+
+// The operator's trust (issue 25): one test per item, each on its own daemon and page.
+
+/// Two emulated robots standing at one spot, (200, 200): `emu` (10 times real time) and `b`.
+fn two_robots_at_one_spot() -> [String; 2] {
+    [
+        "emu=emulator:speed=10,telemetry_hz=50".to_string(),
+        "b=emulator:telemetry_hz=20".to_string(),
+    ]
+}
+
+/// The length of the picked robot's draft.
+async fn draft_len(page: &Page) -> Value {
+    page.scene("s.draft.length").await
+}
+
+/// A click on the arena at a robot's position adds a waypoint and keeps the picked robot (the
+/// old page picked the robot clicked); every command button names the robot it goes to.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
+    let dir = TempDir::new("browser-pick");
+    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "pick").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(1280, 800).await;
+    page.load(&["emu", "b"]).await;
+    let both = page
+        .scene("s.robots.map((r) => [r.name, Math.round(r.pose.x), Math.round(r.pose.y)])")
+        .await;
+    assert_eq!(both, json!([["b", 200, 200], ["emu", 200, 200]]));
+    assert_eq!(page.js("return window.waylink.picked").await, json!("emu"));
+    let buttons = "return ['upload', 'start', 'pause', 'resume', 'stop'].map((id) => document.getElementById(id).textContent)";
+    assert_eq!(
+        page.js(buttons).await,
+        json!([
+            "Upload to emu",
+            "Start emu",
+            "Pause emu",
+            "Resume emu",
+            "Stop emu"
+        ])
+    );
+    // On both robots, then 29 mm away (next to them): two waypoints, emu still picked.
+    page.click_world(200.0, 200.0).await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "a waypoint",
+        |v| *v == json!(1),
+    )
+    .await;
+    page.click_world(229.0, 200.0).await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "two waypoints",
+        |v| *v == json!(2),
+    )
+    .await;
+    let first = page.scene("s.draft[0]").await;
+    assert!(
+        (num(&first["x"]) - 200.0).hypot(num(&first["y"]) - 200.0) < 2.0,
+        "{first}"
+    );
+    assert_eq!(
+        page.js("return [window.waylink.picked, document.getElementById('robot-picker').value]")
+            .await,
+        json!(["emu", "emu"])
+    );
+    page.shot("click-on-robots").await;
+    page.pick("b").await;
+    assert_eq!(
+        page.js(buttons).await,
+        json!(["Upload to b", "Start b", "Pause b", "Resume b", "Stop b"])
+    );
+}
+
+/// Each robot keeps its own draft, with its undo, through a switch of robots and a reload; the
+/// planner's obstacles survive a reload; removed obstacles come back with Undo. (The old page
+/// threw the draft away on a switch, and lost every obstacle on a reload.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn drafts_are_kept_per_robot_through_a_switch_and_a_reload() {
+    let dir = TempDir::new("browser-drafts");
+    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "drafts").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(1280, 800).await;
+    page.load(&["emu", "b"]).await;
+    page.click_world(300.0, 300.0).await;
+    page.click_world(500.0, 300.0).await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "emu's draft",
+        |v| *v == json!(2),
+    )
+    .await;
+    let emu_draft = page.scene("s.draft").await;
+    page.pick("b").await;
+    assert_eq!(draft_len(page).await, json!(0), "b has a draft of its own");
+    page.click_world(400.0, 600.0).await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "b's draft",
+        |v| *v == json!(1),
+    )
+    .await;
+    page.pick("emu").await;
+    page.wait_js(
+        "return window.waylink.scene.draft",
+        5,
+        "emu's draft back",
+        |v| *v == emu_draft,
+    )
+    .await;
+    assert_eq!(
+        page.js("return document.getElementById('undo').disabled")
+            .await,
+        json!(false),
+        "emu's undo history is kept"
+    );
+    assert_eq!(page.text("#path-state").await, "new, not uploaded");
+    // The paper's obstacles, then a reload: drafts and obstacles are still there.
+    page.click("#example-plan").await;
+    page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
+        .await;
+    let planned = page.scene("s.draft").await;
+    page.load(&["emu", "b"]).await;
+    page.wait_js(
+        "return window.waylink.scene.draft",
+        5,
+        "emu's draft after a reload",
+        |v| *v == planned,
+    )
+    .await;
+    assert_eq!(page.scene("s.obstacles.length").await, json!(4));
+    page.pick("b").await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "b's draft after a reload",
+        |v| *v == json!(1),
+    )
+    .await;
+    // Clearing the obstacles offers Undo, which brings them back.
+    page.click("#clear-obstacles").await;
+    page.wait_js(
+        "return window.waylink.scene.obstacles.length",
+        5,
+        "cleared",
+        |v| *v == json!(0),
+    )
+    .await;
+    assert!(page.messages().await.contains("removed 4 obstacles"));
+    page.shot("undo-offered").await;
+    page.click("#messages button.action").await;
+    page.wait_js(
+        "return window.waylink.scene.obstacles.length",
+        5,
+        "undone",
+        |v| *v == json!(4),
+    )
+    .await;
+}
+
+/// "Plan example" leaves "from the robot" as it was, and a Plan it cannot make says why and
+/// clears the old result. (The old page unticked it, and the next Plan said only "place at
+/// least two".)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plan_example_keeps_from_the_robot_and_a_refusal_says_why() {
+    let dir = TempDir::new("browser-plan");
+    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "plan").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(1280, 800).await;
+    page.load(&["emu", "b"]).await;
+    page.click("#example-plan").await;
+    page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
+        .await;
+    assert_eq!(
+        page.js("return document.getElementById('plan-from-robot').checked")
+            .await,
+        json!(true)
+    );
+    // From the first waypoint, with one waypoint: refused, saying why.
+    page.click("#plan-from-robot").await;
+    page.click("#clear-path").await;
+    page.click_world(600.0, 1300.0).await;
+    page.click("#plan").await;
+    let said = page
+        .wait_js(
+            "return window.waylink.messages.map((m) => m.text).join(' ')",
+            5,
+            "the refusal",
+            |v| v.as_str().is_some_and(|t| t.contains("place at least two")),
+        )
+        .await;
+    assert!(
+        said.as_str().unwrap().contains("\"from the robot\" is off"),
+        "{said}"
+    );
+    assert_eq!(page.text("#plan-result").await, "");
+}
+
+/// Dispatches touch pointer events on the arena: `steps` of `[type, finger, x, y]`, x and y in
+/// CSS pixels from the canvas's top left corner.
+async fn touch(page: &Page, steps: Value) {
+    page.js(&format!(
+        "const c = document.getElementById('arena'); const r = c.getBoundingClientRect();
+         for (const [type, id, x, y] of {steps}) c.dispatchEvent(new PointerEvent(type, {{
+           pointerId: 10 + id, pointerType: 'touch', isPrimary: id === 0, clientX: r.left + x, clientY: r.top + y,
+           bubbles: true, cancelable: true, buttons: type === 'pointerup' ? 0 : 1 }}));"
+    ))
+    .await;
+}
+
+/// On a phone: a pinch zooms and adds nothing, two fingers pan, one finger's swipe adds nothing
+/// (the page scrolls: the arena lets the browser pan, unless a drawing tool is on), a tap adds a
+/// waypoint; every target is at least 44 px. (On the old page a pinch added waypoints and the
+/// arena never let the page scroll.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn touch_pinch_zooms_two_fingers_pan_and_one_finger_scrolls() {
+    let dir = TempDir::new("browser-touch");
+    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "touch").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(390, 844).await;
+    page.load(&["emu", "b"]).await;
+    page.js("document.getElementById('arena').scrollIntoView({block: 'center'})")
+        .await;
+    let view = "const v = window.waylink.view; return [v.scale, v.originX, v.originY];";
+    let before = page.js(view).await;
+    touch(
+        page,
+        json!([
+            ["pointerdown", 0, 150, 150],
+            ["pointerdown", 1, 200, 150],
+            ["pointermove", 1, 250, 150],
+            ["pointermove", 0, 100, 150],
+            ["pointerup", 0, 100, 150],
+            ["pointerup", 1, 250, 150]
+        ]),
+    )
+    .await;
+    let zoomed = page.js(view).await;
+    assert!(
+        (num(&zoomed[0]) / num(&before[0]) - 3.0).abs() < 0.01,
+        "a pinch from 50 to 150 px zooms 3 times: {before} → {zoomed}"
+    );
+    assert_eq!(draft_len(page).await, json!(0), "the pinch added waypoints");
+    touch(
+        page,
+        json!([
+            ["pointerdown", 0, 100, 100],
+            ["pointerdown", 1, 150, 100],
+            ["pointermove", 0, 100, 140],
+            ["pointermove", 1, 150, 140],
+            ["pointerup", 0, 100, 140],
+            ["pointerup", 1, 150, 140]
+        ]),
+    )
+    .await;
+    let panned = page.js(view).await;
+    assert!(
+        num(&panned[0]) == num(&zoomed[0])
+            && (num(&panned[2]) - num(&zoomed[2]) - 40.0).abs() < 0.01,
+        "two fingers 40 px down pan 40 px: {zoomed} → {panned}"
+    );
+    assert_eq!(draft_len(page).await, json!(0));
+    // One finger: a swipe adds nothing, and the browser may scroll the page; a tap adds.
+    touch(
+        page,
+        json!([
+            ["pointerdown", 0, 100, 100],
+            ["pointermove", 0, 100, 130],
+            ["pointermove", 0, 100, 160],
+            ["pointerup", 0, 100, 160]
+        ]),
+    )
+    .await;
+    assert_eq!(
+        draft_len(page).await,
+        json!(0),
+        "the swipe added a waypoint"
+    );
+    let action = "return getComputedStyle(document.getElementById('arena')).touchAction";
+    assert_eq!(page.js(action).await, json!("pan-x pan-y"));
+    touch(
+        page,
+        json!([["pointerdown", 0, 120, 120], ["pointerup", 0, 121, 121]]),
+    )
+    .await;
+    page.wait_js(
+        "return window.waylink.scene.draft.length",
+        5,
+        "a tap's waypoint",
+        |v| *v == json!(1),
+    )
+    .await;
+    page.click("#tool-draw").await;
+    assert_eq!(
+        page.js(action).await,
+        json!("none"),
+        "drawing takes one finger"
+    );
+    page.click("#tool-edit").await;
+    // Every target of the page at least 44 px (those laid out: closed panels hide theirs).
+    page.js("document.querySelectorAll('#side details').forEach((d) => { d.open = true; })")
+        .await;
+    let small = page
+        .js("return [...document.querySelectorAll('button, select, input, summary, .file-button, label:has(> input[type=checkbox])')]
+               .filter((e) => e.getClientRects().length && !e.closest('.visually-hidden, dialog') && !e.classList.contains('visually-hidden') && e.type !== 'checkbox')
+               .map((e) => [e.id || e.textContent.trim().slice(0, 20) || e.getAttribute('aria-label'), e.getBoundingClientRect()])
+               .filter(([, r]) => r.height < 44 || r.width < 44).map(([n, r]) => `${n}: ${r.width.toFixed(0)}×${r.height.toFixed(0)}`)")
+        .await;
+    assert_eq!(small, json!([]), "targets under 44 px");
+    page.shot("targets").await;
+}
+
+/// During a link outage Stop stays enabled and, sent, the page says it was not delivered; the
+/// banner stays in sight on a phone scrolled to the bottom; after the robot's reboot the page
+/// no longer calls the old path the robot's mission and says to upload it again. (On the old
+/// page Stop was disabled, the banner scrolled away, and the old path stayed "the robot's
+/// mission".)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stop_stays_reachable_in_an_outage_and_the_mission_follows_a_reboot() {
+    let dir = TempDir::new("browser-outage");
+    let mut far = FarRobot::start(&dir.0);
+    let robots = [
+        "emu=emulator:telemetry_hz=20".to_string(),
+        format!("far=tcp:127.0.0.1:{}", far.port),
+    ];
+    let Some(launched) = launch(&dir.0, &robots, "outage").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(390, 844).await;
+    page.load(&["emu", "far"]).await;
+    page.pick("far").await;
+    let pose = page.daemon.robot("far")["pose"].clone();
+    let goal = json!({ "waypoints": [{ "x": num(&pose["x"]) + 300.0, "y": num(&pose["y"]) }, { "x": num(&pose["x"]) + 600.0, "y": num(&pose["y"]) }] });
+    let (code, answer) = page
+        .daemon
+        .put_json("/api/robots/far/mission?from=robot", &goal);
+    assert_eq!(code, 202, "{answer}");
+    page.wait_text("#mission-state", 10, "far ready", |t| t == "ready")
+        .await;
+    page.wait_text("#path-state", 10, "the mission shown", |t| {
+        t == "the robot's mission"
+    })
+    .await;
+    page.click("#start").await;
+    page.wait_text("#mission-state", 10, "far running", |t| t == "running")
+        .await;
+    far.kill();
+    page.wait_text("#link-badge", 10, "the outage", |t| t != "connected")
+        .await;
+    assert_eq!(
+        page.js("return document.getElementById('stop').disabled")
+            .await,
+        json!(false),
+        "Stop is disabled during the outage"
+    );
+    let banner = page
+        .js("window.scrollTo(0, document.documentElement.scrollHeight); const r = document.getElementById('lost-banner').getBoundingClientRect();
+             return [window.scrollY, r.top, r.bottom, window.innerHeight];")
+        .await;
+    assert!(
+        num(&banner[0]) > 0.0 && num(&banner[1]) >= 0.0 && num(&banner[2]) <= num(&banner[3]),
+        "the banner is out of sight at the page's bottom: {banner}"
+    );
+    page.click("#stop").await;
+    let said = page
+        .wait_js(
+            "return window.waylink.messages.map((m) => m.text).join(' ')",
+            10,
+            "the stop's fate",
+            |v| {
+                v.as_str()
+                    .is_some_and(|t| t.starts_with("Stop far was NOT delivered: "))
+            },
+        )
+        .await;
+    assert!(said.as_str().unwrap().contains("failsafe"), "{said}");
+    page.shot("stop-not-delivered").await;
+    far.restart();
+    page.wait_text("#link-badge", 15, "far back", |t| t == "connected")
+        .await;
+    page.wait_js(
+        "return window.waylink.scene.mission.length",
+        10,
+        "no mission on the rebooted robot",
+        |v| *v == json!(0),
+    )
+    .await;
+    let status = page.daemon.robot("far");
+    assert!(status["mission"]["mission_id"].is_null(), "{status}");
+    let state = page.text("#path-state").await;
+    assert!(
+        state.contains("upload again") && !state.contains("the robot's mission"),
+        "{state}"
+    );
+    assert_eq!(
+        page.js("return [document.getElementById('start').disabled, document.getElementById('upload').disabled]")
+            .await,
+        json!([true, false])
+    );
+    page.shot("after-reboot").await;
+    assert_eq!(page.audit().await, json!([]), "axe-core after the reboot");
 }

@@ -48,3 +48,18 @@ test('the same text replaces the older one; the oldest goes past the limit', () 
   assert.equal(board.items.length, MAX_MESSAGES);
   assert.equal(board.items[0].text, 'm2');
 });
+
+test('an undo message carries its action and ends at the next change of the obstacles or command', () => {
+  for (const ending of ['obstacles', 'command']) {
+    const board = new MessageBoard();
+    let undone = 0;
+    board.show('removed obstacle 0', 'undo', { label: 'Undo', run: () => { undone++; } });
+    board.on('edit');
+    board.on('reconnect');
+    assert.deepEqual(texts(board), ['removed obstacle 0']);
+    board.items[0].action.run();
+    assert.equal(undone, 1);
+    board.on(ending);
+    assert.deepEqual(texts(board), [], ending);
+  }
+});

@@ -2,7 +2,7 @@
 // commands allowed.
 import test from 'node:test';
 import assert from 'node:assert/strict';
-import { ago, allowed, merge, missionText, progressText } from '../../web/js/status.js';
+import { ago, allowed, merge, missionText, progressText, waypointLabel } from '../../web/js/status.js';
 
 const hello = {
   name: 'emu', link: 'connected', reason: null,
@@ -48,5 +48,14 @@ test('buttons and keys allow the same commands, and none while the link is down'
   assert.deepEqual(allowed(hello, { pathValid: true }), { upload: false, start: false, pause: true, resume: false, stop: true });
   const ready = { ...hello, mission: { ...hello.mission, state: 'ready' } };
   assert.deepEqual(allowed(ready, { pathValid: true }), { upload: true, start: true, pause: false, resume: false, stop: true });
-  assert.deepEqual(allowed({ ...hello, link: 'lost' }), { upload: false, start: false, pause: false, resume: false, stop: false });
+  assert.deepEqual(allowed({ ...hello, link: 'lost' }), { upload: false, start: false, pause: false, resume: false, stop: true });
+  assert.deepEqual(allowed(null).stop, false);
+});
+
+test('an added start is "start" and the operator keeps their numbers', () => {
+  assert.deepEqual([0, 1, 5].map((i) => waypointLabel(i)), ['0', '1', '5']);
+  assert.deepEqual([0, 1, 5].map((i) => waypointLabel(i, true)), ['start', '0', '4']);
+  const running = { mission: { state: 'running', target: 2, count: 6 } };
+  assert.equal(progressText(running), 'waypoint 2 of 5');
+  assert.equal(progressText(running, true), 'waypoint 1 of 4');
 });

@@ -74,16 +74,6 @@ export class ArenaView {
     return null;
   }
 
-  /** Name of the robot drawn at screen point (sx, sy), or null. */
-  hitRobot(robots, sx, sy) {
-    for (const r of robots) {
-      if (!r.pose) continue;
-      const s = this.toScreen(r.pose);
-      if (Math.hypot(s.x - sx, s.y - sy) <= Math.max(10, ROBOT_RADIUS_MM * this.scale)) return r.name;
-    }
-    return null;
-  }
-
   gridStep() {
     const raw = 80 / this.scale;
     const pow = 10 ** Math.floor(Math.log10(raw));
@@ -137,7 +127,7 @@ export class ArenaView {
     ctx.setLineDash([]);
   }
 
-  waypoints(ctx, points, color, { numbered = false, selected = null, target = null, radius = 4.5 } = {}) {
+  waypoints(ctx, points, color, { numbered = false, label = String, selected = null, target = null, radius = 4.5 } = {}) {
     ctx.font = 'bold 12px system-ui, sans-serif';
     points.forEach((p, i) => {
       const s = this.toScreen(p);
@@ -145,10 +135,10 @@ export class ArenaView {
       ctx.beginPath(); ctx.arc(s.x, s.y, i === selected ? radius + 2.5 : radius, 0, 2 * Math.PI); ctx.fill();
       if (i === selected) { ctx.strokeStyle = '#111'; ctx.lineWidth = 2; ctx.stroke(); }
       if (numbered) {
-        const label = String(i);
+        const text = label(i);
         ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
-        ctx.strokeText(label, s.x + 7, s.y - 7);
-        ctx.fillStyle = color; ctx.fillText(label, s.x + 7, s.y - 7);
+        ctx.strokeText(text, s.x + 7, s.y - 7);
+        ctx.fillStyle = color; ctx.fillText(text, s.x + 7, s.y - 7);
       }
     });
   }
@@ -239,12 +229,17 @@ export class ArenaView {
       ctx.strokeStyle = 'rgba(185,28,28,.6)'; ctx.lineWidth = 1.5; ctx.setLineDash([3, 3]);
       ctx.beginPath(); ctx.arc(s.x, s.y, scene.dT * this.scale, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
     }
-    this.waypoints(ctx, mission, COLORS.mission, { numbered: !modified, target: scene.target, radius: modified ? 3.5 : 4.5, selected: modified ? null : scene.selected });
+    this.waypoints(ctx, mission, COLORS.mission, { numbered: !modified, label: scene.missionLabel, target: scene.target, radius: modified ? 3.5 : 4.5, selected: modified ? null : scene.selected });
     if (modified) {
       this.polyline(ctx, scene.draft, COLORS.draft, 3, [8, 4]);
-      this.waypoints(ctx, scene.draft, COLORS.draft, { numbered: true, selected: scene.selected, radius: 5 });
+      this.waypoints(ctx, scene.draft, COLORS.draft, { numbered: true, label: scene.draftLabel, selected: scene.selected, radius: 5 });
     }
     if (scene.stroke) this.polyline(ctx, scene.stroke, COLORS.draft, 1.5);
+    if (scene.cursor) {
+      const c = this.toScreen(scene.cursor);
+      ctx.strokeStyle = COLORS.text; ctx.lineWidth = 1.5;
+      ctx.beginPath(); ctx.moveTo(c.x - 10, c.y); ctx.lineTo(c.x + 10, c.y); ctx.moveTo(c.x, c.y - 10); ctx.lineTo(c.x, c.y + 10); ctx.stroke();
+    }
     if (run) {
       this.polyline(ctx, run.mission, 'rgba(124,58,237,.5)', 2, [4, 4]);
       this.polyline(ctx, run.track, COLORS.run, run.replay ? 1.5 : 3);

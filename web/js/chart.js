@@ -17,6 +17,7 @@ export class TimeChart {
     this.lines = []; // [{ name, value, color }]
     this.window = null; // [t0, t1] chosen by the operator, or null to follow the data
     this.hoverT = null;
+    this.playheadT = null; // the replay's time, s, drawn as a line
     this.drag = null;
     this.onChange = () => {};
     canvas.addEventListener('wheel', (e) => {
@@ -157,6 +158,10 @@ export class TimeChart {
       }
       ctx.stroke();
     });
+    if (this.playheadT !== null && this.playheadT >= t0 && this.playheadT <= t1) {
+      ctx.strokeStyle = '#7c3aed'; ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(x(this.playheadT), top); ctx.lineTo(x(this.playheadT), top + ph); ctx.stroke();
+    }
     const hover = this.hovered();
     let text = '';
     if (hover && hover.t >= t0 && hover.t <= t1) {

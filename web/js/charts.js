@@ -99,9 +99,17 @@ export class ChartPanel {
     this.renderCaption();
   }
 
+  /** Draws the replay's time `t` (s, or null for none) on both charts. */
+  setPlayhead(t) {
+    if (this.cteChart.playheadT === t) return;
+    this.cteChart.playheadT = this.vChart.playheadT = t;
+    this.dirty = true;
+  }
+
   /** Back to the live run. */
   showLive() {
     this.run = null;
+    this.setPlayhead(null);
     this.cteChart.window = this.vChart.window = null;
     this.dirty = true;
     this.renderCaption();
@@ -116,6 +124,7 @@ export class ChartPanel {
     const d = this.data();
     return {
       run: !!this.run, samples: d.t.length, tEnd: d.t[d.t.length - 1] ?? null, vWindow: this.vChart.shown(),
+      playhead: [this.cteChart.playheadT, this.vChart.playheadT],
       vSeries: this.vChart.series.map((s) => ({ name: s.name, visible: s.visible, points: s.t.length })),
     };
   }

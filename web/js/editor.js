@@ -34,10 +34,17 @@ export class PathEditor {
 
   /** Shows `points` without an undo step or an edit (and forgets the history). */
   load(points) {
-    this.points = points.map((p) => ({ x: p.x, y: p.y }));
-    this.selected = null;
-    this.undoStack = [];
-    this.redoStack = [];
+    this.restore({ points: points.map((p) => ({ x: p.x, y: p.y })) });
+  }
+
+  /** The whole editing state (path, selection, history), kept while another robot is edited. */
+  stash() {
+    return { points: this.points, selected: this.selected, undoStack: this.undoStack, redoStack: this.redoStack };
+  }
+
+  /** Takes back a state from `stash` (or `{points}` alone, with no history); not an edit. */
+  restore({ points, selected = null, undoStack = [], redoStack = [] }) {
+    Object.assign(this, { points, selected, undoStack, redoStack });
     this.onChange(false);
   }
 

@@ -17,7 +17,8 @@ export class LinkPanel {
     $('link-reason').textContent = s.reason || '';
     const lost = s.link === 'lost' || s.link === 'error';
     $('lost-banner').hidden = !lost;
-    $('lost-banner').textContent = lost ? `Link ${s.link}: ${s.reason || 'no reason given'} — showing the last known pose and state` : '';
+    $('lost-text').textContent = lost ? `${s.name}: link ${s.link}: ${s.reason || 'no reason given'} — showing the last known pose and state. Stop is still sent; the page says if it was not delivered.` : '';
+    $('banner-stop').textContent = `Stop ${s.name}`;
     const st = s.stats;
     const rows = [
       ['state', s.link + (s.reason ? ` — ${s.reason}` : '')],

@@ -1,5 +1,7 @@
 // The Waylink ground-station page: builds the parts (fleet, arena, tools, planner, waypoint
 // table, mission, parameters, link, charts, runs, messages) and routes between them. Each
+// robot has its own draft, with its undo history, kept when another robot is picked and (the
+// path alone) across a reload. Each
 // status message of the picked robot is rendered once; the arena and the charts are drawn at
 // most once per animation frame, when something changed.
 
@@ -8,6 +10,7 @@ import { ArenaView } from './arena.js';
 import { ChartPanel } from './charts.js';
 import { PathEditor } from './editor.js';
 import { Fleet } from './fleet.js';
+import { DraftStore } from './drafts.js';
 import { bounds, obstacleCorners } from './geometry.js';
 import { LinkPanel } from './link.js';
 import { MessageBoard } from './messages.js';
@@ -15,7 +18,7 @@ import { MissionPanel } from './mission.js';
 import { ParamsPanel } from './params.js';
 import { Planner } from './planner.js';
 import { RunsPanel } from './runs.js';
-import { isDown } from './status.js';
+import { isDown, waypointLabel } from './status.js';
 import { Tools } from './tools.js';
 import { WaypointTable } from './waypoints.js';
 
@@ -33,12 +36,18 @@ function renderMessages() {
     const close = Object.assign(document.createElement('button'), { type: 'button', textContent: '×', className: 'dismiss' });
     close.setAttribute('aria-label', 'dismiss this message');
     close.onclick = () => { messageBoard.dismiss(m.id); renderMessages(); };
-    item.append(text, close);
+    item.append(text);
+    if (m.action) {
+      const act = Object.assign(document.createElement('button'), { type: 'button', textContent: m.action.label, className: 'action' });
+      act.onclick = () => { messageBoard.dismiss(m.id); m.action.run(); renderMessages(); };
+      item.append(act);
+    }
+    item.append(close);
     return item;
   }));
 }
 const board = {
-  show(text, scope) { messageBoard.show(text, scope); renderMessages(); },
+  show(text, scope, action) { messageBoard.show(text, scope, action); renderMessages(); },
   on(event) { messageBoard.on(event); renderMessages(); },
 };
 
@@ -48,8 +57,12 @@ window.addEventListener('error', (event) => { errors.push(event.message); board.
 window.addEventListener('unhandledrejection', (event) => { errors.push(String(event.reason)); board.show(`unexpected error: ${event.reason}`, 'page'); });
 
 const view = new ArenaView($('arena'));
+const store = new DraftStore(localStorage);
+/** Each robot's editing state while another robot is picked. */
+const stashed = new Map();
 const editor = new PathEditor((userEdit) => {
   if (userEdit) board.on('edit');
+  if (mission.robot && !store.saveDraft(mission.robot, editor.points)) board.show('the browser refused to keep the draft: it is lost on a reload', 'edit');
   pathChanged();
 });
 const link = new LinkPanel();
@@ -76,10 +89,16 @@ const mission = new MissionPanel({
     pathChanged();
   },
 });
-const planner = new Planner({ editor, board, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed });
+const planner = new Planner({ editor, board, store, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed });
 const params = new ParamsPanel({ api, board });
 const runs = new RunsPanel({ board, charts, onChange: changed });
-const table = new WaypointTable({ editor });
+/** The name of the draft's waypoint `i`: as the robot's mission names it while the draft begins
+ * at the mission's added start ("start", then the operator's own numbers). */
+function draftLabel(i) {
+  const [a, b] = [editor.points[0], mission.points[0]];
+  return waypointLabel(i, mission.startAdded && !!a && !!b && a.x === b.x && a.y === b.y);
+}
+const table = new WaypointTable({ editor, label: draftLabel });
 
 /** Robots as the arena draws them. */
 function robotsInScene() {
@@ -89,9 +108,7 @@ function robotsInScene() {
   }));
 }
 
-const tools = new Tools({
-  view, editor, planner, mission, board, robots: robotsInScene, pick: (name) => pick(name), fit: () => fit(), onChange: changed,
-});
+const tools = new Tools({ view, editor, planner, mission, board, fit: () => fit(), onChange: changed });
 
 /** Fits the view to the arena, the obstacles, the paths and the robots. */
 function fit() {
@@ -117,14 +134,15 @@ function pathChanged() {
 
 function pick(name) {
   if (!fleet.get(name)) return;
+  if (mission.robot) stashed.set(mission.robot, editor.stash());
   fleet.pick(name);
   $('robot-picker').value = name;
   const robot = fleet.get(name);
   counts.picks++;
   liveRun = robot.status?.mission?.state === 'running' ? robot.status.run_id : null;
   charts.clearLive();
-  editor.load([]);
   mission.setRobot(name);
+  editor.restore(stashed.get(name) ?? { points: store.draft(name) });
   runs.setRobot(name);
   params.setRobot(name);
   link.socket(robot.socketState);
@@ -213,8 +231,11 @@ function scene() {
     mission: mission.points,
     draft: editor.points,
     draftState: mission.draftState(),
+    missionLabel: (i) => waypointLabel(i, mission.startAdded),
+    draftLabel,
     selected: editor.selected,
     stroke: tools.stroke,
+    cursor: tools.cursor,
     target: s?.mission?.state === 'running' || s?.mission?.state === 'paused' ? s.mission.target ?? null : null,
     dT: s?.params?.d_t,
     robots: robotsInScene(),

@@ -1,8 +1,10 @@
 // Mission control of the picked robot: the path's summary (waypoints, length, duration at v_r,
 // whether it is the robot's mission or an edit not uploaded), the mission state (the last
 // known one during an outage, with its age), the progress of a run, the distance from the robot
-// to the mission's start with "start from the robot", and the commands. A key does what its
-// button does, and only when the button is enabled.
+// to the mission's start with "start from the robot", and the commands, each button naming the
+// robot it goes to ("Start emu"). A key does what its button does, and only when the button is
+// enabled. Stop is enabled whenever a robot is picked, during an outage too: a stop the daemon
+// could not deliver, or answered other than done, is said so.
 
 import { api } from './api.js';
 import { estimatedDuration, pathLength } from './geometry.js';
@@ -13,6 +15,12 @@ const $ = (id) => document.getElementById(id);
 const MAX_COMMAND_LOG = 5;
 /** How long "start from the robot" waits for its upload, ms. */
 const UPLOAD_WAIT_MS = 30000;
+/** The command buttons' words, `ROBOT` standing for the picked robot's name, and their keys. */
+const BUTTONS = {
+  upload: ['Upload to ROBOT', 'U'], start: ['Start ROBOT', 'S'], pause: ['Pause ROBOT', 'P'],
+  resume: ['Resume ROBOT', 'R'], stop: ['Stop ROBOT', 'X'],
+};
+const COMMAND_WORDS = { start: 'Start', pause: 'Pause', resume: 'Resume', stop: 'Stop' };
 
 export class MissionPanel {
   constructor({ editor, board, onMission }) {
@@ -22,9 +30,12 @@ export class MissionPanel {
     this.lastUpMs = null;
     this.points = []; // the mission the robot holds
     this.missionId = null;
+    this.dropped = false; // the robot no longer holds the mission the page showed (it rebooted)
     this.waiting = null; // { missionId, resolve, reject, timer } for "start from the robot"
     this.adopt = null; // the id of an upload from this page: its mission replaces the edit
+    this.added = null; // the id of an upload of this page to which the daemon added the start
     for (const name of ['start', 'pause', 'resume', 'stop']) $(name).onclick = () => this.press(name);
+    $('banner-stop').onclick = () => this.press('stop');
     $('upload').onclick = () => this.press('upload');
     $('start-from-robot').onclick = () => this.startFromRobot();
     $('set-pose').onclick = () => this.run(() => api('POST', `/api/robots/${this.robot}/pose`, {
@@ -34,9 +45,15 @@ export class MissionPanel {
 
   setRobot(name) {
     this.robot = name;
+    for (const [id, [words, key]] of Object.entries(BUTTONS)) {
+      $(id).textContent = words.replace('ROBOT', name);
+      $(id).title = `${words.replace('ROBOT', name)} (${key})`;
+    }
+    $('start-from-robot').textContent = `Start ${name} from where it is`;
     this.status = null;
     this.points = [];
     this.missionId = null;
+    this.dropped = false;
     $('command-log').replaceChildren();
     this.loadMission();
   }
@@ -46,8 +63,9 @@ export class MissionPanel {
     try {
       const m = await api('GET', `/api/robots/${robot}/mission`);
       if (robot !== this.robot) return;
-      this.points = m.waypoints || [];
+      this.points = m.mission_id ? m.waypoints || [] : [];
       this.missionId = m.mission_id;
+      if (m.mission_id) this.dropped = false;
       const adopt = !!m.mission_id && m.mission_id === this.adopt;
       if (adopt) this.adopt = null;
       this.onMission(this.points, adopt);
@@ -74,34 +92,73 @@ export class MissionPanel {
   press(name) {
     if ($(name).disabled) return;
     if (name === 'upload') this.upload();
-    else this.run(() => api('POST', `/api/robots/${this.robot}/${name}`));
+    else this.command(name);
   }
 
-  async run(action) {
+  /** Sends command `name` to the picked robot and says how it ended if not done: for a stop,
+   * that it was not delivered (the robot's failsafe is then what stops it). */
+  command(name) {
+    const robot = this.robot, words = `${COMMAND_WORDS[name]} ${robot}`;
+    return this.run(async () => {
+      const answer = await api('POST', `/api/robots/${robot}/${name}`);
+      if (answer?.result && answer.result !== 'done') {
+        this.board.show(`${words}: ${answer.result.replaceAll('_', ' ')}${answer.detail ? `: ${answer.detail}` : ''}`, 'command');
+      }
+    }, (error) => {
+      if (name === 'stop') {
+        return `${words} was NOT delivered: ${error.message}. Until the link is back, only the robot's own failsafe acts (stop or carry on, after its timeout of silence from the ground).`;
+      }
+      const far = error.detail?.distance_mm;
+      if (name === 'start' && far !== undefined) {
+        return `${words} refused: the robot is ${far.toFixed(0)} mm from the mission's first waypoint, farther than the ${error.detail.limit_mm} mm a start allows: move it there, set its pose, or press "Start ${robot} from where it is".`;
+      }
+      return `${words} refused: ${error.message}`;
+    });
+  }
+
+  /** Runs `action`; an error is shown, as `words(error)` puts it. */
+  async run(action, words = (error) => error.message || String(error)) {
     this.board.on('command');
     try {
       await action();
     } catch (error) {
-      this.board.show(error.message || String(error), 'command');
+      this.board.show(words(error), 'command');
     }
   }
 
   upload() {
     return this.run(async () => {
       const from = $('from-robot').checked ? '?from=robot' : '';
-      const answer = await api('PUT', `/api/robots/${this.robot}/mission${from}`, { waypoints: this.editor.points });
+      const waypoints = this.editor.points;
       // Once uploaded, the edit becomes the robot's mission as it holds it (with the robot's
       // position first, if it was added).
-      this.adopt = answer.mission_id;
+      this.adoptUpload(await api('PUT', `/api/robots/${this.robot}/mission${from}`, { waypoints }), waypoints);
     });
+  }
+
+  /** Takes the daemon's `answer` to an upload of `sent`: its mission will replace the edit,
+   * and whether the robot's position was added as its start is remembered. */
+  adoptUpload(answer, sent) {
+    this.adopt = answer.mission_id;
+    this.added = answer.waypoints === sent.length + 1 ? answer.mission_id : null;
+  }
+
+  /** True if the robot's mission begins with a start the daemon added (the robot's position). */
+  get startAdded() {
+    return !!this.missionId && this.added === this.missionId;
+  }
+
+  /** The waypoints the operator gave for the robot's mission (without an added start). */
+  operatorPoints() {
+    return this.startAdded ? this.points.slice(1) : this.points.slice();
   }
 
   /** Uploads the robot's mission again beginning where the robot is, then starts it. */
   startFromRobot() {
-    const waypoints = this.points.slice();
+    const waypoints = this.operatorPoints();
     return this.run(async () => {
       const answer = await api('PUT', `/api/robots/${this.robot}/mission?from=robot`, { waypoints });
-      this.adopt = answer.mission_id;
+      this.adoptUpload(answer, waypoints);
       await new Promise((resolve, reject) => {
         const timer = setTimeout(() => { this.waiting = null; reject(new Error('the upload did not finish within 30 s')); }, UPLOAD_WAIT_MS);
         this.waiting = { missionId: answer.mission_id, resolve, reject, timer };
@@ -133,6 +190,12 @@ export class MissionPanel {
       this.missionId = s.mission.mission_id;
       this.loadMission();
     }
+    if (s?.mission && !s.mission.mission_id && this.missionId) {
+      // The daemon reports no mission (the robot rebooted): the path shown is a draft again.
+      this.points = [];
+      this.missionId = null;
+      this.dropped = true;
+    }
     this.checkWaiting();
     const draft = this.editor.points;
     const vr = s?.params?.v_r;
@@ -141,7 +204,10 @@ export class MissionPanel {
     $('path-summary').textContent = `${draft.length} waypoint${draft.length === 1 ? '' : 's'}`
       + (draft.length > 1 ? ` · ${length.toFixed(0)} mm${seconds === null ? '' : ` · about ${seconds.toFixed(0)} s at v_r ${vr} mm/s`}` : '');
     const state = this.draftState();
-    const stateText = { none: '', same: "the robot's mission", modified: 'modified, not uploaded', new: 'new, not uploaded' }[state];
+    const stateText = {
+      none: '', same: "the robot's mission", modified: 'modified, not uploaded',
+      new: this.dropped ? `${this.robot} no longer holds it (the daemon reports no mission): upload again` : 'new, not uploaded',
+    }[state];
     $('path-state').textContent = stateText;
     $('path-state').dataset.state = state;
     const problem = draft.length ? validatePath(draft, s?.robot?.waypoint_capacity) : null;
@@ -149,7 +215,7 @@ export class MissionPanel {
     $('mission-state').textContent = missionText(s, this.lastUpMs, Date.now());
     $('mission-state').dataset.state = s?.mission?.state || 'none';
     $('mission-reason').textContent = s?.mission?.reason || '';
-    $('mission-progress').textContent = progressText(s);
+    $('mission-progress').textContent = progressText(s, this.startAdded);
     const upload = s?.mission?.upload;
     $('upload-progress').value = upload ? (upload.total ? upload.acked / upload.total : 0) : 0;
     $('upload-text').textContent = upload

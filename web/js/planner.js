@@ -1,7 +1,8 @@
 // The planner's setup and the planner: the arena (the table the planner keeps the robot on),
 // the obstacles (numbered as the planner's errors number them; one can be selected and
 // deleted), the margin, and Plan (`POST /api/plan`): from the picked robot's position by
-// default, else from the first waypoint, to the last waypoint.
+// default, else from the first waypoint, to the last waypoint. The setup is kept across a
+// reload (drafts.js); an obstacle removed or replaced comes back with the message's Undo.
 
 import { api } from './api.js';
 import { ROBOT_RADIUS_MM } from './geometry.js';
@@ -24,16 +25,32 @@ export function describeObstacle(o) {
 }
 
 export class Planner {
-  constructor({ editor, board, robot, onChange }) {
-    Object.assign(this, { editor, board, robot, onChange });
-    this.obstacles = [];
+  constructor({ editor, board, store, robot, onChange }) {
+    Object.assign(this, { editor, board, store, robot, onChange });
+    const kept = store.planner();
+    this.obstacles = kept?.obstacles ?? [];
+    if (kept?.arena) { $('arena-width').value = kept.arena.width; $('arena-height').value = kept.arena.height; }
+    if (Number.isFinite(kept?.margin)) $('plan-margin').value = kept.margin;
     this.selected = null;
-    $('clear-obstacles').onclick = () => this.setObstacles([]);
+    $('clear-obstacles').onclick = () => this.replace([], `removed ${this.obstacles.length} obstacle${this.obstacles.length === 1 ? '' : 's'}`);
     $('delete-obstacle').onclick = () => this.remove(this.selected);
     $('plan').onclick = () => this.plan();
     $('example-plan').onclick = () => this.example();
-    for (const id of ['arena-width', 'arena-height', 'plan-margin']) $(id).addEventListener('input', () => this.onChange());
+    for (const id of ['arena-width', 'arena-height', 'plan-margin']) $(id).addEventListener('input', () => { this.save(); this.onChange(); });
     this.render();
+  }
+
+  /** Keeps the setup across a reload. */
+  save() {
+    this.store.savePlanner({ obstacles: this.obstacles, arena: this.arena, margin: Number($('plan-margin').value) });
+  }
+
+  /** Replaces the obstacles by `obstacles`; if that loses any, says `what` with an Undo. */
+  replace(obstacles, what) {
+    const before = this.obstacles;
+    this.board.on('obstacles');
+    this.setObstacles(obstacles);
+    if (before.length) this.board.show(what, 'undo', { label: 'Undo', run: () => { this.board.on('obstacles'); this.setObstacles(before); } });
   }
 
   /** The arena, mm (the planner's x in [0, width], y in [0, height]). */
@@ -65,9 +82,7 @@ export class Planner {
 
   remove(index) {
     if (index === null || !this.obstacles[index]) return;
-    this.obstacles.splice(index, 1);
-    this.selected = null;
-    this.render();
+    this.replace(this.obstacles.filter((_, i) => i !== index), `removed obstacle ${index}: ${describeObstacle(this.obstacles[index])}`);
   }
 
   render() {
@@ -85,24 +100,33 @@ export class Planner {
     }));
     $('obstacle-count').textContent = `${this.obstacles.length} obstacle${this.obstacles.length === 1 ? '' : 's'}`;
     $('delete-obstacle').disabled = this.selected === null;
+    this.save();
     this.onChange();
   }
 
+  /** The paper's setup, planned from its own start (200, 200): "from the robot" is left as the
+   * operator set it, for the next Plan. */
   example() {
-    this.setObstacles(PAPER_OBSTACLES.map((o) => structuredClone(o)));
+    const paper = PAPER_OBSTACLES.map((o) => structuredClone(o));
+    if (JSON.stringify(paper) !== JSON.stringify(this.obstacles)) this.replace(paper, `replaced ${this.obstacles.length} obstacle${this.obstacles.length === 1 ? '' : 's'} by the example's`);
     $('arena-width').value = 1000; $('arena-height').value = 1600;
-    $('plan-from-robot').checked = false;
+    this.save();
     this.editor.set([{ x: 200, y: 200 }, { x: 700, y: 1400 }]);
-    return this.plan();
+    return this.plan({ fromRobot: false });
   }
 
-  async plan() {
+  /** Plans to the last waypoint, from the picked robot if `fromRobot` (by default: as the box
+   * says, when the robot's position is known), else from the first waypoint. */
+  async plan({ fromRobot: wanted = $('plan-from-robot').checked } = {}) {
     const points = this.editor.points;
-    const fromRobot = $('plan-from-robot').checked && this.robot();
+    const robot = this.robot();
+    const fromRobot = wanted && robot;
     if (points.length < (fromRobot ? 1 : 2)) {
+      $('plan-result').textContent = '';
+      const why = wanted ? "the robot's position is not known yet" : '"from the robot" is off';
       this.board.show(fromRobot
-        ? 'the planner goes from the robot to the last waypoint: place one'
-        : 'the planner goes from the first to the last waypoint: place at least two', 'edit');
+        ? `the planner goes from ${robot} to the last waypoint: place one`
+        : `the planner goes from the first to the last waypoint (${why}): place at least two`, 'edit');
       return;
     }
     const request = {
@@ -113,10 +137,12 @@ export class Planner {
       ...(fromRobot ? { robot: fromRobot } : { start: points[0] }),
     };
     $('plan-result').textContent = 'planning…';
+    $('plan-result').title = '';
     try {
       const planned = await api('POST', '/api/plan', request);
       this.editor.set(planned.waypoints.map((p) => ({ x: Math.round(p.x * 10) / 10, y: Math.round(p.y * 10) / 10 })));
-      $('plan-result').textContent = `${planned.waypoints.length} waypoints, ${planned.path_length_mm.toFixed(0)} mm (roadmap ${planned.roadmap.nodes} nodes, ${planned.roadmap.edges} edges)${fromRobot ? ', from the robot' : ''}`;
+      $('plan-result').textContent = `${planned.waypoints.length} waypoints, ${planned.path_length_mm.toFixed(0)} mm${fromRobot ? ', from the robot' : ''}`;
+      $('plan-result').title = `roadmap of ${planned.roadmap.nodes} nodes, ${planned.roadmap.edges} edges`;
     } catch (error) {
       $('plan-result').textContent = '';
       this.board.show(`plan refused: ${error.message}`, 'edit');

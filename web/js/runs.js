@@ -68,7 +68,7 @@ export class RunsPanel {
       first.onclick = () => this.toggleRun(r.id);
     }
     const tr = tableRow(r.damaged ? [ended, '—', '—', '—', '—', 'damaged'] : [
-      first, r.waypoints, fixed(r.metrics.avg_cross_track_error_mm),
+      first, `${r.waypoints_reached} of ${r.waypoints - 1}`, fixed(r.metrics.avg_cross_track_error_mm),
       fixed(r.metrics.avg_velocity_error_mm_s), fixed(r.duration_s, 1),
       r.saved === false ? `${r.outcome} (not saved)` : r.outcome,
     ]);
@@ -124,6 +124,7 @@ export class RunsPanel {
     this.shown = null;
     this.charts.showLive();
     $('run-view').hidden = true;
+    $('replay-bar').hidden = true;
     this.markSelected();
     this.onChange();
   }
@@ -165,6 +166,7 @@ export class RunsPanel {
   renderView() {
     const { report, source } = this.shown;
     $('run-view').hidden = false;
+    $('replay-bar').hidden = false;
     $('run-title').textContent = `Run ${report.id}: ${report.outcome}, ${fixed(report.duration_s, 1)} s, ${report.waypoints_reached} of ${report.waypoints - 1} waypoints${report.reason ? ` (${report.reason})` : ''}`;
     const g = report.metrics, r = report.robot_metrics;
     const rows = [
@@ -193,6 +195,7 @@ export class RunsPanel {
   renderReplay() {
     const s = this.shown;
     if (!s) return;
+    if (s.source === 'recording') this.charts.setPlayhead(s.replayT);
     const total = this.length();
     $('replay-scrubber').value = String(s.replayT === null ? 0 : Math.round((s.replayT / Math.max(total, 1e-9)) * SCRUB_STEPS));
     $('replay-scrubber').setAttribute('aria-valuetext', `${(s.replayT || 0).toFixed(1)} of ${total.toFixed(1)} s`);

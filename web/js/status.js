@@ -58,15 +58,25 @@ export function missionText(status, lastUpMs, nowMs) {
   return `last known: ${state}, ${ago(nowMs - lastUpMs)}`;
 }
 
-/** "waypoint 3 of 12" while a mission runs or is paused (the target, counting the start as
- * waypoint 0, of the waypoints after the start), else ''. */
-export function progressText(status) {
-  const m = status?.mission;
-  if (!m || !['running', 'paused'].includes(m.state) || m.target == null || !m.count) return '';
-  return `waypoint ${m.target} of ${m.count - 1}`;
+/** The name of the mission's waypoint `i`: its index, or, when the daemon added the robot's
+ * position as the start (`startAdded`), "start" for it and the operator's own numbers for the
+ * rest (waypoint 1 of the mission is the operator's 0). */
+export function waypointLabel(i, startAdded = false) {
+  if (!startAdded) return String(i);
+  return i === 0 ? 'start' : String(i - 1);
 }
 
-/** Which commands the mission buttons (and their keys) allow now. */
+/** "waypoint 3 of 12" while a mission runs or is paused (the target, counting the start as
+ * waypoint 0, of the waypoints after the start; in the operator's numbering if the start was
+ * added, see `waypointLabel`), else ''. */
+export function progressText(status, startAdded = false) {
+  const m = status?.mission;
+  if (!m || !['running', 'paused'].includes(m.state) || m.target == null || !m.count) return '';
+  return `waypoint ${waypointLabel(m.target, startAdded)} of ${m.count - (startAdded ? 2 : 1)}`;
+}
+
+/** Which commands the mission buttons (and their keys) allow now. Stop is allowed whenever the
+ * robot is known, link down or not: the page then says whether it was delivered. */
 export function allowed(status, { pathValid = false } = {}) {
   const connected = status?.link === 'connected';
   const state = status?.mission?.state;
@@ -76,6 +86,6 @@ export function allowed(status, { pathValid = false } = {}) {
     start: connected && STARTABLE.includes(state) && !!status?.mission?.mission_id,
     pause: connected && state === 'running',
     resume: connected && state === 'paused',
-    stop: connected,
+    stop: !!status,
   };
 }

@@ -1,17 +1,27 @@
-// The waypoint table: x and y of each waypoint of the edit, editable, with insert, delete and
-// reorder buttons; the selected waypoint's row is marked, and a row's inputs select it.
+// The waypoint table: x and y of each waypoint of the edit (shown to 0.1 mm), editable, with
+// insert, delete and reorder buttons; the selected waypoint's row is marked, and a row's inputs
+// select it. An edit that keeps the number of waypoints updates the cells in place, so the
+// focus stays where Tab takes it; one that changes it rebuilds the rows and keeps the focus on
+// the same cell (or button) of the same row.
 
 const $ = (id) => document.getElementById(id);
 
-function button(text, label, onclick, disabled = false) {
+/** A coordinate as the table shows it: to 0.1 mm. */
+export function shownMm(v) {
+  return String(Math.round(v * 10) / 10);
+}
+
+function button(text, label, field, onclick, disabled = false) {
   const b = Object.assign(document.createElement('button'), { type: 'button', textContent: text, onclick, disabled });
   b.setAttribute('aria-label', label);
+  b.dataset.field = field;
   return b;
 }
 
 export class WaypointTable {
-  constructor({ editor }) {
+  constructor({ editor, label }) {
     this.editor = editor;
+    this.label = label; // (i) => the name of waypoint i ("start" for a start the daemon added)
     this.body = $('waypoint-table').tBodies[0];
     this.shown = null; // the points the rows show
   }
@@ -20,13 +30,23 @@ export class WaypointTable {
   render() {
     const points = this.editor.points, selected = this.editor.selected;
     $('waypoint-empty').hidden = points.length > 0;
-    const same = this.shown && this.shown.length === points.length && this.shown.every((p, i) => p.x === points[i].x && p.y === points[i].y);
-    if (!same) {
+    if (this.shown?.length === points.length) {
+      points.forEach((p, i) => {
+        for (const axis of ['x', 'y']) {
+          const input = this.body.rows[i].querySelector(`[data-field="${i}-${axis}"]`);
+          if (input.value !== shownMm(p[axis])) input.value = shownMm(p[axis]);
+        }
+      });
+    } else {
       const focused = document.activeElement?.closest?.('#waypoint-table') ? document.activeElement.dataset.field : null;
       this.body.replaceChildren(...points.map((p, i) => this.row(p, i, points.length)));
-      this.shown = points.map((p) => ({ ...p }));
-      if (focused) this.body.querySelector(`[data-field="${focused}"]`)?.focus();
+      if (focused) {
+        const [row, what] = focused.split('-');
+        const at = Math.min(Number(row), points.length - 1);
+        (this.body.querySelector(`[data-field="${at}-${what}"]`) || $('waypoint-table').closest('details').querySelector('summary')).focus();
+      }
     }
+    this.shown = points.map((p) => ({ ...p }));
     [...this.body.rows].forEach((tr, i) => tr.classList.toggle('selected', i === selected));
   }
 
@@ -34,16 +54,17 @@ export class WaypointTable {
     const tr = document.createElement('tr');
     const index = document.createElement('th');
     index.scope = 'row';
-    index.textContent = String(i);
+    const name = this.label(i);
+    index.textContent = name;
     tr.append(index);
     for (const axis of ['x', 'y']) {
-      const input = Object.assign(document.createElement('input'), { type: 'number', step: 'any', value: String(p[axis]) });
-      input.setAttribute('aria-label', `waypoint ${i} ${axis}, mm`);
+      const input = Object.assign(document.createElement('input'), { type: 'number', step: 'any', value: shownMm(p[axis]) });
+      input.setAttribute('aria-label', `waypoint ${name} ${axis}, mm`);
       input.dataset.field = `${i}-${axis}`;
       input.onfocus = () => { if (this.editor.selected !== i) this.editor.select(i); };
       input.onchange = () => {
         const value = Number(input.value);
-        if (input.value === '' || !Number.isFinite(value)) { input.value = String(this.editor.points[i][axis]); return; }
+        if (input.value === '' || !Number.isFinite(value)) { input.value = shownMm(this.editor.points[i][axis]); return; }
         this.editor.setPoint(i, { ...this.editor.points[i], [axis]: value });
       };
       const cell = document.createElement('td');
@@ -53,10 +74,10 @@ export class WaypointTable {
     const actions = document.createElement('td');
     actions.className = 'actions';
     actions.append(
-      button('↑', `move waypoint ${i} up`, () => this.editor.reorder(i, -1), i === 0),
-      button('↓', `move waypoint ${i} down`, () => this.editor.reorder(i, 1), i === count - 1),
-      button('+', `insert a waypoint after ${i}`, () => this.editor.insertAfter(i)),
-      button('×', `delete waypoint ${i}`, () => this.editor.remove(i)),
+      button('↑', `↑ move waypoint ${name} up`, `${i}-up`, () => this.editor.reorder(i, -1), i === 0),
+      button('↓', `↓ move waypoint ${name} down`, `${i}-down`, () => this.editor.reorder(i, 1), i === count - 1),
+      button('+', `+ insert a waypoint after ${name}`, `${i}-insert`, () => this.editor.insertAfter(i)),
+      button('×', `× delete waypoint ${name}`, `${i}-delete`, () => this.editor.remove(i)),
     );
     tr.append(actions);
     return tr;
