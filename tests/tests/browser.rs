@@ -159,6 +159,11 @@ impl Page {
             .unwrap()
     }
 
+    /// Ends the browser session (and with it the browser).
+    async fn close(&self) {
+        self.client.clone().close().await.unwrap();
+    }
+
     async fn shot(&self, name: &str) {
         let png = self.client.screenshot().await.unwrap();
         std::fs::write(self.shots.join(format!("{}-{name}.png", self.prefix)), png).unwrap();
@@ -261,6 +266,16 @@ impl Page {
         self.load(names).await;
     }
 
+    /// Polls `script` until it gives `expected`, within `secs`.
+    async fn wait_eq(&self, script: &str, secs: u64, what: &str, expected: Value) -> Value {
+        self.wait_js(script, secs, what, |v| *v == expected).await
+    }
+
+    /// Opens the side panel's `<details>` that holds `css`.
+    async fn open_panel(&self, css: &str) {
+        self.js(&format!("document.querySelectorAll('#side details').forEach((d) => {{ if (d.querySelector({css:?})) d.open = true; }})")).await;
+    }
+
     /// Picks robot `name` in the header's list, as an operator does.
     async fn pick(&self, name: &str) {
         self.js(&format!("const p = document.getElementById('robot-picker'); p.value = {name:?}; p.dispatchEvent(new Event('change'));")).await;
@@ -318,6 +333,23 @@ impl Page {
                    .filter((v) => v.impact === 'critical' || v.impact === 'serious')
                    .map((v) => ({ id: v.id, impact: v.impact, help: v.help, nodes: v.nodes.slice(0, 5).map((n) => n.target.join(' ')) }))));",
                 vec![],
+            )
+            .await
+            .unwrap()
+    }
+}
+
+impl Page {
+    /// Runs axe-core on the page; answers what it marks "needs review" for `rules`, as
+    /// `[rule, node]` pairs.
+    async fn needs_review(&self, rules: &[&str]) -> Value {
+        self.client.execute(&self.axe, vec![]).await.unwrap();
+        self.client
+            .execute_async(
+                "const [rules, done] = [arguments[0], arguments[arguments.length - 1]];
+                 axe.run(document, { resultTypes: ['incomplete'], runOnly: rules }).then((r) => done(r.incomplete
+                   .flatMap((v) => v.nodes.map((n) => [v.id, n.target.join(' ')]))));",
+                vec![json!(rules)],
             )
             .await
             .unwrap()
@@ -478,7 +510,7 @@ async fn the_ground_station_page_at_phone_laptop_and_desktop_sizes() {
         "browser test: {:.1} s for the three viewports",
         started.elapsed().as_secs_f64()
     );
-    page.client.close().await.unwrap();
+    page.close().await;
 }
 
 /// Every item at one viewport, on a freshly loaded page.
@@ -1167,7 +1199,7 @@ async fn planner(page: &Page, dir: &Path) {
         .await;
     page.js("document.querySelectorAll('#side details').forEach((d) => { if (d.querySelector('#obstacle-list')) d.open = true; })").await;
     let list = page.js("return [...document.querySelectorAll('#obstacle-list li')].map((li) => li.firstChild.textContent)").await;
-    assert_eq!(list[0], "0: circle (330, 520) r 110", "{list}");
+    assert_eq!(list[0], "#0: circle (330, 520) r 110", "{list}");
     assert_eq!(list.as_array().unwrap().len(), 4);
     assert_eq!(page.scene("s.clearance").await, json!(42));
     page.shot("11-obstacles").await;
@@ -1190,7 +1222,7 @@ async fn planner(page: &Page, dir: &Path) {
     let first = page
         .js("return document.querySelector('#obstacle-list li button').textContent")
         .await;
-    assert!(first.as_str().unwrap().starts_with("0: rect"), "{first}");
+    assert!(first.as_str().unwrap().starts_with("#0: rect"), "{first}");
     // A goal inside an obstacle: refused, and the refusal stays through status updates.
     page.import("goal-inside.csv", "x,y\n200,200\n700,810\n", dir)
         .await;
@@ -1337,12 +1369,22 @@ async fn link_loss(page: &Page, far: &mut FarRobot) {
 
 // The operator's trust (issue 25): one test per item, each on its own daemon and page.
 
-/// Two emulated robots standing at one spot, (200, 200): `emu` (10 times real time) and `b`.
+/// Two emulated robots standing at one spot, (200, 200): `emu` (10 times real time) and `twin`.
 fn two_robots_at_one_spot() -> [String; 2] {
     [
         "emu=emulator:speed=10,telemetry_hz=50".to_string(),
-        "b=emulator:telemetry_hz=20".to_string(),
+        "twin=emulator:telemetry_hz=20".to_string(),
     ]
+}
+
+/// A page at `width` × `height` on a daemon with [`two_robots_at_one_spot`], loaded; its
+/// screenshots and data directory named from `name`. None if the browser is missing.
+async fn two_robots_page(name: &str, width: u32, height: u32) -> Option<(TempDir, Launched)> {
+    let dir = TempDir::new(&format!("browser-{name}"));
+    let launched = launch(&dir.0, &two_robots_at_one_spot(), name).await?;
+    launched.page.viewport(width, height).await;
+    launched.page.load(&["emu", "twin"]).await;
+    Some((dir, launched))
 }
 
 /// The length of the picked robot's draft.
@@ -1354,18 +1396,40 @@ async fn draft_len(page: &Page) -> Value {
 /// old page picked the robot clicked); every command button names the robot it goes to.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
-    let dir = TempDir::new("browser-pick");
-    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "pick").await else {
+    let Some((_dir, launched)) = two_robots_page("pick", 1280, 800).await else {
         return;
     };
     let page = &launched.page;
-    page.viewport(1280, 800).await;
-    page.load(&["emu", "b"]).await;
     let both = page
         .scene("s.robots.map((r) => [r.name, Math.round(r.pose.x), Math.round(r.pose.y)])")
         .await;
-    assert_eq!(both, json!([["b", 200, 200], ["emu", 200, 200]]));
+    assert_eq!(both, json!([["emu", 200, 200], ["twin", 200, 200]]));
     assert_eq!(page.js("return window.waylink.picked").await, json!("emu"));
+    // Nothing axe marks "needs review" for contrast or names on the readouts, the hint, Help.
+    let review = page
+        .needs_review(&["color-contrast", "label-content-name-mismatch"])
+        .await;
+    let named: Vec<&Value> = review
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|v| {
+            let node = v[1].as_str().unwrap_or_default();
+            v[0] == "label-content-name-mismatch"
+                || ["readout", "arena-hint", "help-button"]
+                    .iter()
+                    .any(|id| node.contains(id))
+        })
+        .collect();
+    assert!(named.is_empty(), "axe needs review: {named:?}");
+    // Two robots at one spot: one label naming both, the picked one first.
+    page.wait_eq(
+        "return window.waylink.drawn.labels",
+        5,
+        "one label for both",
+        json!(["emu + twin"]),
+    )
+    .await;
     let buttons = "return ['upload', 'start', 'pause', 'resume', 'stop'].map((id) => document.getElementById(id).textContent)";
     assert_eq!(
         page.js(buttons).await,
@@ -1379,19 +1443,19 @@ async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
     );
     // On both robots, then 29 mm away (next to them): two waypoints, emu still picked.
     page.click_world(200.0, 200.0).await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
         "a waypoint",
-        |v| *v == json!(1),
+        json!(1),
     )
     .await;
     page.click_world(229.0, 200.0).await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
         "two waypoints",
-        |v| *v == json!(2),
+        json!(2),
     )
     .await;
     let first = page.scene("s.draft[0]").await;
@@ -1405,11 +1469,12 @@ async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
         json!(["emu", "emu"])
     );
     page.shot("click-on-robots").await;
-    page.pick("b").await;
+    page.pick("twin").await;
     assert_eq!(
         page.js(buttons).await,
-        json!(["Upload to b", "Start b", "Pause b", "Resume b", "Stop b"])
+        json!(["Upload to twin", "Start twin", "Pause twin", "Resume twin", "Stop twin"])
     );
+    page.close().await;
 }
 
 /// Each robot keeps its own draft, with its undo, through a switch of robots and a reload; the
@@ -1417,39 +1482,36 @@ async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
 /// threw the draft away on a switch, and lost every obstacle on a reload.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn drafts_are_kept_per_robot_through_a_switch_and_a_reload() {
-    let dir = TempDir::new("browser-drafts");
-    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "drafts").await else {
+    let Some((_dir, launched)) = two_robots_page("drafts", 1280, 800).await else {
         return;
     };
     let page = &launched.page;
-    page.viewport(1280, 800).await;
-    page.load(&["emu", "b"]).await;
     page.click_world(300.0, 300.0).await;
     page.click_world(500.0, 300.0).await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
         "emu's draft",
-        |v| *v == json!(2),
+        json!(2),
     )
     .await;
     let emu_draft = page.scene("s.draft").await;
-    page.pick("b").await;
-    assert_eq!(draft_len(page).await, json!(0), "b has a draft of its own");
+    page.pick("twin").await;
+    assert_eq!(draft_len(page).await, json!(0), "twin has a draft of its own");
     page.click_world(400.0, 600.0).await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
-        "b's draft",
-        |v| *v == json!(1),
+        "twin's draft",
+        json!(1),
     )
     .await;
     page.pick("emu").await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft",
         5,
         "emu's draft back",
-        |v| *v == emu_draft,
+        emu_draft,
     )
     .await;
     assert_eq!(
@@ -1464,42 +1526,43 @@ async fn drafts_are_kept_per_robot_through_a_switch_and_a_reload() {
     page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
         .await;
     let planned = page.scene("s.draft").await;
-    page.load(&["emu", "b"]).await;
-    page.wait_js(
+    page.load(&["emu", "twin"]).await;
+    page.wait_eq(
         "return window.waylink.scene.draft",
         5,
         "emu's draft after a reload",
-        |v| *v == planned,
+        planned,
     )
     .await;
     assert_eq!(page.scene("s.obstacles.length").await, json!(4));
-    page.pick("b").await;
-    page.wait_js(
+    page.pick("twin").await;
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
-        "b's draft after a reload",
-        |v| *v == json!(1),
+        "twin's draft after a reload",
+        json!(1),
     )
     .await;
     // Clearing the obstacles offers Undo, which brings them back.
     page.click("#clear-obstacles").await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.obstacles.length",
         5,
         "cleared",
-        |v| *v == json!(0),
+        json!(0),
     )
     .await;
     assert!(page.messages().await.contains("removed 4 obstacles"));
     page.shot("undo-offered").await;
     page.click("#messages button.action").await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.obstacles.length",
         5,
         "undone",
-        |v| *v == json!(4),
+        json!(4),
     )
     .await;
+    page.close().await;
 }
 
 /// "Plan example" leaves "from the robot" as it was, and a Plan it cannot make says why and
@@ -1507,13 +1570,10 @@ async fn drafts_are_kept_per_robot_through_a_switch_and_a_reload() {
 /// least two".)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn plan_example_keeps_from_the_robot_and_a_refusal_says_why() {
-    let dir = TempDir::new("browser-plan");
-    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "plan").await else {
+    let Some((_dir, launched)) = two_robots_page("plan", 1280, 800).await else {
         return;
     };
     let page = &launched.page;
-    page.viewport(1280, 800).await;
-    page.load(&["emu", "b"]).await;
     page.click("#example-plan").await;
     page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
         .await;
@@ -1540,6 +1600,7 @@ async fn plan_example_keeps_from_the_robot_and_a_refusal_says_why() {
         "{said}"
     );
     assert_eq!(page.text("#plan-result").await, "");
+    page.close().await;
 }
 
 /// Dispatches touch pointer events on the arena: `steps` of `[type, finger, x, y]`, x and y in
@@ -1560,13 +1621,10 @@ async fn touch(page: &Page, steps: Value) {
 /// arena never let the page scroll.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn touch_pinch_zooms_two_fingers_pan_and_one_finger_scrolls() {
-    let dir = TempDir::new("browser-touch");
-    let Some(launched) = launch(&dir.0, &two_robots_at_one_spot(), "touch").await else {
+    let Some((_dir, launched)) = two_robots_page("touch", 390, 844).await else {
         return;
     };
     let page = &launched.page;
-    page.viewport(390, 844).await;
-    page.load(&["emu", "b"]).await;
     page.js("document.getElementById('arena').scrollIntoView({block: 'center'})")
         .await;
     let view = "const v = window.waylink.view; return [v.scale, v.originX, v.originY];";
@@ -1603,7 +1661,7 @@ async fn touch_pinch_zooms_two_fingers_pan_and_one_finger_scrolls() {
     .await;
     let panned = page.js(view).await;
     assert!(
-        num(&panned[0]) == num(&zoomed[0])
+        (num(&panned[0]) / num(&zoomed[0]) - 1.0).abs() < 1e-9
             && (num(&panned[2]) - num(&zoomed[2]) - 40.0).abs() < 0.01,
         "two fingers 40 px down pan 40 px: {zoomed} → {panned}"
     );
@@ -1631,11 +1689,11 @@ async fn touch_pinch_zooms_two_fingers_pan_and_one_finger_scrolls() {
         json!([["pointerdown", 0, 120, 120], ["pointerup", 0, 121, 121]]),
     )
     .await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.draft.length",
         5,
         "a tap's waypoint",
-        |v| *v == json!(1),
+        json!(1),
     )
     .await;
     page.click("#tool-draw").await;
@@ -1656,6 +1714,7 @@ async fn touch_pinch_zooms_two_fingers_pan_and_one_finger_scrolls() {
         .await;
     assert_eq!(small, json!([]), "targets under 44 px");
     page.shot("targets").await;
+    page.close().await;
 }
 
 /// During a link outage Stop stays enabled and, sent, the page says it was not delivered; the
@@ -1727,11 +1786,11 @@ async fn stop_stays_reachable_in_an_outage_and_the_mission_follows_a_reboot() {
     far.restart();
     page.wait_text("#link-badge", 15, "far back", |t| t == "connected")
         .await;
-    page.wait_js(
+    page.wait_eq(
         "return window.waylink.scene.mission.length",
         10,
         "no mission on the rebooted robot",
-        |v| *v == json!(0),
+        json!(0),
     )
     .await;
     let status = page.daemon.robot("far");
@@ -1748,4 +1807,256 @@ async fn stop_stays_reachable_in_an_outage_and_the_mission_follows_a_reboot() {
     );
     page.shot("after-reboot").await;
     assert_eq!(page.audit().await, json!([]), "axe-core after the reboot");
+    page.close().await;
+}
+
+/// Runs the rectangle on `emu` (10 times real time) from (200, 200) to completion.
+async fn run_rectangle(page: &Page) {
+    let rectangle = json!({ "waypoints": [{"x":200,"y":200},{"x":600,"y":200},{"x":600,"y":500},{"x":200,"y":500},{"x":200,"y":200}] });
+    let (code, answer) = page.daemon.put_json("/api/robots/emu/mission", &rectangle);
+    assert_eq!(code, 202, "{answer}");
+    page.daemon
+        .wait_robot("emu", Duration::from_secs(10), "ready", |s| {
+            s["mission"]["state"] == "ready"
+        });
+    let (code, answer) = page.daemon.post("/api/robots/emu/start");
+    assert_eq!(code, 200, "{answer}");
+    page.daemon
+        .wait_robot("emu", Duration::from_secs(30), "completed", |s| {
+            s["mission"]["state"] == "completed"
+        });
+}
+
+/// One timeline: the scrubber, just under the arena on a phone, moves the ghost robot and a
+/// playhead on both charts. (The old page drew no playhead, and kept the scrubber about 1100 px
+/// from the arena on a phone.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_replay_scrubber_drives_a_playhead_on_every_chart() {
+    let Some((_dir, launched)) = two_robots_page("replay", 390, 844).await else {
+        return;
+    };
+    let page = &launched.page;
+    run_rectangle(page).await;
+    page.wait_js(
+        "return document.querySelectorAll('#runs-table button[data-run]').length",
+        10,
+        "a run row",
+        |v| num(v) >= 1.0,
+    )
+    .await;
+    let reached = page
+        .js("return document.querySelector('#runs-table tbody tr td:nth-child(2)').textContent")
+        .await;
+    assert_eq!(
+        reached,
+        json!("4 of 4"),
+        "the runs table counts as the run does"
+    );
+    page.click("#runs-table button[data-run]").await;
+    page.wait_eq(
+        "return window.waylink.charts().run",
+        10,
+        "the run's charts",
+        json!(true),
+    )
+    .await;
+    page.set_value("#replay-scrubber", "500").await;
+    let t = page
+        .wait_js(
+            "return window.waylink.scene.run?.replay?.t ?? null",
+            5,
+            "the ghost",
+            |v| num(v) > 0.0,
+        )
+        .await;
+    let heads = page
+        .wait_js(
+            "return window.waylink.charts().playhead",
+            5,
+            "the playheads",
+            |v| v[0] == t && v[1] == t,
+        )
+        .await;
+    assert_eq!(heads, json!([t, t]));
+    // On the phone, the scrubber sits just under the arena.
+    let gap = page
+        .js(
+            "const r = (id) => document.getElementById(id).getBoundingClientRect();
+             return r('replay-scrubber').top - r('arena').bottom;",
+        )
+        .await;
+    assert!(
+        num(&gap) >= 0.0 && num(&gap) < 120.0,
+        "the scrubber is {gap} px below the arena"
+    );
+    page.shot("playhead").await;
+    page.click("#run-clear").await;
+    page.wait_eq(
+        "return window.waylink.charts().playhead",
+        5,
+        "no playhead",
+        json!([null, null]),
+    )
+    .await;
+    page.close().await;
+}
+
+/// The numbers are the operator's: a start the daemon added is "start" and the operator's
+/// waypoints keep their numbers; coordinates at 0.1 mm; a refused start in the operator's words
+/// (the old page renumbered every waypoint, showed f32 digits such as 196.399993, and said
+/// `?from=robot`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_numbers_shown_are_the_ones_entered() {
+    let Some((dir, launched)) = two_robots_page("numbers", 1280, 800).await else {
+        return;
+    };
+    let page = &launched.page;
+    page.open_panel("#waypoint-table").await;
+    // The robot at (200, 200); the path begins far from it, at a point f32 cannot carry.
+    let path = "x,y\n500.3,196.4\n700.1,300.7\n";
+    page.import("far-start.csv", path, &dir.0).await;
+    page.wait_text("#path-summary", 5, "imported", |t| {
+        t.starts_with("2 waypoints")
+    })
+    .await;
+    page.click("#upload").await;
+    page.wait_text("#mission-state", 10, "ready", |t| t == "ready")
+        .await;
+    page.wait_text("#path-state", 10, "uploaded", |t| {
+        t == "the robot's mission"
+    })
+    .await;
+    let rows = page
+        .js("return [...document.querySelectorAll('#waypoint-table tbody tr')].map((tr) => [tr.cells[0].textContent, ...[...tr.querySelectorAll('input')].map((i) => i.value)])")
+        .await;
+    assert_eq!(
+        rows,
+        json!([
+            ["start", "200", "200"],
+            ["0", "500.3", "196.4"],
+            ["1", "700.1", "300.7"]
+        ]),
+        "the added start and the operator's numbers, at 0.1 mm"
+    );
+    // A dense plan: 35 waypoints 4 mm apart. Numbers that would overlap are left out; the
+    // first and the last are written.
+    let dense: String = (0..35)
+        .map(|i| format!("{},{}\n", 300 + 4 * i, 700 + (i % 2)))
+        .collect();
+    page.import("dense.csv", &format!("x,y\n{dense}"), &dir.0)
+        .await;
+    let numbers = page
+        .wait_js(
+            "return window.waylink.drawn.numbers",
+            5,
+            "the dense path drawn",
+            |v| num(v) >= 2.0 && num(v) < 35.0,
+        )
+        .await;
+    assert!(
+        num(&numbers) <= 12.0,
+        "{numbers} numbers written for 35 points 4 mm apart"
+    );
+    page.shot("dense").await;
+    page.click("#undo").await;
+    page.wait_text("#path-state", 10, "the mission again", |t| {
+        t == "the robot's mission"
+    })
+    .await;
+    // A start from elsewhere is refused in the operator's words.
+    let (code, _) = http(
+        &page.daemon.addr,
+        "POST",
+        "/api/robots/emu/pose",
+        Some("application/json"),
+        br#"{"x":420,"y":520,"theta":0}"#,
+    )
+    .unwrap();
+    assert_eq!(code, 200);
+    page.wait_eq(
+        "return document.getElementById('start').disabled",
+        5,
+        "start enabled",
+        json!(false),
+    )
+    .await;
+    page.click("#start").await;
+    let said = page
+        .wait_js(
+            "return window.waylink.messages.map((m) => m.text).join(' ')",
+            5,
+            "the refusal",
+            |v| {
+                v.as_str()
+                    .is_some_and(|t| t.starts_with("Start emu refused: "))
+            },
+        )
+        .await;
+    let said = said.as_str().unwrap();
+    assert!(
+        !said.contains("?from=") && said.contains("\"Start emu from where it is\""),
+        "{said}"
+    );
+    page.close().await;
+}
+
+/// The keyboard alone makes a path: arrows move the keyboard cursor, A adds a waypoint there;
+/// after a table edit Tab moves on to the next cell. (The old page had no key that adds a
+/// waypoint, and a table edit dropped the focus to the page.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_keyboard_adds_waypoints_and_keeps_the_focus_in_the_table() {
+    let Some((_dir, launched)) = two_robots_page("keyboard", 1280, 800).await else {
+        return;
+    };
+    let page = &launched.page;
+    page.key_on("#arena", "a").await;
+    page.wait_eq(
+        "return window.waylink.scene.draft.length",
+        5,
+        "a waypoint by key",
+        json!(1),
+    )
+    .await;
+    let first = page.scene("s.draft[0]").await;
+    page.key_on("#arena", &Key::Right).await;
+    page.key_on("#arena", "a").await;
+    let second = page
+        .wait_js(
+            "return window.waylink.scene.draft[1] ?? null",
+            5,
+            "a second waypoint",
+            |v| v.is_object(),
+        )
+        .await;
+    assert!(
+        (num(&second["x"]) - num(&first["x"]) - 10.0).abs() < 0.01 && second["y"] == first["y"],
+        "{first} then {second}"
+    );
+    // A table edit, then Tab: the focus goes on to the next cell.
+    page.open_panel("#waypoint-table").await;
+    let x = "#waypoint-table input[data-field='0-x']";
+    page.js(&format!(
+        "const e = document.querySelector({x:?}); e.focus(); e.select();"
+    ))
+    .await;
+    page.client
+        .find(Locator::Css(x))
+        .await
+        .unwrap()
+        .send_keys(&format!("123{}", Key::Tab))
+        .await
+        .unwrap();
+    page.wait_js(
+        "return window.waylink.scene.draft[0].x",
+        5,
+        "the edit",
+        |v| num(v) == 123.0,
+    )
+    .await;
+    assert_eq!(
+        page.js("return document.activeElement.dataset.field ?? document.activeElement.tagName")
+            .await,
+        json!("0-y")
+    );
+    page.close().await;
 }

@@ -23,6 +23,8 @@ export class ArenaView {
     this.fitted = false;
     this.width = 0;
     this.height = 0;
+    this.labels = []; // the robots' names as last drawn, for the browser tests
+    this.numbers = 0; // waypoint numbers last drawn, for the browser tests
   }
 
   /** Takes the canvas's laid-out size; answers true if it has one. */
@@ -127,20 +129,37 @@ export class ArenaView {
     ctx.setLineDash([]);
   }
 
+  /** Draws `points` as dots; numbered, a number is left out where it would overlap one already
+   * written (the first, the last, the selected and the target are always written). Answers how
+   * many numbers were written. */
   waypoints(ctx, points, color, { numbered = false, label = String, selected = null, target = null, radius = 4.5 } = {}) {
     ctx.font = 'bold 12px system-ui, sans-serif';
-    points.forEach((p, i) => {
-      const s = this.toScreen(p);
+    const written = [];
+    const order = [...points.keys()].sort((a, b) => Number(this.mustNumber(b, points, selected, target)) - Number(this.mustNumber(a, points, selected, target)));
+    for (const i of points.keys()) {
+      const s = this.toScreen(points[i]);
       ctx.fillStyle = i === target ? '#b91c1c' : color;
       ctx.beginPath(); ctx.arc(s.x, s.y, i === selected ? radius + 2.5 : radius, 0, 2 * Math.PI); ctx.fill();
       if (i === selected) { ctx.strokeStyle = '#111'; ctx.lineWidth = 2; ctx.stroke(); }
-      if (numbered) {
-        const text = label(i);
-        ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
-        ctx.strokeText(text, s.x + 7, s.y - 7);
-        ctx.fillStyle = color; ctx.fillText(text, s.x + 7, s.y - 7);
-      }
-    });
+    }
+    if (!numbered) return 0;
+    for (const i of order) {
+      const s = this.toScreen(points[i]);
+      const text = label(i);
+      const box = { x: s.x + 7, y: s.y - 7, w: ctx.measureText(text).width };
+      const overlaps = written.some((b) => box.x < b.x + b.w + 2 && b.x < box.x + box.w + 2 && Math.abs(b.y - box.y) < 13);
+      if (overlaps && !this.mustNumber(i, points, selected, target)) continue;
+      written.push(box);
+      ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
+      ctx.strokeText(text, box.x, box.y);
+      ctx.fillStyle = color; ctx.fillText(text, box.x, box.y);
+    }
+    return written.length;
+  }
+
+  /** Whether waypoint `i`'s number is written however crowded the path is. */
+  mustNumber(i, points, selected, target) {
+    return i === 0 || i === points.length - 1 || i === selected || i === target;
   }
 
   obstaclePath(ctx, o, grow = 0) {
@@ -168,9 +187,15 @@ export class ArenaView {
     ctx.fill();
     ctx.strokeStyle = selected ? '#b91c1c' : '#4b5563'; ctx.lineWidth = selected ? 2.5 : 1; ctx.stroke();
     if (index !== null) {
+      // Boxed and marked #, unlike a waypoint's number.
       const c = this.toScreen(obstacleCentre(o));
-      ctx.font = 'bold 13px system-ui, sans-serif'; ctx.fillStyle = COLORS.text; ctx.textAlign = 'center';
-      ctx.fillText(String(index), c.x, c.y + 4);
+      const text = `#${index}`;
+      ctx.font = 'italic 12px system-ui, sans-serif';
+      const w = ctx.measureText(text).width + 8;
+      ctx.fillStyle = '#fff'; ctx.strokeStyle = '#4b5563'; ctx.lineWidth = 1;
+      ctx.beginPath(); ctx.roundRect(c.x - w / 2, c.y - 9, w, 17, 3); ctx.fill(); ctx.stroke();
+      ctx.fillStyle = COLORS.text; ctx.textAlign = 'center';
+      ctx.fillText(text, c.x, c.y + 4);
       ctx.textAlign = 'start';
     }
   }
@@ -182,7 +207,7 @@ export class ArenaView {
     return { x: s.x + radius + 4, y: s.y + radius + 12 };
   }
 
-  robot(ctx, r, labels) {
+  robot(ctx, r) {
     const s = this.toScreen(r.pose);
     const radius = Math.max(6, ROBOT_RADIUS_MM * this.scale);
     const color = r.color || (r.stale ? COLORS.stale : LINK_COLORS[r.link] || LINK_COLORS.connecting);
@@ -194,17 +219,43 @@ export class ArenaView {
     ctx.beginPath(); ctx.arc(s.x, s.y, radius, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
     ctx.beginPath(); ctx.moveTo(s.x, s.y); ctx.lineTo(s.x + Math.cos(r.pose.theta) * radius * 1.4, s.y - Math.sin(r.pose.theta) * radius * 1.4); ctx.stroke();
     ctx.setLineDash([]);
-    if (r.label) {
-      // Robots standing together have their names one under the other.
-      const at = this.labelAt(r);
-      while (labels.some((l) => Math.abs(l.x - at.x) < 40 && Math.abs(l.y - at.y) < 13)) at.y += 13;
-      labels.push(at);
-      ctx.font = `${r.picked ? 'bold ' : ''}12px system-ui, sans-serif`;
-      ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
-      ctx.strokeText(r.label, at.x, at.y);
-      ctx.fillStyle = COLORS.text; ctx.fillText(r.label, at.x, at.y);
-    }
+    if (r.label) this.name(ctx, r.label, this.labelAt(r), r.picked);
     ctx.globalAlpha = 1;
+  }
+
+  /** Writes a robot's `text` at `at`, white-edged. */
+  name(ctx, text, at, bold) {
+    ctx.font = `${bold ? 'bold ' : ''}12px system-ui, sans-serif`;
+    ctx.lineWidth = 3; ctx.strokeStyle = '#fff';
+    ctx.strokeText(text, at.x, at.y);
+    ctx.fillStyle = COLORS.text; ctx.fillText(text, at.x, at.y);
+  }
+
+  /** The robots' names: robots standing together (within a robot's radius on the screen) share
+   * one label naming them all, the picked one first; a label moves down past other labels and
+   * past other robots' circles. Answers the labels drawn, `{text, x, y}`. */
+  names(ctx, robots) {
+    const radius = Math.max(6, ROBOT_RADIUS_MM * this.scale);
+    const groups = [];
+    for (const r of [...robots].sort((a, b) => Number(b.picked) - Number(a.picked))) {
+      const s = this.toScreen(r.pose);
+      const group = groups.find((g) => Math.hypot(g.s.x - s.x, g.s.y - s.y) < radius);
+      if (group) group.names.push(r.label);
+      else groups.push({ s, lead: r, names: [r.label] });
+    }
+    const drawn = [];
+    for (const g of groups) {
+      const text = g.names.join(' + ');
+      ctx.font = `${g.lead.picked ? 'bold ' : ''}12px system-ui, sans-serif`;
+      const width = ctx.measureText(text).width;
+      const at = this.labelAt(g.lead);
+      const clashes = () => drawn.some((l) => at.x < l.x + l.width && l.x < at.x + width && Math.abs(l.y - at.y) < 13)
+        || groups.some((o) => o !== g && at.x - 2 < o.s.x + radius && o.s.x - radius < at.x + width && at.y > o.s.y - radius && at.y - 12 < o.s.y + radius);
+      for (let tries = 0; clashes() && tries < 20; tries++) at.y += 13;
+      this.name(ctx, text, at, g.lead.picked);
+      drawn.push({ text, x: at.x, y: at.y, width });
+    }
+    return drawn;
   }
 
   /** Draws everything in `scene` (see main.js). */
@@ -217,22 +268,23 @@ export class ArenaView {
     scene.obstacles.forEach((o, i) => this.obstacle(ctx, o, i, { selected: i === scene.selectedObstacle, clearance: scene.clearance }));
     if (scene.preview) this.obstacle(ctx, scene.preview, null, { clearance: scene.clearance });
     const run = scene.run;
+    const mission = scene.mission;
+    const modified = scene.draftState === 'modified' || scene.draftState === 'new';
+    this.polyline(ctx, mission, COLORS.mission, modified ? 1.5 : 2.5);
+    // The trails over the mission's line, so the driven path shows where it follows it.
     for (const r of scene.robots) {
       const style = run ? COLORS.trailDim : r.stale ? COLORS.stale : r.picked ? COLORS.trail : `${LINK_COLORS[r.link] || COLORS.stale}99`;
       for (const segment of r.segments) this.polyline(ctx, segment, style, r.picked ? 2 : 1.5);
     }
-    const mission = scene.mission;
-    const modified = scene.draftState === 'modified' || scene.draftState === 'new';
-    this.polyline(ctx, mission, COLORS.mission, modified ? 1.5 : 2.5);
     if (scene.target !== null && mission[scene.target] && scene.dT) {
       const s = this.toScreen(mission[scene.target]);
       ctx.strokeStyle = 'rgba(185,28,28,.6)'; ctx.lineWidth = 1.5; ctx.setLineDash([3, 3]);
       ctx.beginPath(); ctx.arc(s.x, s.y, scene.dT * this.scale, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
     }
-    this.waypoints(ctx, mission, COLORS.mission, { numbered: !modified, label: scene.missionLabel, target: scene.target, radius: modified ? 3.5 : 4.5, selected: modified ? null : scene.selected });
+    this.numbers = this.waypoints(ctx, mission, COLORS.mission, { numbered: !modified, label: scene.missionLabel, target: scene.target, radius: modified ? 3.5 : 4.5, selected: modified ? null : scene.selected });
     if (modified) {
       this.polyline(ctx, scene.draft, COLORS.draft, 3, [8, 4]);
-      this.waypoints(ctx, scene.draft, COLORS.draft, { numbered: true, label: scene.draftLabel, selected: scene.selected, radius: 5 });
+      this.numbers = this.waypoints(ctx, scene.draft, COLORS.draft, { numbered: true, label: scene.draftLabel, selected: scene.selected, radius: 5 });
     }
     if (scene.stroke) this.polyline(ctx, scene.stroke, COLORS.draft, 1.5);
     if (scene.cursor) {
@@ -245,13 +297,13 @@ export class ArenaView {
       this.polyline(ctx, run.track, COLORS.run, run.replay ? 1.5 : 3);
       if (run.replay) {
         this.polyline(ctx, run.replay.done, COLORS.run, 3.5);
-        this.robot(ctx, { pose: run.replay.pose, color: COLORS.run, label: `replay ${run.replay.t.toFixed(1)} s`, ghost: true, picked: true }, []);
+        this.robot(ctx, { pose: run.replay.pose, color: COLORS.run, label: `replay ${run.replay.t.toFixed(1)} s`, ghost: true, picked: true });
       }
     }
-    // The picked robot's name keeps its place; the others' move aside from it.
-    const picked = scene.robots.find((r) => r.pose && r.picked);
-    const labels = picked ? [this.labelAt(picked)] : [];
-    for (const r of scene.robots) if (r.pose && !r.picked) this.robot(ctx, r, labels);
-    if (picked) this.robot(ctx, picked, []);
+    // The picked robot on top; the names after every robot, clear of them.
+    const placed = scene.robots.filter((r) => r.pose);
+    for (const r of placed) if (!r.picked) this.robot(ctx, { ...r, label: null });
+    for (const r of placed) if (r.picked) this.robot(ctx, { ...r, label: null });
+    this.labels = this.names(ctx, placed);
   }
 }

@@ -14,7 +14,7 @@ export class TimeChart {
     Object.assign(this, { canvas, readout, title, unit });
     this.ctx = canvas.getContext('2d');
     this.series = []; // [{ name, color, width, t: [], v: [], visible }]
-    this.lines = []; // [{ name, value, color }]
+    this.lines = []; // [{ name, value, color, dash, below }]: reference lines, named
     this.window = null; // [t0, t1] chosen by the operator, or null to follow the data
     this.hoverT = null;
     this.playheadT = null; // the replay's time, s, drawn as a line
@@ -138,11 +138,11 @@ export class TimeChart {
     ctx.save();
     ctx.beginPath(); ctx.rect(left, top, pw, ph); ctx.clip();
     this.lines.forEach((line, k) => {
-      ctx.strokeStyle = line.color; ctx.setLineDash([5, 4]); ctx.lineWidth = 1;
+      ctx.strokeStyle = line.color; ctx.setLineDash(line.dash || [5, 4]); ctx.lineWidth = 1.5;
       ctx.beginPath(); ctx.moveTo(left, y(line.value)); ctx.lineTo(left + pw, y(line.value)); ctx.stroke();
       ctx.setLineDash([]);
       ctx.fillStyle = line.color;
-      ctx.fillText(`${line.name} ${line.value}`, k % 2 ? left + pw - 70 : left + 4, y(line.value) - 3);
+      ctx.fillText(`${line.name} ${line.value}`, k % 2 ? left + pw - 70 : left + 4, y(line.value) + (line.below ? 12 : -3));
     });
     this.series.forEach((s, k) => {
       if (!s.visible) return;

@@ -55,7 +55,12 @@ export class ChartPanel {
   /** The reference lines of the robot's parameters. */
   setParams(params) {
     if (!params) return;
-    const lines = [{ name: 'v_r', value: params.v_r, color: '#111827' }, { name: 'v_max', value: params.v_max, color: '#be185d' }];
+    // Apart by their dashes and by where their names sit (v_r below its line, v_max above), as
+    // the two are often 1 mm/s apart.
+    const lines = [
+      { name: 'v_r', value: params.v_r, color: '#111827', dash: [8, 4], below: true },
+      { name: 'v_max', value: params.v_max, color: '#be185d', dash: [2, 3], below: false },
+    ];
     if (JSON.stringify(lines) !== JSON.stringify(this.vChart.lines)) { this.vChart.lines = lines; this.dirty = true; }
   }
 

@@ -8,9 +8,9 @@
 import { api } from './api.js';
 import { ArenaView } from './arena.js';
 import { ChartPanel } from './charts.js';
+import { DraftStore } from './drafts.js';
 import { PathEditor } from './editor.js';
 import { Fleet } from './fleet.js';
-import { DraftStore } from './drafts.js';
 import { bounds, obstacleCorners } from './geometry.js';
 import { LinkPanel } from './link.js';
 import { MessageBoard } from './messages.js';
@@ -34,7 +34,7 @@ function renderMessages() {
     item.dataset.scope = m.scope;
     const text = Object.assign(document.createElement('span'), { textContent: m.text });
     const close = Object.assign(document.createElement('button'), { type: 'button', textContent: '×', className: 'dismiss' });
-    close.setAttribute('aria-label', 'dismiss this message');
+    close.setAttribute('aria-label', '× dismiss this message');
     close.onclick = () => { messageBoard.dismiss(m.id); renderMessages(); };
     item.append(text);
     if (m.action) {
@@ -273,6 +273,8 @@ window.waylink = {
   errors,
   view,
   get scene() { return scene(); },
+  /** The robots' names and the waypoint numbers as last drawn. */
+  get drawn() { return { labels: view.labels.map((l) => l.text), numbers: view.numbers }; },
   get picked() { return fleet.picked; },
   get messages() { return messageBoard.items.map((m) => ({ ...m })); },
   /** Status messages and picks, and the status renders they made (one each). */

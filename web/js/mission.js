@@ -99,15 +99,15 @@ export class MissionPanel {
    * that it was not delivered (the robot's failsafe is then what stops it). */
   command(name) {
     const robot = this.robot, words = `${COMMAND_WORDS[name]} ${robot}`;
+    const failsafe = "Until it is delivered, only the robot's own failsafe acts (stop or carry on, after its timeout of silence from the ground).";
     return this.run(async () => {
       const answer = await api('POST', `/api/robots/${robot}/${name}`);
       if (answer?.result && answer.result !== 'done') {
-        this.board.show(`${words}: ${answer.result.replaceAll('_', ' ')}${answer.detail ? `: ${answer.detail}` : ''}`, 'command');
+        const said = `${words}: ${answer.result.replaceAll('_', ' ')}${answer.detail ? `: ${answer.detail}` : ''}`;
+        this.board.show(name === 'stop' ? `${said}. ${failsafe}` : said, 'command');
       }
     }, (error) => {
-      if (name === 'stop') {
-        return `${words} was NOT delivered: ${error.message}. Until the link is back, only the robot's own failsafe acts (stop or carry on, after its timeout of silence from the ground).`;
-      }
+      if (name === 'stop') return `${words} was NOT delivered: ${error.message}. ${failsafe}`;
       const far = error.detail?.distance_mm;
       if (name === 'start' && far !== undefined) {
         return `${words} refused: the robot is ${far.toFixed(0)} mm from the mission's first waypoint, farther than the ${error.detail.limit_mm} mm a start allows: move it there, set its pose, or press "Start ${robot} from where it is".`;

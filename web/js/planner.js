@@ -82,13 +82,13 @@ export class Planner {
 
   remove(index) {
     if (index === null || !this.obstacles[index]) return;
-    this.replace(this.obstacles.filter((_, i) => i !== index), `removed obstacle ${index}: ${describeObstacle(this.obstacles[index])}`);
+    this.replace(this.obstacles.filter((_, i) => i !== index), `removed obstacle #${index}: ${describeObstacle(this.obstacles[index])}`);
   }
 
   render() {
     $('obstacle-list').replaceChildren(...this.obstacles.map((o, i) => {
       const item = document.createElement('li');
-      const pick = Object.assign(document.createElement('button'), { type: 'button', className: 'link', textContent: `${i}: ${describeObstacle(o)}` });
+      const pick = Object.assign(document.createElement('button'), { type: 'button', className: 'link', textContent: `#${i}: ${describeObstacle(o)}` });
       pick.setAttribute('aria-pressed', String(i === this.selected));
       pick.onclick = () => this.select(i === this.selected ? null : i);
       const del = Object.assign(document.createElement('button'), { type: 'button', textContent: '×' });

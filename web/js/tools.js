@@ -149,7 +149,9 @@ export class Tools {
     const obstacle = hitObstacle(this.planner.obstacles, world);
     if (obstacle !== null) { this.planner.select(obstacle); return; }
     if (this.planner.selected !== null) this.planner.select(null);
+    const driving = this.mission.draftState() === 'same' && ['running', 'paused'].includes(this.mission.status?.mission?.state);
     this.editor.append(rounded(world));
+    if (driving) this.board.show(`${this.mission.robot} is driving its mission: that click began a new edit, not uploaded (Undo takes it back)`, 'edit');
   }
 
   /** The two fingers' distance and midpoint. */
