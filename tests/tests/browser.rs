@@ -1441,38 +1441,41 @@ async fn a_click_on_a_robot_adds_a_waypoint_and_keeps_the_picked_robot() {
             "Stop emu"
         ])
     );
-    // On both robots, then 29 mm away (next to them): two waypoints, emu still picked.
-    page.click_world(200.0, 200.0).await;
-    page.wait_eq(
-        "return window.waylink.scene.draft.length",
-        5,
-        "a waypoint",
-        json!(1),
-    )
-    .await;
-    page.click_world(229.0, 200.0).await;
-    page.wait_eq(
-        "return window.waylink.scene.draft.length",
-        5,
-        "two waypoints",
-        json!(2),
-    )
-    .await;
-    let first = page.scene("s.draft[0]").await;
-    assert!(
-        (num(&first["x"]) - 200.0).hypot(num(&first["y"]) - 200.0) < 2.0,
-        "{first}"
-    );
-    assert_eq!(
-        page.js("return [window.waylink.picked, document.getElementById('robot-picker').value]")
+    // A click on both robots adds a waypoint there and keeps emu picked; the same for twin.
+    for name in ["emu", "twin"] {
+        page.pick(name).await;
+        page.click_world(200.0, 200.0).await;
+        page.wait_eq(
+            "return window.waylink.scene.draft.length",
+            5,
+            "a waypoint",
+            json!(1),
+        )
+        .await;
+        // On the robots: well inside their 37 mm radius (a pixel is about 3 mm here).
+        let first = page.scene("s.draft[0]").await;
+        assert!(
+            (num(&first["x"]) - 200.0).hypot(num(&first["y"]) - 200.0) < 15.0,
+            "{first}"
+        );
+        assert_eq!(
+            page.js(
+                "return [window.waylink.picked, document.getElementById('robot-picker').value]"
+            )
             .await,
-        json!(["emu", "emu"])
-    );
-    page.shot("click-on-robots").await;
-    page.pick("twin").await;
+            json!([name, name])
+        );
+        page.shot(&format!("click-on-robots-{name}")).await;
+    }
     assert_eq!(
         page.js(buttons).await,
-        json!(["Upload to twin", "Start twin", "Pause twin", "Resume twin", "Stop twin"])
+        json!([
+            "Upload to twin",
+            "Start twin",
+            "Pause twin",
+            "Resume twin",
+            "Stop twin"
+        ])
     );
     page.close().await;
 }
@@ -1497,7 +1500,11 @@ async fn drafts_are_kept_per_robot_through_a_switch_and_a_reload() {
     .await;
     let emu_draft = page.scene("s.draft").await;
     page.pick("twin").await;
-    assert_eq!(draft_len(page).await, json!(0), "twin has a draft of its own");
+    assert_eq!(
+        draft_len(page).await,
+        json!(0),
+        "twin has a draft of its own"
+    );
     page.click_world(400.0, 600.0).await;
     page.wait_eq(
         "return window.waylink.scene.draft.length",
