@@ -31,6 +31,7 @@ export class MissionPanel {
     this.points = []; // the mission the robot holds
     this.missionId = null;
     this.dropped = false; // the robot no longer holds the mission the page showed (it rebooted)
+    this.reported = null; // the mission id the daemon's status last reported
     this.waiting = null; // { missionId, resolve, reject, timer } for "start from the robot"
     this.adopt = null; // the id of an upload from this page: its mission replaces the edit
     this.added = null; // the id of an upload of this page to which the daemon added the start
@@ -53,6 +54,7 @@ export class MissionPanel {
     this.status = null;
     this.points = [];
     this.missionId = null;
+    this.reported = null; // the mission id the daemon's status last reported
     this.dropped = false;
     $('command-log').replaceChildren();
     this.loadMission();
@@ -190,12 +192,16 @@ export class MissionPanel {
       this.missionId = s.mission.mission_id;
       this.loadMission();
     }
-    if (s?.mission && !s.mission.mission_id && this.missionId) {
-      // The daemon reports no mission (the robot rebooted): the path shown is a draft again.
+    // The daemon's status went from a mission to none (the robot rebooted): the path shown is a
+    // draft again. A status that has not caught up with an upload yet (no mission so far) is not
+    // taken for that.
+    const reported = s?.mission ? s.mission.mission_id ?? null : undefined;
+    if (status && this.reported && reported === null && this.missionId) {
       this.points = [];
       this.missionId = null;
       this.dropped = true;
     }
+    if (status && reported !== undefined) this.reported = reported;
     this.checkWaiting();
     const draft = this.editor.points;
     const vr = s?.params?.v_r;
