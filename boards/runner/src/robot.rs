@@ -1,0 +1,94 @@
+//! The firmware in its static, the tick and the main loop.
+
+use core::cell::RefCell;
+
+use critical_section::Mutex;
+use static_cell::StaticCell;
+use waylink_firmware::{BootIdSource, Firmware, FirmwareConfig, Steppers};
+#[cfg(feature = "measure")]
+use waylink_protocol::MissionState;
+
+use crate::Link;
+
+/// The mission capacity of every board image: two lists of 1024 waypoints, about 23 KB.
+pub const CAPACITY: usize = 1024;
+
+/// The firmware a board runs.
+pub type Robot = Firmware<CAPACITY>;
+
+/// The firmware's storage: uninitialised memory in `.uninit` until [`boot`] builds the
+/// firmware there, so the image carries no copy of it in flash.
+static STORAGE: StaticCell<Robot> = StaticCell::new();
+
+/// The firmware, shared by the tick interrupt and the main loop; `None` until [`boot`].
+static ROBOT: Mutex<RefCell<Option<&'static mut Robot>>> = Mutex::new(RefCell::new(None));
+
+/// Boots the firmware: builds it in its static storage (at most one copy on the stack, the
+/// value `Firmware::new` returns) and shares it with [`tick`] and [`run`]. Panics, so the
+/// robot stops at boot, if a parameter of `config` is out of its range; a second call panics
+/// too (there is one firmware).
+pub fn boot(config: FirmwareConfig, ids: &mut impl BootIdSource) {
+    let robot = STORAGE.init_with(|| match Robot::new(config, ids) {
+        Ok(robot) => robot,
+        Err(error) => panic!("a parameter is out of range: {error}"),
+    });
+    critical_section::with(|cs| *ROBOT.borrow_ref_mut(cs) = Some(robot));
+}
+
+/// Runs `call` on the firmware inside a critical section; nothing before [`boot`].
+fn with<T>(call: impl FnOnce(&mut Robot) -> T) -> Option<T> {
+    critical_section::with(|cs| ROBOT.borrow_ref_mut(cs).as_deref_mut().map(call))
+}
+
+/// One tick of the robot clock, from the board's 1 kHz timer interrupt.
+pub fn tick(steppers: &mut impl Steppers) {
+    #[cfg(feature = "measure")]
+    {
+        let started = crate::meter::start();
+        let mut steppers = crate::meter::CountingSteppers::new(steppers);
+        let ran = with(|robot| {
+            let running = robot.state() == MissionState::Running;
+            robot.tick(&mut steppers);
+            (running, robot.params().ticks_per_period)
+        });
+        if let Some((running, ticks_per_period)) = ran {
+            crate::meter::ticked(started, running, steppers.stepped(), ticks_per_period);
+        }
+    }
+    #[cfg(not(feature = "measure"))]
+    with(|robot| robot.tick(steppers));
+}
+
+/// The main loop, forever: sleeps until an interrupt (the tick, a received byte) unless
+/// bytes wait, hands what arrived to the firmware in slices of at most one frame, polls its
+/// timers once per millisecond of robot time, and transmits what it queued.
+pub fn run(link: &mut impl Link) -> ! {
+    let mut buf = [0u8; 256];
+    let mut polled = None;
+    loop {
+        cortex_m::interrupt::free(|_| {
+            if !link.pending() {
+                cortex_m::asm::wfi();
+            }
+        });
+        #[cfg(feature = "measure")]
+        let started = crate::meter::start();
+        loop {
+            let received = link.receive(&mut buf);
+            if received == 0 {
+                break;
+            }
+            with(|robot| robot.receive(robot.robot_ms(), &buf[..received]));
+        }
+        let now = with(|robot| robot.robot_ms());
+        if now != polled {
+            polled = now;
+            if let Some(now) = now {
+                with(|robot| robot.poll(now));
+            }
+        }
+        with(|robot| robot.transmit(link));
+        #[cfg(feature = "measure")]
+        crate::meter::passed(started);
+    }
+}
