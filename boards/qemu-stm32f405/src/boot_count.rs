@@ -18,7 +18,11 @@ pub fn next() -> u32 {
     // writes the slot; every bit pattern is a valid `[u32; 2]`, and the read is volatile as
     // the memory comes from the previous boot.
     let [magic, count] = unsafe { slot.cast::<[u32; 2]>().read_volatile() };
-    let id = if magic == MAGIC { count.wrapping_add(1) } else { 1 };
+    let id = if magic == MAGIC {
+        count.wrapping_add(1)
+    } else {
+        1
+    };
     // SAFETY: as above; the slot is valid, aligned memory of this type.
     unsafe { slot.cast::<[u32; 2]>().write_volatile([MAGIC, id]) };
     id

@@ -19,7 +19,9 @@ pub struct Link {
 impl Link {
     /// Enables USART3's receiver and transmitter (QEMU ignores the baud rate).
     pub fn new(usart: pac::USART3) -> Self {
-        usart.cr1().write(|w| w.ue().set_bit().te().set_bit().re().set_bit());
+        usart
+            .cr1()
+            .write(|w| w.ue().set_bit().te().set_bit().re().set_bit());
         Self { usart }
     }
 

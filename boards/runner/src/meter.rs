@@ -110,7 +110,9 @@ pub fn ticked(started: u32, running: bool, stepped: bool, ticks_per_period: u32)
             meter.ticks[TickKind::Idle as usize].add(cost);
             return;
         }
-        let phase = meter.phase.map_or(0, |phase| (phase + 1) % ticks_per_period);
+        let phase = meter
+            .phase
+            .map_or(0, |phase| (phase + 1) % ticks_per_period);
         if phase == 0 {
             if meter.phase.is_some() {
                 let period = meter.period_cost;
@@ -164,7 +166,11 @@ fn write_report(meter: &Meter, write: fn(&str)) {
             stat.count, stat.max
         );
     }
-    let _ = writeln!(out, "measure stack high_water={}", crate::stack::high_water());
+    let _ = writeln!(
+        out,
+        "measure stack high_water={}",
+        crate::stack::high_water()
+    );
 }
 
 struct Sink(fn(&str));

@@ -34,7 +34,7 @@ pub fn paint() {
 
 /// The deepest the stack has reached since [`paint`], in bytes from its top.
 pub fn high_water() -> usize {
-    let floor = &raw const __sheap as *const u32;
+    let floor = &raw const __sheap;
     let top = &raw const _stack_start as usize;
     let mut word = floor;
     while (word as usize) < top {
