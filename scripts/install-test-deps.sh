@@ -16,6 +16,10 @@ need mosquitto-clients
 # Node runs the browser app's unit tests (tests/web); npm installs axe-core.
 command -v node >/dev/null || need nodejs
 command -v npm >/dev/null || need npm
+# The board images (scripts/build-boards.sh): their sizes, and QEMU for the hardware-in-the-
+# loop test (tests/tests/qemu.rs, scripts/qemu-robot.sh).
+need binutils-arm-none-eabi
+need qemu-system-arm
 
 if ((${#packages[@]})); then
   sudo_cmd=()
@@ -33,3 +37,5 @@ if [ ! -f "$axe/node_modules/axe-core/axe.min.js" ]; then
 fi
 
 command -v cargo-nextest >/dev/null || cargo install --locked cargo-nextest
+# The board images' target: the core library for the Cortex-M4F.
+rustup target list --installed | grep -qx thumbv7em-none-eabihf || rustup target add thumbv7em-none-eabihf
