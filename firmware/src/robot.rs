@@ -24,7 +24,7 @@ use waylink_protocol::{
 };
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
-use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector};
+use crate::control::{Drive, PeriodReport, Pose, Remembered, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
 use crate::params::{ParamError, RobotParams};
 
@@ -113,7 +113,9 @@ struct FailsafeReport {
 pub struct Firmware<const N: usize> {
     config: FirmwareConfig,
     boot_id: u32,
-    drive: Drive,
+    /// The drive, remembering recent headings' sines and cosines as the simulator does: the
+    /// same bits, a quarter of the turning ticks' `sincos` calls.
+    drive: Drive<Remembered>,
     receiver: MissionReceiver<N>,
     state: MissionState,
     deduper: CommandDeduper,
@@ -143,7 +145,7 @@ impl<const N: usize> Firmware<N> {
         config.params.validate()?;
         let mut firmware = Self {
             boot_id: ids.boot_id(),
-            drive: Drive::new(config.params, config.start_pose),
+            drive: Drive::with_trig(config.params, config.start_pose, Remembered::default()),
             receiver: MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS),
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),

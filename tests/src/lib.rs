@@ -1,7 +1,8 @@
 //! Helpers for the end-to-end tests: locating and starting the real `waylinkd` and
 //! `robot-emulator` binaries as processes (killed when dropped, even when a test fails), a
 //! small HTTP client, and waiting on conditions with deadlines; a real MQTT broker
-//! ([`broker`]) and the VDA 5050 message checks ([`vda5050`]) for the fleet tests.
+//! ([`broker`]) and the VDA 5050 message checks ([`vda5050`]) for the fleet tests; the
+//! firmware on an emulated STM32F4 ([`qemu`]) for the hardware-in-the-loop test.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -12,6 +13,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 pub mod broker;
+pub mod qemu;
 pub mod vda5050;
 
 /// The target directory this program runs from (`target/<profile>`): tests live in its
@@ -39,6 +41,37 @@ const TEST_ENV_PREFIXES: [&str; 8] = [
     "OUT_DIR",
 ];
 
+/// Removes from `command`'s environment what cargo set for this test process: it describes
+/// this crate, not a build. Left in, it reaches build scripts that watch it (ring's watches
+/// CARGO_MANIFEST_DIR), which then rerun and rebuild half the workspace, and the next outer
+/// build back again.
+pub fn without_test_env(command: &mut Command) {
+    for (key, _) in std::env::vars_os() {
+        let Some(key) = key.to_str() else { continue };
+        if TEST_ENV_PREFIXES
+            .iter()
+            .any(|prefix| key.starts_with(prefix))
+        {
+            command.env_remove(key);
+        }
+    }
+}
+
+/// The target directory of this build (the parent of `target/<profile>`).
+pub fn target_dir() -> PathBuf {
+    profile_dir()
+        .parent()
+        .expect("target/<profile> has a parent")
+        .to_path_buf()
+}
+
+/// Says loudly that something a test needs is missing, so the test does not run; a failure
+/// in CI (`CI=true`), where scripts/install-test-deps.sh has installed everything.
+pub fn missing(message: &str) {
+    assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
+    eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+}
+
 /// Path of a workspace binary, brought up to date (same profile) once per process: the e2e
 /// crate does not depend on the binaries' crates, so cargo would not rebuild them for it.
 pub fn bin(name: &str) -> PathBuf {
@@ -59,18 +92,7 @@ pub fn bin(name: &str) -> PathBuf {
         if release {
             cargo.arg("--release");
         }
-        // What cargo sets for this test process describes this crate, not the build: left in,
-        // it reaches build scripts that watch it (ring's watches CARGO_MANIFEST_DIR), which
-        // then rerun and rebuild half the workspace, and the next outer build back again.
-        for (key, _) in std::env::vars_os() {
-            let Some(key) = key.to_str() else { continue };
-            if TEST_ENV_PREFIXES
-                .iter()
-                .any(|prefix| key.starts_with(prefix))
-            {
-                cargo.env_remove(key);
-            }
-        }
+        without_test_env(&mut cargo);
         let status = cargo.status().expect("cargo build");
         assert!(status.success(), "building the binaries failed");
     });

@@ -46,12 +46,6 @@ fn repo_target() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../target")
 }
 
-/// Says loudly that something the test needs is missing; fails in CI.
-fn missing(message: &str) {
-    assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
-    eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
-}
-
 fn browser_available() -> bool {
     let found = Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists();
     if !found {

@@ -22,18 +22,31 @@ pub struct Probe {
     pub write: fn(&str),
 }
 
-/// Count, total and maximum of one kind of cost.
-#[derive(Clone, Copy, Default)]
+/// Count, total, minimum and maximum of one kind of cost.
+#[derive(Clone, Copy)]
 struct Stat {
     count: u32,
     total: u64,
+    min: u32,
     max: u32,
+}
+
+impl Default for Stat {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            total: 0,
+            min: u32::MAX,
+            max: 0,
+        }
+    }
 }
 
 impl Stat {
     fn add(&mut self, cost: u32) {
         self.count += 1;
         self.total += u64::from(cost);
+        self.min = self.min.min(cost);
         self.max = self.max.max(cost);
     }
 }
@@ -64,6 +77,10 @@ const KINDS: [(TickKind, &str); 5] = [
 #[derive(Default)]
 struct Meter {
     ticks: [Stat; 5],
+    /// From one tick's start to the next: the clock's count per millisecond, its calibration.
+    intervals: Stat,
+    /// The previous tick's start.
+    last_tick: Option<u32>,
     periods: Stat,
     passes: Stat,
     /// The running tick's index in its control period, `None` while no mission runs.
@@ -105,6 +122,9 @@ pub fn ticked(started: u32, running: bool, stepped: bool, ticks_per_period: u32)
     critical_section::with(|cs| {
         let mut meter = METER.borrow_ref_mut(cs);
         let Some(meter) = meter.as_mut() else { return };
+        if let Some(last) = meter.last_tick.replace(started) {
+            meter.intervals.add(started.wrapping_sub(last));
+        }
         if !running {
             meter.report_due |= meter.phase.take().is_some();
             meter.ticks[TickKind::Idle as usize].add(cost);
@@ -143,26 +163,36 @@ pub fn passed(started: u32) {
             meter.passes.add(cost);
             meter.period_cost += cost;
         }
-        meter.report_due.then(|| core::mem::take(meter))
+        meter.report_due.then(|| {
+            let last_tick = meter.last_tick;
+            let report = core::mem::take(meter);
+            meter.last_tick = last_tick;
+            report
+        })
     });
     if let (Some(report), Some(probe)) = (report, probe()) {
         write_report(&report, probe.write);
     }
 }
 
-/// One line per figure: `measure NAME count=… mean=… max=…`, then the stack's high-water
-/// mark in bytes.
+/// One line per figure: `measure NAME count=… min=… mean=… max=…`, then the stack's
+/// high-water mark in bytes.
 fn write_report(meter: &Meter, write: fn(&str)) {
     let mut out = Sink(write);
     let stats = KINDS
         .iter()
         .map(|(kind, name)| (*name, meter.ticks[*kind as usize]))
-        .chain([("period", meter.periods), ("pass", meter.passes)]);
+        .chain([
+            ("period", meter.periods),
+            ("pass", meter.passes),
+            ("tick_interval", meter.intervals),
+        ]);
     for (name, stat) in stats {
         let mean = stat.total.checked_div(u64::from(stat.count)).unwrap_or(0);
+        let min = if stat.count == 0 { 0 } else { stat.min };
         let _ = writeln!(
             out,
-            "measure {name} count={} mean={mean} max={}",
+            "measure {name} count={} min={min} mean={mean} max={}",
             stat.count, stat.max
         );
     }
