@@ -346,21 +346,30 @@ impl Emulator {
             .unwrap();
         let stdout = child.stdout.take().unwrap();
         let process = Process(child);
-        let pty = if args.contains(&"--pty") {
-            let mut line = String::new();
-            BufReader::new(stdout).read_line(&mut line).unwrap();
-            Some(
-                line.trim()
-                    .strip_prefix("pty: ")
-                    .unwrap_or_else(|| panic!("first line was {line:?}"))
-                    .to_string(),
-            )
-        } else {
-            None
-        };
+        let pty = args.contains(&"--pty").then(|| pty_line(stdout));
         Self { process, pty }
     }
 }
+
+/// The pseudo-terminal a robot announces as the first line of its output, `pty: PATH`
+/// (`robot-emulator serve --pty`, scripts/qemu-robot.sh).
+pub fn pty_line(stdout: std::process::ChildStdout) -> String {
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line).unwrap();
+    line.trim()
+        .strip_prefix("pty: ")
+        .unwrap_or_else(|| panic!("the first line was {line:?}, not `pty: PATH`"))
+        .to_string()
+}
+
+/// The run metrics the robot computes itself (a run report's `robot_metrics`), with the names
+/// `robot-emulator sim --json` gives them.
+pub const ROBOT_METRICS: [&str; 4] = [
+    "avg_cross_track_error_mm",
+    "max_cross_track_error_mm",
+    "avg_velocity_error_mm_s",
+    "avg_measured_velocity_error_mm_s",
+];
 
 /// The paper's closed rectangle as a mission body.
 pub fn rectangle() -> Value {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use crate::{Process, missing, target_dir, wait_until, without_test_env};
+use crate::{Process, missing, pty_line, target_dir, wait_until, without_test_env};
 
 /// The Rust target the board images are built for.
 const BOARD_TARGET: &str = "thumbv7em-none-eabihf";
@@ -70,13 +70,7 @@ impl QemuRobot {
             .unwrap();
         let stdout = child.stdout.take().unwrap();
         let process = Process(child);
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line).unwrap();
-        let pty = line
-            .trim()
-            .strip_prefix("pty: ")
-            .unwrap_or_else(|| panic!("qemu-robot.sh's first line was {line:?} (see qemu.log)"))
-            .to_string();
+        let pty = pty_line(stdout);
         Self {
             process,
             pty,

@@ -65,12 +65,7 @@ async fn the_rectangle_on_an_emulated_stm32f4_scores_as_the_host_emulator() {
     let robot = &run["robot_metrics"];
     assert_eq!(robot["samples"], sim["samples"], "{robot}");
     // The same control loop in software f64 on a Cortex-M4 and on the host: the same bits.
-    for metric in [
-        "avg_cross_track_error_mm",
-        "max_cross_track_error_mm",
-        "avg_velocity_error_mm_s",
-        "avg_measured_velocity_error_mm_s",
-    ] {
+    for metric in ROBOT_METRICS {
         assert_eq!(
             robot[metric], sim[metric],
             "{metric}: robot {robot}, sim {sim}"

@@ -49,12 +49,7 @@ async fn happy_path_matches_the_simulator() {
     // The robot scored every control period of its run itself: the simulator's figures.
     let robot = &report["robot_metrics"];
     assert_eq!(robot["samples"], sim["samples"], "{robot}");
-    for metric in [
-        "avg_cross_track_error_mm",
-        "max_cross_track_error_mm",
-        "avg_velocity_error_mm_s",
-        "avg_measured_velocity_error_mm_s",
-    ] {
+    for metric in ROBOT_METRICS {
         let (exact, simulated) = (
             robot[metric].as_f64().unwrap(),
             sim[metric].as_f64().unwrap(),
