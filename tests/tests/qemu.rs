@@ -92,21 +92,30 @@ async fn a_stop_halts_the_emulated_stm32f4_and_a_reset_interrupts_its_run() {
     let stopped = daemon.wait_robot("q", Duration::from_secs(5), "aborted", |s| {
         s["mission"]["state"] == "aborted"
     });
-    let (at_ms, pose) = (
-        stopped["pose"]["t_ms"].as_u64().unwrap(),
-        stopped["pose"].clone(),
+    // From a pose reported after the stop on, the robot stands: the same pose 500 ms later.
+    let after = |t_ms: u64, what: &str| {
+        daemon.wait_robot("q", Duration::from_secs(5), what, |s| {
+            s["pose"]["t_ms"].as_u64().is_some_and(|t| t >= t_ms)
+        })["pose"]
+            .clone()
+    };
+    let stopped_ms = stopped["pose"]["t_ms"].as_u64().unwrap();
+    let standing = after(stopped_ms + 100, "a pose after the stop");
+    let later = after(
+        standing["t_ms"].as_u64().unwrap() + 500,
+        "a pose 500 ms later",
     );
-    let later = daemon.wait_robot("q", Duration::from_secs(5), "a pose 500 ms later", |s| {
-        s["pose"]["t_ms"].as_u64().is_some_and(|t| t >= at_ms + 500)
-    });
     for field in ["x", "y", "theta"] {
         assert_eq!(
-            later["pose"][field], pose[field],
+            later[field], standing[field],
             "{field} changed after the stop"
         );
     }
-    assert_eq!(later["pose"]["v_meas"], 0.0, "{later}");
-    assert_eq!(runs(&daemon).last().unwrap()["outcome"], "aborted");
+    assert_eq!(later["v_meas"], 0.0, "{later}");
+    let run = wait_until(Duration::from_secs(10), "the stopped run", || {
+        runs(&daemon).pop()
+    });
+    assert_eq!(run["outcome"], "aborted", "{run}");
 
     // A reset mid-run: a new boot id, the run ends as interrupted.
     start_rectangle(&daemon);
