@@ -3,7 +3,7 @@
 //! as docs/FIRMWARE.md lays out:
 //!
 //! ```text
-//! board main ─▶ boot(config, ids)   the firmware built in place in a static (no copy in .data)
+//! board main ─▶ boot(config, ids)   the firmware built into a static (nothing of it in .data)
 //! timer interrupt (1 kHz) ─▶ tick(steppers) ─▶ Firmware::tick
 //! board main ─▶ run(link) ─▶ loop { sleep until an interrupt or received bytes,
 //!                                   Firmware::receive, Firmware::poll (once per ms),

@@ -23,8 +23,8 @@ static STORAGE: StaticCell<Robot> = StaticCell::new();
 /// The firmware, shared by the tick interrupt and the main loop; `None` until [`boot`].
 static ROBOT: Mutex<RefCell<Option<&'static mut Robot>>> = Mutex::new(RefCell::new(None));
 
-/// Boots the firmware: builds it in its static storage (at most one copy on the stack, the
-/// value `Firmware::new` returns) and shares it with [`tick`] and [`run`]. Panics, so the
+/// Boots the firmware: builds it into its static storage (on the way, the stack holds two
+/// copies: `Firmware::new`'s value and its result) and shares it with [`tick`] and [`run`]. Panics, so the
 /// robot stops at boot, if a parameter of `config` is out of its range; a second call panics
 /// too (there is one firmware).
 pub fn boot(config: FirmwareConfig, ids: &mut impl BootIdSource) {
