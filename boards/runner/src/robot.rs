@@ -16,7 +16,7 @@ pub const CAPACITY: usize = 1024;
 /// The firmware a board runs.
 pub type Robot = Firmware<CAPACITY>;
 
-/// The firmware's storage: uninitialised memory in `.uninit` until [`boot`] builds the
+/// The firmware's storage: zeroed `.bss` until [`boot`] builds the
 /// firmware there, so the image carries no copy of it in flash.
 static STORAGE: StaticCell<Robot> = StaticCell::new();
 
