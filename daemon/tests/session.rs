@@ -43,6 +43,8 @@ struct Bench {
     ticks: f64,
     now: u64,
     cut: bool,
+    /// Drops the robot's acks (a robot that sends telemetry but answers no command).
+    drop_acks: bool,
     sent: Vec<GroundMessage>,
     effects: Vec<Effect>,
 }
@@ -54,13 +56,11 @@ impl Bench {
     }
 
     fn with_boot_id(config: FirmwareConfig, boot_id: u32) -> Self {
-        let mut core = SessionCore::new(
-            "r1",
-            "test",
-            SessionConfig::default(),
-            0,
-            Box::new(RandomIds::seeded(1)),
-        );
+        Self::with_session(config, boot_id, SessionConfig::default())
+    }
+
+    fn with_session(config: FirmwareConfig, boot_id: u32, session: SessionConfig) -> Self {
+        let mut core = SessionCore::new("r1", "test", session, 0, Box::new(RandomIds::seeded(1)));
         core.on_connected(0);
         Self {
             core,
@@ -68,6 +68,7 @@ impl Bench {
             ticks: 0.0,
             now: 0,
             cut: false,
+            drop_acks: false,
             sent: Vec::new(),
             effects: Vec::new(),
         }
@@ -88,7 +89,14 @@ impl Bench {
         let mut frames = Frames::default();
         self.robot.transmit(&mut frames);
         for frame in frames.0 {
-            if !self.cut {
+            let ack = matches!(
+                FrameDecoder::<RobotMessage>::new().decode_next(&mut &frame[..]),
+                Some(Ok(Frame {
+                    message: RobotMessage::Ack { .. },
+                    ..
+                }))
+            );
+            if !self.cut && !(self.drop_acks && ack) {
                 self.core.on_bytes(now, &frame);
             }
         }
@@ -256,7 +264,8 @@ fn an_unanswered_command_times_out_after_its_retries() {
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
     b.cut = true;
-    let id = b.core.command(b.now, Command::Stop).unwrap();
+    let rate = Command::SetTelemetryRate { hz: 10 };
+    let id = b.core.command(b.now, rate).unwrap();
     let mut outcome = None;
     b.run_until(20_000, |b| {
         outcome = b
@@ -268,20 +277,12 @@ fn an_unanswered_command_times_out_after_its_retries() {
         outcome.is_some()
     });
     assert_eq!(outcome, Some(CommandOutcome::TimedOut { attempts: 8 }));
-    let stops = b
+    let sent = b
         .sent
         .iter()
-        .filter(|m| {
-            matches!(
-                m,
-                GroundMessage::Command {
-                    command: Command::Stop,
-                    ..
-                }
-            )
-        })
+        .filter(|m| matches!(m, GroundMessage::Command { command, .. } if *command == rate))
         .count();
-    assert_eq!(stops, 8);
+    assert_eq!(sent, 8);
 }
 
 #[tokio::test(start_paused = true)]
@@ -601,35 +602,178 @@ fn a_robot_that_starts_another_mission_mid_run_ends_the_first_run() {
     );
 }
 
+fn is_stop(message: &GroundMessage) -> bool {
+    matches!(
+        message,
+        GroundMessage::Command {
+            command: Command::Stop,
+            ..
+        }
+    )
+}
+
+/// The outcome of command `id`, once it has one.
+fn outcome_of(b: &mut Bench, id: u16) -> Option<CommandOutcome> {
+    b.core
+        .take_outcomes()
+        .into_iter()
+        .find(|(i, _, _)| *i == id)
+        .map(|(_, _, o)| o)
+}
+
+/// Uploads the rectangle and starts it; returns once the robot drives it.
+fn drive_rectangle(b: &mut Bench) {
+    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(2000, |b| b.robot.state() == MissionState::Running);
+    b.run_until(500, |b| b.core.status().run_id.is_some());
+}
+
 #[test]
-fn a_stop_overtakes_unanswered_commands_and_a_full_queue_refuses() {
+fn a_stop_behind_eight_unanswered_commands_goes_out_at_once_alone_and_cancels_them() {
+    // Issue 28: a robot that sends telemetry but answers nothing, 8 commands waiting.
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
-    b.cut = true;
-    for _ in 0..4 {
-        b.core
-            .command(b.now, Command::SetTelemetryRate { hz: 10 })
-            .unwrap();
-    }
-    b.run_until(1000, |b| b.now >= 500);
-    b.sent.clear();
-    let stop = b.core.command(b.now, Command::Stop).unwrap();
-    b.step();
-    assert!(
-        b.sent.iter().any(|m| *m
-            == GroundMessage::Command {
-                id: stop,
-                command: Command::Stop
-            }),
-        "the stop was not sent at once: {:?}",
-        b.sent
-    );
-    for _ in 0..3 {
-        b.core.command(b.now, Command::Pause).unwrap();
-    }
-    let refused = b.core.command(b.now, Command::Pause).unwrap_err();
+    drive_rectangle(&mut b);
+    b.drop_acks = true;
+    let rate = Command::SetTelemetryRate { hz: 50 };
+    let waiting: Vec<u16> = (0..COMMAND_QUEUE_CAPACITY)
+        .map(|_| b.core.command(b.now, rate).unwrap())
+        .collect();
+    b.run_until(1000, |b| b.now >= 300);
+    let refused = b.core.command(b.now, rate).unwrap_err();
     assert!(matches!(refused, Refusal::Busy(_)), "{refused:?}");
-    assert!(refused.to_string().contains("8 commands"), "{refused}");
+    b.core.take_outcomes();
+    b.sent.clear();
+    let asked_at = b.now;
+    let stop = b.core.command(b.now, Command::Stop).unwrap();
+    let cancelled: Vec<_> = b.core.take_outcomes();
+    assert_eq!(
+        cancelled,
+        waiting
+            .iter()
+            .map(|&id| (id, rate, CommandOutcome::Cancelled { by: stop }))
+            .collect::<Vec<_>>()
+    );
+    b.step();
+    assert_eq!(
+        b.sent,
+        [GroundMessage::Command {
+            id: stop,
+            command: Command::Stop
+        }],
+        "the stop was not sent at once"
+    );
+    assert_eq!(b.core.status().stop.map(|s| s.id), Some(stop));
+    b.run_until(100, |b| b.robot.state() == MissionState::Aborted);
+    // No answer comes: the stop is resent, alone, until the robot's failsafe has certainly
+    // acted (3 s after the last other frame, plus the margin).
+    let mut outcome = None;
+    b.run_until(10_000, |b| {
+        outcome = outcome_of(b, stop);
+        outcome.is_some()
+    });
+    assert!(
+        matches!(outcome, Some(CommandOutcome::TimedOut { attempts }) if attempts > 3),
+        "{outcome:?}"
+    );
+    let given_up = b.now - asked_at;
+    assert!(
+        (3000..=4000 + 10).contains(&given_up),
+        "gave up after {given_up} ms"
+    );
+    assert!(b.sent.iter().all(is_stop), "{:?}", b.sent);
+    assert_eq!(b.core.status().stop, None);
+    // Then the session speaks again.
+    b.sent.clear();
+    b.run_until(1500, |b| {
+        b.sent
+            .iter()
+            .any(|m| matches!(m, GroundMessage::Heartbeat { .. }))
+    });
+}
+
+#[test]
+fn a_stop_while_the_link_is_down_says_so_and_is_delivered_when_it_is_back() {
+    let firmware = FirmwareConfig {
+        failsafe_timeout_ms: 20_000,
+        ..FirmwareConfig::default()
+    };
+    let session = SessionConfig {
+        failsafe_timeout_ms: 20_000,
+        ..SessionConfig::default()
+    };
+    let mut b = Bench::with_session(firmware, 1, session);
+    b.run_until(100, connected);
+    drive_rectangle(&mut b);
+    b.cut = true;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let refusal = b.core.command(b.now, Command::Stop).unwrap_err();
+    let Refusal::Unreachable { failsafe_in_ms, .. } = &refusal else {
+        panic!("{refusal:?}")
+    };
+    // Heartbeats went out until the stop was asked for: the robot may have heard them.
+    assert!(
+        (20_000..=21_000).contains(failsafe_in_ms),
+        "{failsafe_in_ms}"
+    );
+    assert!(
+        refusal.to_string().contains("cannot be reached"),
+        "{refusal}"
+    );
+    let stop = b
+        .core
+        .status()
+        .stop
+        .expect("the stop shows while it is retried");
+    let until = b.now + 5000;
+    b.run_until(5000, |b| b.now >= until);
+    assert_eq!(b.robot.state(), MissionState::Running);
+    assert!(b.core.status().stop.is_some());
+    b.sent.clear();
+    b.cut = false;
+    let mut outcome = None;
+    b.run_until(3000, |b| {
+        outcome = outcome_of(b, stop.id);
+        outcome.is_some()
+    });
+    assert_eq!(outcome, Some(CommandOutcome::Answered(AckResult::Done)));
+    assert_eq!(b.robot.state(), MissionState::Aborted);
+    assert!(is_stop(&b.sent[0]), "{:?}", b.sent);
+    assert_eq!(b.core.status().stop, None);
+}
+
+#[test]
+fn a_stop_that_never_reaches_the_robot_ends_once_its_failsafe_has_certainly_fired() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    drive_rectangle(&mut b);
+    b.cut = true;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let refusal = b.core.command(b.now, Command::Stop).unwrap_err();
+    assert!(
+        matches!(refusal, Refusal::Unreachable { .. }),
+        "{refusal:?}"
+    );
+    let stop = b.core.status().stop.unwrap();
+    let mut outcome = None;
+    b.run_until(10_000, |b| {
+        outcome = outcome_of(b, stop.id);
+        outcome.is_some()
+    });
+    assert!(
+        matches!(outcome, Some(CommandOutcome::TimedOut { .. })),
+        "{outcome:?}"
+    );
+    assert_eq!(
+        b.robot.state(),
+        MissionState::Failsafe,
+        "given up before the failsafe fired"
+    );
+    assert_eq!(b.core.status().stop, None);
 }
 
 #[test]

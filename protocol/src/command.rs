@@ -48,21 +48,23 @@ pub enum CommandOutcome {
         /// Transmissions made.
         attempts: u8,
     },
-    /// A stop submitted after this command (a start or resume) cancelled it before the robot
-    /// answered; it is not sent again.
+    /// A stop submitted after this command cancelled it before the robot answered; it is not
+    /// sent again (if it was sent already, the robot may have carried it out).
     Cancelled {
         /// Id of the stop.
         by: u16,
     },
 }
 
-/// Commands a [`CommandClient`] holds (queued, in flight and stops) unless told otherwise.
+/// Commands a [`CommandClient`] holds besides a stop (queued and in flight) unless told
+/// otherwise.
 pub const COMMAND_QUEUE_CAPACITY: usize = 8;
 
 /// Why a [`CommandClient`] refused a command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum SubmitError {
-    /// As many commands as the client holds are waiting for the robot's answer.
+    /// As many commands as the client holds are waiting for the robot's answer (a stop is
+    /// never refused).
     #[error("{capacity} commands are already waiting for the robot's answer")]
     QueueFull {
         /// Commands the client holds.
@@ -76,35 +78,30 @@ pub use client::CommandClient;
 #[cfg(feature = "alloc")]
 mod client {
     use alloc::collections::VecDeque;
-    use alloc::vec::Vec;
 
     use super::*;
     use crate::message::{Command, GroundMessage, RobotMessage};
     use crate::retry::{Millis, Pending, RetryPolicy, RttEstimator};
 
-    /// A stop on its way: sent ahead of everything else, retried on its own schedule.
-    struct PendingStop {
-        /// The id sent to the robot.
-        id: u16,
-        /// Ids of further stops submitted meanwhile; they end with the first one.
-        joined: Vec<u16>,
-        pending: Pending,
-    }
-
     /// Sends commands one at a time, in order, resending each until it is acknowledged;
-    /// [`Command::Stop`] overtakes them all.
+    /// [`Command::Stop`] overtakes them all and silences them.
     ///
-    /// A stop is sent at once, whatever waits ahead of it, and retried on its own timer
-    /// beside the command in flight. It cancels every start and resume not yet answered (a
-    /// retransmitted start must not undo the stop). At most `capacity` commands are held;
-    /// beyond that [`submit`](Self::submit) refuses.
+    /// A stop is never refused. It cancels every command not yet answered (queued or in
+    /// flight: each ends [`CommandOutcome::Cancelled`] by it), goes out at once, and while it
+    /// is unanswered nothing else is sent: a stop submitted meanwhile joins it (same id), and
+    /// commands submitted after it wait until it is answered. It is resent with backoff (at
+    /// most [`RetryPolicy::max_timeout_ms`] apart) for as long as it is unanswered: no number
+    /// of attempts ends it, only an answer or [`expire_stop`](CommandClient::expire_stop), and
+    /// [`abandon_all`](CommandClient::abandon_all) keeps it, to go out again at once. At most
+    /// `capacity` other commands are held; beyond that [`submit`](CommandClient::submit)
+    /// refuses them.
     pub struct CommandClient {
         rtt: RttEstimator,
         next_id: u16,
         capacity: usize,
         queue: VecDeque<(u16, Command)>,
         in_flight: Option<(u16, Command, Pending)>,
-        stop: Option<PendingStop>,
+        stop: Option<(u16, Pending)>,
         outcomes: VecDeque<(u16, Command, CommandOutcome)>,
         retransmissions: u64,
     }
@@ -116,7 +113,7 @@ mod client {
             Self::with_capacity(policy, first_id, COMMAND_QUEUE_CAPACITY)
         }
 
-        /// A client holding at most `capacity` commands (at least 1).
+        /// A client holding at most `capacity` commands besides a stop (at least 1).
         pub fn with_capacity(policy: RetryPolicy, first_id: u16, capacity: usize) -> Self {
             Self {
                 rtt: RttEstimator::new(policy),
@@ -130,73 +127,79 @@ mod client {
             }
         }
 
-        /// Commands held: queued, in flight and stops waiting for their answer.
+        /// Commands held: queued, in flight and the stop waiting for its answer.
         pub fn held(&self) -> usize {
             self.queue.len()
                 + usize::from(self.in_flight.is_some())
-                + self.stop.as_ref().map_or(0, |s| 1 + s.joined.len())
+                + usize::from(self.stop.is_some())
         }
 
-        /// Queues `command` (a stop goes ahead of everything) and returns its id, or refuses
-        /// when the client already holds its capacity.
+        /// The id of the stop waiting for its answer, and the transmissions made so far.
+        pub fn pending_stop(&self) -> Option<(u16, u8)> {
+            self.stop.map(|(id, pending)| (id, pending.attempts))
+        }
+
+        /// Queues `command` and returns its id. A stop is never refused: it cancels every
+        /// command not yet answered and goes ahead of everything (joining the stop already
+        /// waiting, if any, whose id it returns). Other commands are refused when the client
+        /// already holds its capacity of them.
         pub fn submit(&mut self, command: Command) -> Result<u16, SubmitError> {
-            if self.held() >= self.capacity {
+            if command == Command::Stop {
+                let id = match self.stop {
+                    Some((id, _)) => id,
+                    None => self.take_id(),
+                };
+                self.cancel_all(id);
+                self.stop.get_or_insert((id, Pending::default()));
+                return Ok(id);
+            }
+            if self.queue.len() + usize::from(self.in_flight.is_some()) >= self.capacity {
                 return Err(SubmitError::QueueFull {
                     capacity: self.capacity,
                 });
             }
-            let id = self.next_id;
-            self.next_id = self.next_id.wrapping_add(1);
-            if command == Command::Stop {
-                self.cancel_motion(id);
-                match self.stop.as_mut() {
-                    Some(stop) => stop.joined.push(id),
-                    None => {
-                        self.stop = Some(PendingStop {
-                            id,
-                            joined: Vec::new(),
-                            pending: Pending::default(),
-                        })
-                    }
-                }
-            } else {
-                self.queue.push_back((id, command));
-            }
+            let id = self.take_id();
+            self.queue.push_back((id, command));
             Ok(id)
         }
 
-        /// Ends every start and resume not yet answered as cancelled by stop `by`.
-        fn cancel_motion(&mut self, by: u16) {
-            let moves = |command: &Command| matches!(command, Command::Start | Command::Resume);
-            if let Some((id, command, _)) = self.in_flight.filter(|(_, c, _)| moves(c)) {
-                self.outcomes
-                    .push_back((id, command, CommandOutcome::Cancelled { by }));
-                self.in_flight = None;
-            }
-            let outcomes = &mut self.outcomes;
-            self.queue.retain(|&(id, command)| {
-                let keep = !moves(&command);
-                if !keep {
-                    outcomes.push_back((id, command, CommandOutcome::Cancelled { by }));
-                }
-                keep
-            });
+        fn take_id(&mut self) -> u16 {
+            let id = self.next_id;
+            self.next_id = self.next_id.wrapping_add(1);
+            id
         }
 
-        /// Ends the stop and every stop joined to it with `outcome`.
-        fn finish_stop(&mut self, outcome: CommandOutcome) {
-            if let Some(stop) = self.stop.take() {
-                for id in core::iter::once(stop.id).chain(stop.joined) {
-                    self.outcomes.push_back((id, Command::Stop, outcome));
-                }
+        /// Ends every command not yet answered as cancelled by stop `by`.
+        fn cancel_all(&mut self, by: u16) {
+            let cancelled = CommandOutcome::Cancelled { by };
+            if let Some((id, command, _)) = self.in_flight.take() {
+                self.outcomes.push_back((id, command, cancelled));
             }
+            while let Some((id, command)) = self.queue.pop_front() {
+                self.outcomes.push_back((id, command, cancelled));
+            }
+        }
+
+        /// Ends the stop waiting for its answer as timed out, with the attempts made (the
+        /// caller knows the robot is stopped by other means, or has given up); returns its id.
+        pub fn expire_stop(&mut self) -> Option<u16> {
+            let (id, pending) = self.stop.take()?;
+            self.outcomes.push_back((
+                id,
+                Command::Stop,
+                CommandOutcome::TimedOut {
+                    attempts: pending.attempts,
+                },
+            ));
+            Some(id)
         }
 
         /// Drops every queued and in-flight command, reporting each as timed out with the
-        /// attempts made (for a link that went away).
+        /// attempts made (for a link that went away). A stop is kept, to go out again as soon
+        /// as [`poll_transmit`](Self::poll_transmit) is called.
         pub fn abandon_all(&mut self) {
-            if let Some(attempts) = self.stop.as_ref().map(|s| s.pending.attempts) {
-                self.finish_stop(CommandOutcome::TimedOut { attempts });
+            if let Some((_, pending)) = self.stop.as_mut() {
+                pending.sent_at = None;
             }
             if let Some((id, command, pending)) = self.in_flight.take() {
                 self.outcomes.push_back((
@@ -229,28 +232,26 @@ mod client {
             self.rtt.sample(rtt_ms);
         }
 
-        /// The next message to send at `now`, if any: a due stop first, then the command in
-        /// flight (or the next queued one).
+        /// The next message to send at `now`, if any: the stop while one waits for its
+        /// answer (and nothing else), else the command in flight (or the next queued one).
         pub fn poll_transmit(&mut self, now: Millis) -> Option<GroundMessage> {
-            self.poll_stop(now).or_else(|| self.poll_queue(now))
+            match self.stop {
+                Some(_) => self.poll_stop(now),
+                None => self.poll_queue(now),
+            }
         }
 
         fn poll_stop(&mut self, now: Millis) -> Option<GroundMessage> {
-            let stop = self.stop.as_mut()?;
-            if stop.pending.exhausted(now, &self.rtt) {
-                let attempts = stop.pending.attempts;
-                self.finish_stop(CommandOutcome::TimedOut { attempts });
+            let (id, pending) = self.stop.as_mut()?;
+            if pending.sent_at.is_some() && now < pending.due_at(&self.rtt) {
                 return None;
             }
-            if now < stop.pending.due_at(&self.rtt) {
-                return None;
-            }
-            if stop.pending.attempts > 0 {
+            if pending.attempts > 0 {
                 self.retransmissions += 1;
             }
-            stop.pending.sent(now);
+            pending.sent(now);
             Some(GroundMessage::Command {
-                id: stop.id,
+                id: *id,
                 command: Command::Stop,
             })
         }
@@ -284,13 +285,14 @@ mod client {
 
         /// When [`poll_transmit`](Self::poll_transmit) next needs calling, if nothing arrives.
         pub fn poll_timeout(&self) -> Option<Millis> {
-            let stop = self.stop.as_ref().map(|s| s.pending.due_at(&self.rtt));
-            let queue = match &self.in_flight {
+            if let Some((_, pending)) = &self.stop {
+                return Some(pending.due_at(&self.rtt));
+            }
+            match &self.in_flight {
                 Some((_, _, pending)) => Some(pending.due_at(&self.rtt)),
                 None if !self.queue.is_empty() => Some(0),
                 None => None,
-            };
-            stop.into_iter().chain(queue).min()
+            }
         }
 
         /// Handles a robot message; acks of the stop or the command in flight complete them.
@@ -298,9 +300,11 @@ mod client {
             let RobotMessage::Ack { id, result } = *message else {
                 return;
             };
-            if let Some(stop) = self.stop.as_ref().filter(|s| s.id == id) {
-                stop.pending.answered(now, &mut self.rtt);
-                self.finish_stop(CommandOutcome::Answered(result));
+            if let Some((stop, pending)) = self.stop.filter(|(stop, _)| *stop == id) {
+                pending.answered(now, &mut self.rtt);
+                self.stop = None;
+                self.outcomes
+                    .push_back((stop, Command::Stop, CommandOutcome::Answered(result)));
                 return;
             }
             if let Some((in_flight, command, pending)) = self.in_flight
@@ -471,7 +475,7 @@ mod client_tests {
     }
 
     #[test]
-    fn a_stop_is_resent_at_its_timeout_and_times_out_after_the_last_attempt() {
+    fn a_stop_is_resent_with_backoff_for_as_long_as_it_is_unanswered() {
         let mut client = CommandClient::new(two_attempts(), 1);
         let stop = client.submit(Command::Stop).unwrap();
         assert_eq!(client.poll_timeout(), Some(0));
@@ -480,39 +484,46 @@ mod client_tests {
         assert_eq!(client.poll_timeout(), Some(250));
         assert_eq!(client.poll_transmit(249), None);
         assert_eq!(client.poll_transmit(250), command(stop, Command::Stop));
-        assert_eq!(client.retransmissions(), 1);
-        assert_eq!(client.poll_transmit(749), None);
-        assert_eq!(client.poll_transmit(750), None);
+        // Past the policy's two attempts the stop goes on, at most 2 s apart.
+        assert_eq!(client.poll_transmit(750), command(stop, Command::Stop));
+        let mut at = 750;
+        for _ in 0..20 {
+            let due = client.poll_timeout().unwrap();
+            assert!(due - at <= 2000);
+            at = due;
+            assert_eq!(client.poll_transmit(at), command(stop, Command::Stop));
+        }
+        assert_eq!(client.poll_outcome(), None);
+        assert_eq!(client.pending_stop(), Some((stop, 23)));
+        assert_eq!(client.expire_stop(), Some(stop));
         assert_eq!(
             outcomes(&mut client),
             [(
                 stop,
                 Command::Stop,
-                CommandOutcome::TimedOut { attempts: 2 }
+                CommandOutcome::TimedOut { attempts: 23 }
             )]
         );
+        assert_eq!(client.pending_stop(), None);
         assert_eq!(client.poll_timeout(), None);
-        assert_eq!(client.retransmissions(), 1);
     }
 
     #[test]
-    fn the_stop_timer_and_the_command_timer_run_apart() {
+    fn nothing_goes_out_beside_an_unanswered_stop() {
         let mut client = CommandClient::new(RetryPolicy::default(), 1);
-        client.submit(RATE).unwrap();
-        assert_eq!(client.poll_transmit(0), command(1, RATE));
         let stop = client.submit(Command::Stop).unwrap();
-        assert_eq!(client.poll_transmit(100), command(stop, Command::Stop));
-        // The command is due at 250, the stop at 350: the earlier one is reported.
+        let rate = client.submit(RATE).unwrap();
+        assert_eq!(client.poll_transmit(0), command(stop, Command::Stop));
+        assert_eq!(client.poll_transmit(0), None);
+        // Only the stop's timer counts while it waits.
         assert_eq!(client.poll_timeout(), Some(250));
-        assert_eq!(client.poll_transmit(250), command(1, RATE));
-        // The command's second attempt is due at 250 + 500, after the stop.
-        assert_eq!(client.poll_timeout(), Some(350));
-        assert_eq!(client.poll_transmit(349), None);
-        assert_eq!(client.poll_transmit(350), command(stop, Command::Stop));
+        assert_eq!(client.poll_transmit(250), command(stop, Command::Stop));
+        client.on_message(260, &ack(stop, AckResult::Done));
+        assert_eq!(client.poll_transmit(260), command(rate, RATE));
     }
 
     #[test]
-    fn held_counts_the_queue_the_command_in_flight_and_every_stop() {
+    fn held_counts_the_queue_the_command_in_flight_and_the_stop() {
         let mut client = CommandClient::new(RetryPolicy::default(), 1);
         assert_eq!(client.held(), 0);
         client.submit(RATE).unwrap();
@@ -520,32 +531,31 @@ mod client_tests {
         assert_eq!(client.held(), 1);
         client.submit(Command::Pause).unwrap();
         client.submit(RATE).unwrap();
+        assert_eq!(client.held(), 3);
         client.submit(Command::Stop).unwrap();
         client.submit(Command::Stop).unwrap();
-        // Two queued, one in flight, a stop with one more joined to it.
-        assert_eq!(client.held(), 5);
+        // The stop cancelled the three; the second stop joined the first.
+        assert_eq!(client.held(), 1);
+        client.submit(RATE).unwrap();
+        assert_eq!(client.held(), 2);
     }
 
     #[test]
-    fn a_full_client_refuses_stops_too_and_holds_at_least_one_command() {
+    fn a_full_client_refuses_commands_but_never_a_stop() {
         let mut client = CommandClient::with_capacity(RetryPolicy::default(), 1, 0);
-        assert_eq!(client.submit(Command::Stop), Ok(1));
+        assert_eq!(client.submit(RATE), Ok(1));
         assert_eq!(
-            client.submit(Command::Stop),
+            client.submit(Command::Pause),
             Err(SubmitError::QueueFull { capacity: 1 })
         );
-        assert_eq!(
-            client.submit(RATE),
-            Err(SubmitError::QueueFull { capacity: 1 })
-        );
-        // A refused command uses no id.
-        client.poll_transmit(0);
-        client.on_message(5, &ack(1, AckResult::Done));
-        assert_eq!(client.submit(RATE), Ok(2));
+        // A refused command uses no id; a stop is taken however full the client is.
+        assert_eq!(client.submit(Command::Stop), Ok(2));
+        assert_eq!(client.submit(Command::Stop), Ok(2));
+        assert_eq!(client.submit(RATE), Ok(3));
     }
 
     #[test]
-    fn a_stop_cancels_the_start_in_flight_and_queued_resumes_but_nothing_else() {
+    fn a_stop_cancels_every_command_not_yet_answered() {
         let mut client = CommandClient::new(RetryPolicy::default(), 1);
         client.submit(Command::Start).unwrap();
         client.submit(Command::Pause).unwrap();
@@ -557,6 +567,7 @@ mod client_tests {
             outcomes(&mut client),
             [
                 (1, Command::Start, cancelled),
+                (2, Command::Pause, cancelled),
                 (3, Command::Resume, cancelled)
             ]
         );
@@ -564,51 +575,49 @@ mod client_tests {
         client.on_message(10, &ack(1, AckResult::Done));
         assert_eq!(client.poll_outcome(), None);
         assert_eq!(client.poll_transmit(10), command(stop, Command::Stop));
-        assert_eq!(client.poll_transmit(10), command(2, Command::Pause));
-        assert_eq!(client.held(), 2);
+        assert_eq!(client.poll_transmit(10), None);
+        assert_eq!(client.held(), 1);
     }
 
     #[test]
-    fn a_stop_leaves_a_command_in_flight_that_does_not_move() {
+    fn a_stop_joining_a_waiting_one_cancels_what_was_queued_between() {
         let mut client = CommandClient::new(RetryPolicy::default(), 1);
-        client.submit(Command::Pause).unwrap();
-        assert_eq!(client.poll_transmit(0), command(1, Command::Pause));
-        client.submit(Command::Stop).unwrap();
-        assert_eq!(client.poll_outcome(), None);
-        client.on_message(10, &ack(1, AckResult::Done));
-        assert_eq!(outcomes(&mut client), [(1, Command::Pause, DONE)]);
+        let stop = client.submit(Command::Stop).unwrap();
+        assert_eq!(client.poll_transmit(0), command(stop, Command::Stop));
+        let start = client.submit(Command::Start).unwrap();
+        assert_eq!(client.submit(Command::Stop), Ok(stop));
+        assert_eq!(
+            outcomes(&mut client),
+            [(
+                start,
+                Command::Start,
+                CommandOutcome::Cancelled { by: stop }
+            )]
+        );
     }
 
     #[test]
-    fn abandon_all_times_out_everything_with_the_attempts_made() {
+    fn abandon_all_times_out_every_command_but_keeps_the_stop_to_resend_at_once() {
         let mut client = CommandClient::new(RetryPolicy::default(), 1);
         client.submit(RATE).unwrap();
-        client.submit(Command::Pause).unwrap();
         client.poll_transmit(0);
         client.poll_transmit(250);
-        let stop = client.submit(Command::Stop).unwrap();
-        let joined = client.submit(Command::Stop).unwrap();
-        client.poll_transmit(300);
         client.abandon_all();
         assert_eq!(
             outcomes(&mut client),
-            [
-                (
-                    stop,
-                    Command::Stop,
-                    CommandOutcome::TimedOut { attempts: 1 }
-                ),
-                (
-                    joined,
-                    Command::Stop,
-                    CommandOutcome::TimedOut { attempts: 1 }
-                ),
-                (1, RATE, CommandOutcome::TimedOut { attempts: 2 }),
-                (2, Command::Pause, CommandOutcome::TimedOut { attempts: 0 }),
-            ]
+            [(1, RATE, CommandOutcome::TimedOut { attempts: 2 })]
         );
-        assert_eq!(client.held(), 0);
-        assert_eq!(client.poll_transmit(10_000), None);
-        assert_eq!(client.poll_timeout(), None);
+        client.submit(Command::Pause).unwrap();
+        let stop = client.submit(Command::Stop).unwrap();
+        assert_eq!(client.poll_transmit(300), command(stop, Command::Stop));
+        client.abandon_all();
+        assert_eq!(
+            outcomes(&mut client),
+            [(2, Command::Pause, CommandOutcome::Cancelled { by: stop })]
+        );
+        assert_eq!(client.held(), 1);
+        assert_eq!(client.poll_timeout(), Some(0));
+        assert_eq!(client.poll_transmit(301), command(stop, Command::Stop));
+        assert_eq!(client.pending_stop(), Some((stop, 2)));
     }
 }

@@ -46,22 +46,31 @@ fn ack(id: u16) -> RobotMessage {
 }
 
 #[test]
-fn a_stop_is_retried_on_its_own_schedule_beside_the_command_in_flight() {
+fn a_stop_cancels_the_command_in_flight_and_nothing_else_goes_out_until_it_is_answered() {
     let mut client = CommandClient::new(RetryPolicy::default(), 1);
     let rate = client.submit(Command::SetTelemetryRate { hz: 10 }).unwrap();
     assert!(client.poll_transmit(0).is_some());
     let stop = client.submit(Command::Stop).unwrap();
+    assert_eq!(
+        client.poll_outcome(),
+        Some((
+            Command::SetTelemetryRate { hz: 10 },
+            CommandOutcome::Cancelled { by: stop }
+        ))
+        .map(|(command, outcome)| (rate, command, outcome))
+    );
     assert!(client.poll_transmit(100).is_some());
+    let pause = client.submit(Command::Pause).unwrap();
     assert_eq!(client.poll_transmit(101), None);
-    // The rate command is due again at 250 ms, the stop at 100 + 250 ms.
-    assert_eq!(client.poll_timeout(), Some(250));
-    let resent = client.poll_transmit(250);
-    assert!(matches!(resent, Some(GroundMessage::Command { id, .. }) if id == rate));
+    // Only the stop is due: at 100 + 250 ms.
     assert_eq!(client.poll_timeout(), Some(350));
     let resent = client.poll_transmit(350);
     assert!(
         matches!(resent, Some(GroundMessage::Command { id, command: Command::Stop }) if id == stop)
     );
+    // The robot's late answer to the cancelled command changes nothing.
+    client.on_message(355, &ack(rate));
+    assert_eq!(client.poll_outcome(), None);
     client.on_message(360, &ack(stop));
     assert_eq!(
         client.poll_outcome(),
@@ -71,44 +80,40 @@ fn a_stop_is_retried_on_its_own_schedule_beside_the_command_in_flight() {
             CommandOutcome::Answered(AckResult::Done)
         ))
     );
-    client.on_message(370, &ack(rate));
-    assert!(
-        matches!(client.poll_outcome(), Some((id, _, CommandOutcome::Answered(_))) if id == rate)
-    );
+    let sent = client.poll_transmit(360);
+    assert!(matches!(sent, Some(GroundMessage::Command { id, .. }) if id == pause));
 }
 
 #[test]
-fn a_stop_cancels_the_starts_and_resumes_not_yet_answered() {
+fn a_stop_behind_a_full_queue_of_unanswered_commands_is_taken_and_cancels_them_all() {
+    // The robot of issue 28: it sends telemetry but answers nothing; 8 pauses wait.
     let mut client = CommandClient::new(RetryPolicy::default(), 1);
-    let start = client.submit(Command::Start).unwrap();
+    let pauses: Vec<u16> = (0..COMMAND_QUEUE_CAPACITY)
+        .map(|_| client.submit(Command::Pause).unwrap())
+        .collect();
     assert!(client.poll_transmit(0).is_some());
-    let rate = client.submit(Command::SetTelemetryRate { hz: 10 }).unwrap();
-    let resume = client.submit(Command::Resume).unwrap();
+    assert_eq!(
+        client.submit(Command::Pause),
+        Err(SubmitError::QueueFull {
+            capacity: COMMAND_QUEUE_CAPACITY
+        })
+    );
     let stop = client.submit(Command::Stop).unwrap();
-    let cancelled = CommandOutcome::Cancelled { by: stop };
+    let cancelled: Vec<_> = std::iter::from_fn(|| client.poll_outcome()).collect();
+    let expected: Vec<_> = pauses
+        .iter()
+        .map(|&id| (id, Command::Pause, CommandOutcome::Cancelled { by: stop }))
+        .collect();
+    assert_eq!(cancelled, expected);
     assert_eq!(
-        client.poll_outcome(),
-        Some((start, Command::Start, cancelled))
+        client.poll_transmit(1),
+        Some(GroundMessage::Command {
+            id: stop,
+            command: Command::Stop
+        })
     );
-    assert_eq!(
-        client.poll_outcome(),
-        Some((resume, Command::Resume, cancelled))
-    );
-    assert_eq!(client.poll_outcome(), None);
-    let sent: Vec<_> = std::iter::from_fn(|| client.poll_transmit(1)).collect();
-    assert_eq!(
-        sent,
-        [
-            GroundMessage::Command {
-                id: stop,
-                command: Command::Stop
-            },
-            GroundMessage::Command {
-                id: rate,
-                command: Command::SetTelemetryRate { hz: 10 }
-            },
-        ]
-    );
+    assert_eq!(client.poll_transmit(1), None);
+    assert_eq!(client.held(), 1);
 }
 
 #[test]
@@ -116,26 +121,25 @@ fn stops_submitted_while_one_is_on_its_way_join_it() {
     let mut client = CommandClient::new(RetryPolicy::default(), 1);
     let first = client.submit(Command::Stop).unwrap();
     assert!(client.poll_transmit(0).is_some());
-    let second = client.submit(Command::Stop).unwrap();
+    assert_eq!(client.submit(Command::Stop), Ok(first));
     assert_eq!(client.poll_transmit(1), None);
     client.on_message(5, &ack(first));
     let done = CommandOutcome::Answered(AckResult::Done);
     assert_eq!(client.poll_outcome(), Some((first, Command::Stop, done)));
-    assert_eq!(client.poll_outcome(), Some((second, Command::Stop, done)));
+    assert_eq!(client.poll_outcome(), None);
 }
 
 #[test]
-fn the_queue_is_bounded_and_refuses_with_its_capacity() {
+fn the_queue_is_bounded_and_refuses_with_its_capacity_but_never_a_stop() {
     let mut client = CommandClient::with_capacity(RetryPolicy::default(), 1, 3);
     for _ in 0..3 {
         client.submit(Command::Pause).unwrap();
     }
     assert_eq!(
-        client.submit(Command::Stop),
+        client.submit(Command::Resume),
         Err(SubmitError::QueueFull { capacity: 3 })
     );
     assert_eq!(client.held(), 3);
-    assert!(client.poll_transmit(0).is_some());
-    client.on_message(1, &ack(1));
     assert!(client.submit(Command::Stop).is_ok());
+    assert_eq!(client.held(), 1);
 }

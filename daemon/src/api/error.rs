@@ -52,7 +52,9 @@ impl ApiError {
 impl From<Refusal> for ApiError {
     fn from(refusal: Refusal) -> Self {
         let status = match &refusal {
-            Refusal::NotConnected(_) | Refusal::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Refusal::NotConnected(_) | Refusal::Busy(_) | Refusal::Unreachable { .. } => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             Refusal::Conflict(_) | Refusal::TooFar { .. } => StatusCode::CONFLICT,
             Refusal::OverCapacity { .. } => StatusCode::UNPROCESSABLE_ENTITY,
         };
@@ -64,6 +66,9 @@ impl From<Refusal> for ApiError {
                 distance_mm,
                 limit_mm,
             } => serde_json::json!({ "distance_mm": distance_mm, "limit_mm": limit_mm }),
+            Refusal::Unreachable { failsafe_in_ms, .. } => {
+                serde_json::json!({ "stop": "pending", "failsafe_in_ms": failsafe_in_ms })
+            }
             _ => Value::Null,
         };
         Self::new(status, refusal.to_string()).with_detail(detail)

@@ -31,6 +31,10 @@ use crate::runs::RunOutcome;
 /// Mission ids drawn at most for one upload before it is refused.
 const MISSION_ID_DRAWS: usize = 64;
 
+/// Time added to the robot's failsafe timeout before a stop that was never answered is given
+/// up: the delivery and polling delays of the robot's failsafe check, ms.
+pub const FAILSAFE_MARGIN_MS: u64 = 1000;
+
 /// Timing of a session.
 #[derive(Debug, Clone, Copy)]
 pub struct SessionConfig {
@@ -45,11 +49,15 @@ pub struct SessionConfig {
     /// Farthest the robot may stand from the mission's first waypoint for `start`, mm; `None`
     /// is the controller's d_T as last set on the robot.
     pub start_distance_mm: Option<f32>,
+    /// The robot's failsafe timeout, ms: the ground silence after which a driving robot stops
+    /// by itself (the firmware's `failsafe_timeout_ms`). An unanswered stop is retried until
+    /// this much (plus [`FAILSAFE_MARGIN_MS`]) has passed since anything else was sent.
+    pub failsafe_timeout_ms: u32,
 }
 
 impl Default for SessionConfig {
     /// 3 s liveness, 1 s heartbeats, the protocol's default upload and retry settings, a
-    /// start distance of d_T.
+    /// start distance of d_T, the firmware's default failsafe timeout (3 s).
     fn default() -> Self {
         Self {
             link_timeout_ms: waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS,
@@ -57,6 +65,7 @@ impl Default for SessionConfig {
             upload: UploadConfig::default(),
             commands: RetryPolicy::default(),
             start_distance_mm: None,
+            failsafe_timeout_ms: waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS,
         }
     }
 }
@@ -73,6 +82,19 @@ pub enum Refusal {
     /// The session already holds as many commands as it may; try again once they are answered.
     #[error("the robot has not yet answered {0}; try again when it has")]
     Busy(String),
+    /// A stop was asked for while the robot cannot be reached: it is kept, and sent the moment
+    /// the link is back, until the robot's failsafe has certainly stopped it (nothing else is
+    /// sent to the robot meanwhile).
+    #[error(
+        "the robot cannot be reached ({reason}): the stop is sent the moment the link is back, for {:.1} s more, after which the robot's failsafe has stopped it (nothing else is sent to it meanwhile)",
+        *.failsafe_in_ms as f64 / 1000.0
+    )]
+    Unreachable {
+        /// Why the robot cannot be reached.
+        reason: String,
+        /// Time until the robot's failsafe has certainly stopped it, ms.
+        failsafe_in_ms: u64,
+    },
     /// The robot stands too far from the mission's first waypoint to start it.
     #[error(
         "the robot is {distance_mm:.0} mm from the mission's first waypoint, farther than the {limit_mm:.0} mm a start allows: move it there, set its pose, or upload the mission with ?from=robot"
@@ -168,6 +190,11 @@ pub struct SessionCore {
     pub(super) stats: LinkStats,
     pub(super) rtt_ms: Option<f64>,
     bytes_out: Vec<u8>,
+    /// When the session last wrote a frame other than a stop (what keeps the robot's failsafe
+    /// from firing), if ever.
+    last_other_tx: Option<Millis>,
+    /// When the stop waiting for its answer was first asked for.
+    stop_since: Option<Millis>,
     out: Decisions,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
 }
@@ -210,6 +237,8 @@ impl SessionCore {
             stats: LinkStats::default(),
             rtt_ms: None,
             bytes_out: Vec::new(),
+            last_other_tx: None,
+            stop_since: None,
             out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
         }
@@ -257,6 +286,16 @@ impl SessionCore {
         let mut buf = [0u8; MAX_FRAME_LEN];
         match self.encoder.encode(message, &mut buf) {
             Ok(frame) => {
+                let stop = matches!(
+                    message,
+                    GroundMessage::Command {
+                        command: Command::Stop,
+                        ..
+                    }
+                );
+                if !stop {
+                    self.last_other_tx = Some(self.out.now());
+                }
                 self.stats.frames_out += 1;
                 self.stats.bytes_out += frame.len() as u64;
                 self.bytes_out.extend_from_slice(frame);
@@ -647,6 +686,9 @@ impl SessionCore {
     }
 
     fn collect_outcomes(&mut self) {
+        if self.commands.pending_stop().is_none() {
+            self.stop_since = None;
+        }
         while let Some((id, command, outcome)) = self.commands.poll_outcome() {
             if outcome == CommandOutcome::Answered(AckResult::Done) {
                 match command {
@@ -669,10 +711,13 @@ impl SessionCore {
     /// Runs the timers at `now`: heartbeats (or handshake retries), liveness, retransmissions.
     pub fn poll(&mut self, now: Millis) {
         self.set_now(now);
+        self.expire_stop(now);
         if !self.transport_open || self.incompatible {
+            self.collect_outcomes();
             return;
         }
-        if self.heartbeat.poll(now) {
+        let stopping = self.commands.pending_stop().is_some();
+        if self.heartbeat.poll(now) && !stopping {
             if self.out.recording() {
                 let stats = self.status().stats;
                 self.out.record(RecordEntry::LinkStats(Box::new(stats)));
@@ -694,6 +739,15 @@ impl SessionCore {
                 Some(format!("no frame from the robot for {silent:.1} s")),
             );
         }
+        if stopping {
+            // The stop goes out alone, whatever the link's state, so that the robot either
+            // hears it or hears nothing and its failsafe stops it.
+            while let Some(message) = self.commands.poll_transmit(now) {
+                self.send(&message);
+            }
+            self.collect_outcomes();
+            return;
+        }
         if self.link == LinkState::Connecting {
             return;
         }
@@ -707,10 +761,28 @@ impl SessionCore {
         self.collect_outcomes();
     }
 
+    /// When the robot's failsafe has certainly stopped it, if the stop waiting for its answer
+    /// never reaches it: its failsafe timeout (plus [`FAILSAFE_MARGIN_MS`]) after the last
+    /// frame sent other than the stop (or after the stop was asked for, if none was sent).
+    fn failsafe_certain_at(&self) -> Option<Millis> {
+        let since = self.stop_since?;
+        let heard = self.last_other_tx.unwrap_or(since);
+        Some(heard + u64::from(self.config.failsafe_timeout_ms) + FAILSAFE_MARGIN_MS)
+    }
+
+    /// Gives up the unanswered stop once the robot's failsafe has certainly stopped it.
+    fn expire_stop(&mut self, now: Millis) {
+        if self.failsafe_certain_at().is_some_and(|at| now >= at) {
+            self.commands.expire_stop();
+            self.stop_since = None;
+        }
+    }
+
     /// When [`poll`](Self::poll) must run next, if nothing arrives before.
     pub fn next_deadline(&self) -> Option<Millis> {
+        let stop = self.failsafe_certain_at();
         if !self.transport_open || self.incompatible {
-            return None;
+            return stop;
         }
         let liveness = (self.link == LinkState::Connected)
             .then(|| self.liveness.deadline())
@@ -720,6 +792,7 @@ impl SessionCore {
             liveness,
             self.uploads.poll_timeout(),
             self.commands.poll_timeout(),
+            stop,
         ]
         .into_iter()
         .flatten()
@@ -801,8 +874,15 @@ impl SessionCore {
 
     /// Queues `command` for the robot and returns its id; the outcome comes from
     /// [`take_outcomes`](Self::take_outcomes).
+    ///
+    /// A stop is never refused for pending commands, and is taken even while the robot cannot
+    /// be reached (then it answers [`Refusal::Unreachable`], and the stop is sent the moment
+    /// the link is back, until the robot's failsafe has certainly stopped it).
     pub fn command(&mut self, now: Millis, command: Command) -> Result<u16, Refusal> {
         self.set_now(now);
+        if command == Command::Stop {
+            return self.stop(now);
+        }
         self.require_connected()?;
         if command == Command::Start {
             self.check_start()?;
@@ -812,6 +892,45 @@ impl SessionCore {
         })?;
         self.poll(now);
         Ok(id)
+    }
+
+    fn stop(&mut self, now: Millis) -> Result<u16, Refusal> {
+        if self.incompatible {
+            self.require_connected()?;
+        }
+        let id = self
+            .commands
+            .submit(Command::Stop)
+            .map_err(|error| match error {
+                SubmitError::QueueFull { capacity } => {
+                    Refusal::Busy(format!("{capacity} commands"))
+                }
+            })?;
+        self.stop_since.get_or_insert(now);
+        self.poll(now);
+        match self.require_connected() {
+            Ok(_) => Ok(id),
+            Err(Refusal::NotConnected(reason)) => Err(Refusal::Unreachable {
+                reason,
+                failsafe_in_ms: self
+                    .failsafe_certain_at()
+                    .map_or(0, |at| at.saturating_sub(now)),
+            }),
+            Err(refusal) => Err(refusal),
+        }
+    }
+
+    /// The stop waiting for the robot's answer, for the status.
+    pub fn pending_stop(&self) -> Option<StopView> {
+        let (id, attempts) = self.commands.pending_stop()?;
+        let since = self.stop_since?;
+        let certain = self.failsafe_certain_at()?;
+        Some(StopView {
+            id,
+            attempts,
+            since_unix_ms: self.out.unix_ms() - self.out.now() + since,
+            failsafe_by_unix_ms: self.out.unix_ms() - self.out.now() + certain,
+        })
     }
 
     /// Farthest the robot may stand from waypoint 0 for a start, mm.

@@ -156,6 +156,11 @@ impl Decisions {
         self.now = now;
     }
 
+    /// The session time of what follows.
+    pub fn now(&self) -> Millis {
+        self.now
+    }
+
     /// Wall clock now, Unix ms.
     pub fn unix_ms(&self) -> u64 {
         self.epoch_unix_ms + self.now

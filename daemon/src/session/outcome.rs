@@ -92,6 +92,12 @@ pub fn describe(command: &Command, outcome: CommandOutcome) -> (Ending, Option<S
                 "cancelled by a stop (command {by}) before the robot answered"
             )),
         ),
+        CommandOutcome::TimedOut { attempts } if *command == Command::Stop => (
+            Ending::TimedOut,
+            Some(format!(
+                "the robot did not acknowledge the stop after {attempts} attempts; nothing else was sent to it for longer than its failsafe timeout, so its failsafe has stopped it if it was driving"
+            )),
+        ),
         CommandOutcome::TimedOut { attempts } => (
             Ending::TimedOut,
             Some(format!(

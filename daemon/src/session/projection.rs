@@ -73,6 +73,7 @@ impl SessionCore {
                 upload: self.uploads.view().cloned(),
             },
             run_id: self.runs.active().map(|r| r.id().clone()),
+            stop: self.pending_stop(),
             params: self.params,
             stats,
         }

@@ -34,6 +34,20 @@ impl LinkState {
     }
 }
 
+/// A stop the robot has not answered yet: sent alone, again and again, until it is answered
+/// or the robot's failsafe has certainly stopped it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct StopView {
+    /// Command id of the stop.
+    pub id: u16,
+    /// Transmissions so far.
+    pub attempts: u8,
+    /// When it was asked for, Unix ms.
+    pub since_unix_ms: u64,
+    /// When the robot's failsafe has certainly stopped it if the stop never arrives, Unix ms.
+    pub failsafe_by_unix_ms: u64,
+}
+
 /// The robot's identity, from its hello.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct RobotInfo {
@@ -259,6 +273,8 @@ pub struct RobotStatus {
     pub mission: MissionView,
     /// Id of the run in progress.
     pub run_id: Option<RunId>,
+    /// The stop being delivered, while the robot has not answered it.
+    pub stop: Option<StopView>,
     /// Controller parameters last set on the robot (the paper's defaults until then).
     pub params: waylink_protocol::ControllerParams,
     /// Link statistics since the daemon started.

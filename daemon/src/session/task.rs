@@ -248,6 +248,14 @@ pub fn spawn_session(
     shutdown: watch::Receiver<bool>,
 ) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), SessionError> {
     let (connector, replayed) = Connector::new(address, &shutdown)?;
+    #[cfg(feature = "emulator")]
+    let config = match address {
+        Address::Emulator(options) => SessionConfig {
+            failsafe_timeout_ms: options.failsafe_timeout,
+            ..config
+        },
+        _ => config,
+    };
     let mut core = SessionCore::new(
         name,
         &address.to_string(),
@@ -302,7 +310,8 @@ struct Shell {
     outbox: Outbox,
     loaded_tx: mpsc::Sender<(MissionId, Result<Option<StoredMission>, StoreError>)>,
     loaded: mpsc::Receiver<(MissionId, Result<Option<StoredMission>, StoreError>)>,
-    pending: HashMap<u16, oneshot::Sender<Result<CommandOutcome, Refusal>>>,
+    /// Who waits for each command's outcome (several wait on a stop that others joined).
+    pending: HashMap<u16, Vec<oneshot::Sender<Result<CommandOutcome, Refusal>>>>,
     published_seq: u64,
     shutdown: watch::Receiver<bool>,
 }
@@ -344,7 +353,7 @@ impl Shell {
             self.mission.send_replace(mission);
         }
         for (id, _, outcome) in self.core.take_outcomes() {
-            if let Some(reply) = self.pending.remove(&id) {
+            for reply in self.pending.remove(&id).into_iter().flatten() {
                 let _ = reply.send(Ok(outcome));
             }
         }
@@ -394,9 +403,7 @@ impl Shell {
                 let _ = reply.send(uploaded);
             }
             Request::Command { command, reply } => match self.core.command(now, command) {
-                Ok(id) => {
-                    self.pending.insert(id, reply);
-                }
+                Ok(id) => self.pending.entry(id).or_default().push(reply),
                 Err(refusal) => {
                     let _ = reply.send(Err(refusal));
                 }
@@ -442,8 +449,16 @@ impl Shell {
             let retry_at = Instant::now() + backoff;
             backoff = (backoff * 2).min(BACKOFF_CAP);
             loop {
+                let deadline = self
+                    .core
+                    .next_deadline()
+                    .map(|at| self.start + Duration::from_millis(at));
                 tokio::select! {
                     _ = tokio::time::sleep_until(retry_at) => break,
+                    () = sleep_until_or_never(deadline) => {
+                        let now = self.now();
+                        self.core.poll(now);
+                    }
                     Some(request) = self.requests.recv() => self.handle(request),
                     Some((id, answer)) = self.loaded.recv() => self.on_loaded(id, answer),
                     Some(permit) = self.outbox.room(), if self.outbox.is_waiting() => {
