@@ -11,6 +11,7 @@ use tokio::sync::watch;
 use waylink_firmware::Point as RobotPoint;
 use waylink_firmware::{FirmwareConfig, LinkTx};
 use waylink_host::paths;
+use waylink_protocol::sim::{LinkModel, SimLink};
 use waylink_protocol::*;
 use waylink_robot::link::{EmulatedFirmware, LinkConfig, advance, boot, spawn_robot};
 use waylinkd::address::Address;
@@ -47,6 +48,8 @@ struct Bench {
     drop_acks: bool,
     sent: Vec<GroundMessage>,
     effects: Vec<Effect>,
+    /// Simulated links, ground to robot and robot to ground (else bytes pass at once).
+    links: Option<(SimLink, SimLink)>,
 }
 
 impl Bench {
@@ -71,7 +74,18 @@ impl Bench {
             drop_acks: false,
             sent: Vec::new(),
             effects: Vec::new(),
+            links: None,
         }
+    }
+
+    /// A bench whose frames cross seeded simulated links shaped as `model` both ways.
+    fn over(model: LinkModel, seed: u64) -> Self {
+        let mut b = Self::new(FirmwareConfig::default());
+        b.links = Some((
+            SimLink::new(model.clone(), seed.wrapping_mul(2)),
+            SimLink::new(model, seed.wrapping_mul(2) + 1),
+        ));
+        b
     }
 
     fn step(&mut self) {
@@ -82,12 +96,38 @@ impl Bench {
         while let Some(Ok(frame)) = decoder.decode_next(&mut input) {
             self.sent.push(frame.message);
         }
+        let mut frames = Frames::default();
+        let mut uplinked = Vec::new();
+        match self.links.as_mut() {
+            Some((up, down)) => {
+                for frame in out.split_inclusive(|&b| b == 0) {
+                    up.send(now, frame);
+                }
+                while let Some(frame) = up.receive(now) {
+                    uplinked.push(frame);
+                }
+                while let Some(frame) = down.receive(now) {
+                    frames.0.push(frame);
+                }
+            }
+            None => uplinked.push(out),
+        }
         if !self.cut {
-            self.robot.receive(now, &out);
+            for bytes in uplinked {
+                self.robot.receive(now, &bytes);
+            }
         }
         advance(&mut self.robot, now, 1.0, &mut self.ticks);
-        let mut frames = Frames::default();
-        self.robot.transmit(&mut frames);
+        match self.links.as_mut() {
+            Some((_, down)) => {
+                let mut sent = Frames::default();
+                self.robot.transmit(&mut sent);
+                for frame in sent.0 {
+                    down.send(now, &frame);
+                }
+            }
+            None => self.robot.transmit(&mut frames),
+        }
         for frame in frames.0 {
             let ack = matches!(
                 FrameDecoder::<RobotMessage>::new().decode_next(&mut &frame[..]),
@@ -801,4 +841,57 @@ fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
     );
     assert!(refused.to_string().contains("1260 mm"), "{refused}");
     assert_eq!(b.robot.state(), MissionState::Ready);
+}
+
+/// The runs the session finished so far: their outcomes.
+fn finished_runs(b: &Bench) -> Vec<RunOutcome> {
+    b.effects
+        .iter()
+        .filter_map(|e| match e {
+            Effect::Persist(Persist::FinishRun { report, .. }) => Some(report.outcome),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn reordered_frames_make_exactly_one_run_per_start_over_many_seeds() {
+    // The `lossy` robot's latency and jitter (waylink.example.toml): frames overtake each
+    // other both ways. A short triangle that ends where it began, started three times.
+    let model = LinkModel {
+        latency_ms: 20,
+        jitter_ms: 10,
+        ..LinkModel::default()
+    };
+    let triangle: Vec<RobotPoint> = [
+        (200.0, 200.0),
+        (320.0, 200.0),
+        (260.0, 300.0),
+        (200.0, 200.0),
+    ]
+    .map(|(x, y)| RobotPoint { x, y })
+    .to_vec();
+    let starts = 3;
+    for seed in 0..24 {
+        let mut b = Bench::over(model.clone(), seed);
+        b.run_until(1000, connected);
+        b.core.upload(b.now, &triangle).unwrap();
+        b.run_until(3000, |b| {
+            b.core.status().mission.state == MissionStateView::Ready
+        });
+        for start in 1..=starts {
+            b.run_until(3000, |b| b.core.command(b.now, Command::Start).is_ok());
+            b.run_until(1000, |b| b.robot.state() == MissionState::Running);
+            b.run_until(30_000, |b| b.robot.state() == MissionState::Completed);
+            // Long enough for every late frame to land.
+            let settle = b.now + 300;
+            b.run_until(1000, |b| b.now >= settle);
+            assert_eq!(
+                finished_runs(&b),
+                vec![RunOutcome::Completed; start],
+                "seed {seed}, start {start}: phantom or missing runs"
+            );
+            assert_eq!(b.core.status().mission.state, MissionStateView::Completed);
+        }
+    }
 }

@@ -22,6 +22,7 @@ use waylink_protocol::{
 
 use super::effect::{Decisions, Effect, RecordEntry};
 use super::run::{RunLifecycle, Transition};
+use super::sequence::RobotSequence;
 use super::status::*;
 use super::upload::{Uploads, persist_mission};
 use crate::ids::{Hex, IdSource, MissionId, RunId};
@@ -169,6 +170,7 @@ pub struct SessionCore {
     ids: Box<dyn IdSource>,
     encoder: FrameEncoder,
     pub(super) decoder: FrameDecoder<RobotMessage>,
+    sequence: RobotSequence,
     heartbeat: HeartbeatSchedule,
     liveness: Liveness,
     pub(super) uploads: Uploads,
@@ -217,6 +219,7 @@ impl SessionCore {
             ids,
             encoder: FrameEncoder::new(),
             decoder: FrameDecoder::new(),
+            sequence: RobotSequence::default(),
             heartbeat: HeartbeatSchedule::new(config.heartbeat_ms),
             liveness: Liveness::new(config.link_timeout_ms),
             uploads: Uploads::new(config.upload),
@@ -313,6 +316,7 @@ impl SessionCore {
         self.transport_open = true;
         self.incompatible = false;
         self.decoder.reset();
+        self.sequence.reset();
         self.liveness.reset();
         self.heartbeat = HeartbeatSchedule::new(self.config.heartbeat_ms);
         self.stats.connects += 1;
@@ -348,7 +352,8 @@ impl SessionCore {
                         continue;
                     }
                     self.liveness.on_frame(now);
-                    self.on_message(now, frame.message);
+                    let fresh = self.sequence.take(frame.seq, now);
+                    self.on_message(now, frame.message, fresh, frame.seq);
                 }
                 Err(FrameError::Version { received, expected }) => {
                     self.mismatch(received, expected)
@@ -439,7 +444,10 @@ impl SessionCore {
         }
     }
 
-    fn on_message(&mut self, now: Millis, message: RobotMessage) {
+    /// Handles a robot message; `fresh` is false for one the robot sent before a frame already
+    /// taken (delayed, reordered or repeated by the link: see [`super::sequence`]), whose
+    /// word on the mission's state is history and changes neither the state nor a run.
+    fn on_message(&mut self, now: Millis, message: RobotMessage, fresh: bool, seq: u8) {
         self.uploads.uploader().on_message(now, &message);
         self.commands.on_message(now, &message);
         match message {
@@ -461,6 +469,9 @@ impl SessionCore {
                 };
                 let rebooted = self.robot.is_some_and(|r| r.boot_id != info.boot_id);
                 if rebooted {
+                    // A new boot numbers its frames from 0 again.
+                    self.sequence.reset();
+                    self.sequence.take(seq, now);
                     let old = self.robot.map_or(Hex(0), |r| r.boot_id);
                     let reason = format!("robot rebooted (boot id {old} → {})", info.boot_id);
                     if self.runs.active().is_some() {
@@ -482,7 +493,9 @@ impl SessionCore {
                 }
                 self.robot = Some(info);
                 self.params = params;
-                self.summary = Some(mission);
+                if fresh || rebooted {
+                    self.summary = Some(mission);
+                }
                 self.want_mission(mission.mission_id);
             }
             RobotMessage::Heartbeat {
@@ -494,12 +507,14 @@ impl SessionCore {
                     self.uploads.uploader().observe_round_trip(u64::from(rtt));
                     self.commands.observe_round_trip(u64::from(rtt));
                 }
-                self.summary = Some(mission);
+                if fresh {
+                    self.summary = Some(mission);
+                }
                 self.want_mission(mission.mission_id);
             }
             RobotMessage::Params(params) => self.params = params,
-            RobotMessage::Telemetry(t) => self.on_telemetry(t),
-            RobotMessage::Event(event) => self.on_event(event),
+            RobotMessage::Telemetry(t) if fresh => self.on_telemetry(t),
+            RobotMessage::Event(event) => self.on_event(event, fresh),
             _ => {}
         }
         if self.robot.is_some() {
@@ -568,7 +583,13 @@ impl SessionCore {
         self.telemetry = Some(t);
     }
 
-    fn on_event(&mut self, event: MissionEvent) {
+    /// A mission event; one that is not `fresh` (sent before a frame already taken) is still
+    /// shown to viewers, but ends or starts no run and changes no state: the newer frame said
+    /// what holds now.
+    fn on_event(&mut self, event: MissionEvent, fresh: bool) {
+        if !fresh {
+            return self.on_late_event(event);
+        }
         let state = match event {
             MissionEvent::Started { .. } => Some(MissionState::Running),
             MissionEvent::Completed { .. } => Some(MissionState::Completed),
@@ -682,6 +703,55 @@ impl SessionCore {
             mission_id: MissionId::new(mission_id),
             index,
             detail,
+        });
+    }
+
+    /// An event the robot sent before a frame already taken: a mission it accepted still names
+    /// what it holds, a waypoint reached still counts for the run, and viewers see it.
+    fn on_late_event(&mut self, event: MissionEvent) {
+        let (kind, mission_id, index) = match event {
+            MissionEvent::Accepted {
+                mission_id,
+                count,
+                crc,
+            } => {
+                if let Some(summary) = self.summary.as_mut() {
+                    *summary = MissionSummary {
+                        mission_id,
+                        count,
+                        crc,
+                        state: summary.state,
+                    };
+                }
+                (MissionEventKind::Accepted, mission_id, None)
+            }
+            MissionEvent::Started { mission_id } => (MissionEventKind::Started, mission_id, None),
+            MissionEvent::WaypointReached { mission_id, index } => {
+                if self.runs.is_running(MissionId::new(mission_id)) {
+                    self.runs.on_waypoint_reached(usize::from(index));
+                }
+                (MissionEventKind::WaypointReached, mission_id, Some(index))
+            }
+            MissionEvent::Completed { mission_id, .. } => {
+                (MissionEventKind::Completed, mission_id, None)
+            }
+            MissionEvent::Aborted { mission_id, .. } => {
+                (MissionEventKind::Aborted, mission_id, None)
+            }
+            MissionEvent::Failsafe { mission_id, .. } => {
+                (MissionEventKind::Failsafe, mission_id, None)
+            }
+            MissionEvent::Stalled {
+                mission_id, target, ..
+            } => (MissionEventKind::Stalled, mission_id, Some(target)),
+            _ => return,
+        };
+        tracing::debug!(robot = %self.name, ?kind, "late mission event: history");
+        self.out.emit(SessionEvent::Mission {
+            event: kind,
+            mission_id: MissionId::new(mission_id),
+            index,
+            detail: Some("delivered late: the robot had already reported what followed".into()),
         });
     }
 
