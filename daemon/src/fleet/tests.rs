@@ -862,3 +862,177 @@ fn a_pause_while_the_start_is_under_way_pauses_the_robot_once_it_runs() {
         SessionRequest::Command(Command::Pause)
     );
 }
+
+/// A vehicle over a real session core and the robot's firmware, across simulated links that
+/// delay and reorder frames both ways (the `lossy` robot's latency 20 ms and jitter 10 ms).
+struct LiveRig {
+    vehicle: Vehicle,
+    core: crate::session::core::SessionCore,
+    robot: Box<waylink_robot::link::EmulatedFirmware>,
+    up: waylink_protocol::sim::SimLink,
+    down: waylink_protocol::sim::SimLink,
+    ticks: f64,
+    now: u64,
+    publishes: Vec<Publish>,
+    /// Commands under way: the vehicle's token by command id.
+    commands: Vec<(u16, u64)>,
+}
+
+impl LiveRig {
+    fn new(seed: u64) -> Self {
+        use waylink_protocol::sim::{LinkModel, SimLink};
+        let model = LinkModel {
+            latency_ms: 20,
+            jitter_ms: 10,
+            ..LinkModel::default()
+        };
+        let mut core = crate::session::core::SessionCore::new(
+            "emu1",
+            "test",
+            crate::session::core::SessionConfig::default(),
+            EPOCH,
+            Box::new(crate::ids::RandomIds::seeded(seed)),
+        );
+        core.on_connected(0);
+        let mut vehicle = Vehicle::new(config(), EPOCH);
+        vehicle.on_connected(0);
+        Self {
+            vehicle,
+            core,
+            robot: waylink_robot::link::boot(waylink_firmware::FirmwareConfig::default(), 1)
+                .unwrap(),
+            up: SimLink::new(model.clone(), seed * 2),
+            down: SimLink::new(model, seed * 2 + 1),
+            ticks: 0.0,
+            now: 0,
+            publishes: Vec::new(),
+            commands: Vec::new(),
+        }
+    }
+
+    /// One millisecond: bytes both ways, the robot's ticks, the session's timers, then the
+    /// vehicle sees the status and its requests go to the session.
+    fn step(&mut self) {
+        let now = self.now;
+        for frame in self.core.take_output().split_inclusive(|&b| b == 0) {
+            self.up.send(now, frame);
+        }
+        while let Some(frame) = self.up.receive(now) {
+            self.robot.receive(now, &frame);
+        }
+        waylink_robot::link::advance(&mut self.robot, now, 1.0, &mut self.ticks);
+        let mut sent = Frames::default();
+        self.robot.transmit(&mut sent);
+        for frame in sent.0 {
+            self.down.send(now, &frame);
+        }
+        while let Some(frame) = self.down.receive(now) {
+            self.core.on_bytes(now, &frame);
+        }
+        self.core.poll(now);
+        self.core.take_effects();
+        for (id, command, outcome) in self.core.take_outcomes() {
+            if let Some(index) = self.commands.iter().position(|(c, _)| *c == id) {
+                let (_, token) = self.commands.remove(index);
+                let reply = crate::session::outcome::describe(&command, outcome);
+                self.vehicle
+                    .on_reply(now, token, SessionReply::Commanded(Ok(reply)));
+            }
+        }
+        self.vehicle
+            .on_status(now, RobotView::of(&self.core.status()));
+        self.vehicle.on_tick(now);
+        for output in self.vehicle.take_outputs() {
+            match output {
+                Output::Publish(publish) => self.publishes.push(publish),
+                Output::Session { token, request } => {
+                    let reply = match request {
+                        SessionRequest::Upload(points) => SessionReply::Uploaded(
+                            self.core.upload(now, &points).map_err(|r| r.to_string()),
+                        ),
+                        SessionRequest::Command(command) => match self.core.command(now, command) {
+                            Ok(id) => {
+                                self.commands.push((id, token));
+                                continue;
+                            }
+                            Err(refusal) => SessionReply::Commanded(Err(refusal.to_string())),
+                        },
+                    };
+                    self.vehicle.on_reply(now, token, reply);
+                }
+            }
+        }
+        self.now += 1;
+    }
+
+    fn state(&self) -> State {
+        let publish = self
+            .publishes
+            .iter()
+            .rev()
+            .find(|p| p.topic == Topic::State)
+            .expect("a state was published");
+        serde_json::from_slice(&publish.payload).unwrap()
+    }
+}
+
+/// Every frame the robot hands over.
+#[derive(Default)]
+struct Frames(Vec<Vec<u8>>);
+
+impl waylink_firmware::LinkTx for Frames {
+    fn ready(&mut self) -> bool {
+        true
+    }
+
+    fn send(&mut self, frame: &[u8]) {
+        self.0.push(frame.to_vec());
+    }
+}
+
+#[test]
+fn over_a_reordering_link_no_order_the_robot_completed_is_reported_failed() {
+    for seed in 0..8 {
+        let mut rig = LiveRig::new(seed);
+        while rig.core.status().pose.is_none() || rig.core.status().link != LinkState::Connected {
+            assert!(rig.now < 2000, "seed {seed}: no pose");
+            rig.step();
+        }
+        for order in 1..=3 {
+            // A short triangle from the robot's boot pose (200, 200) mm back to it.
+            let id = format!("order-{order}");
+            let message = order_json(
+                &id,
+                0,
+                &[
+                    ("n1", 0.2, 0.2, true),
+                    ("n2", 0.32, 0.2, true),
+                    ("n3", 0.26, 0.3, true),
+                    ("n4", 0.2, 0.2, true),
+                ],
+            );
+            let payload = serde_json::to_vec(&message).unwrap();
+            rig.vehicle
+                .on_message(rig.now, "uagv/v2/waylink/emu1/order", &payload);
+            let deadline = rig.now + 30_000;
+            loop {
+                rig.step();
+                let state = rig.state();
+                assert!(
+                    state.errors.is_empty(),
+                    "seed {seed}, {id}: {:?}",
+                    state.errors
+                );
+                if state.order_id == id && state.node_states.is_empty() && !state.driving {
+                    assert_eq!(state.last_node_id, "n4", "seed {seed}, {id}");
+                    break;
+                }
+                assert!(
+                    rig.now < deadline,
+                    "seed {seed}, {id} not finished: {state:?}"
+                );
+            }
+            assert_eq!(rig.robot.state(), waylink_protocol::MissionState::Completed);
+        }
+    }
+}
