@@ -510,3 +510,53 @@ async fn the_run_history_survives_a_kill_9_mid_run() {
     let (_, after) = daemon.get("/api/runs").unwrap();
     assert_eq!(after, before);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_lossy_robot_of_the_example_config_makes_exactly_one_run_per_start() {
+    // waylink.example.toml's `lossy` robot: loss, corruption, and latency with jitter, so
+    // frames overtake each other both ways.
+    let dir = TempDir::new("lossy-runs");
+    let robots =
+        ["lossy=emulator:speed=10,loss=0.1,corrupt=0.001,latency=20,jitter=10".to_string()];
+    let daemon = Daemon::start(&dir.0, &robots);
+    daemon.wait_robot("lossy", Duration::from_secs(15), "connected", |s| {
+        s["link"] == "connected" && s["pose"].is_object()
+    });
+    let (code, answer) = daemon.put_json(
+        "/api/robots/lossy/mission",
+        &json!({"waypoints":[{"x":200,"y":200},{"x":300,"y":200},{"x":250,"y":260},{"x":200,"y":200}]}),
+    );
+    assert_eq!(code, 202, "{answer}");
+    daemon.wait_robot("lossy", Duration::from_secs(20), "ready", |s| {
+        s["mission"]["state"] == "ready"
+    });
+    let runs = |daemon: &Daemon| -> Vec<Value> {
+        let (_, runs) = daemon.get("/api/robots/lossy/runs").unwrap();
+        runs.as_array().cloned().unwrap_or_default()
+    };
+    let starts = 4;
+    for start in 1..=starts {
+        // A start whose every answer was lost (504) is asked again, unless the robot drives.
+        wait_until(Duration::from_secs(20), "the robot to start", || {
+            let (code, _) = daemon.post("/api/robots/lossy/start");
+            let driving = daemon.robot("lossy")["mission"]["state"] == "running";
+            (code == 200 || driving).then_some(())
+        });
+        let done = daemon.wait_robot("lossy", Duration::from_secs(30), "done with the run", |s| {
+            s["mission"]["state"] == "completed" && s["run_id"].is_null()
+        });
+        // Late frames land within a few hundred ms: let 50 more frames (about a second of
+        // telemetry) arrive, giving any phantom run the time to appear.
+        let seen = done["stats"]["frames_in"].as_u64().unwrap();
+        daemon.wait_robot("lossy", Duration::from_secs(10), "50 more frames", |s| {
+            s["stats"]["frames_in"].as_u64().unwrap() >= seen + 50
+        });
+        let runs = runs(&daemon);
+        let outcomes: Vec<&Value> = runs.iter().map(|r| &r["outcome"]).collect();
+        assert_eq!(runs.len(), start, "start {start}: {outcomes:?}");
+        assert!(
+            runs.iter().all(|r| r["outcome"] == "completed"),
+            "start {start}: {outcomes:?}"
+        );
+    }
+}
