@@ -106,13 +106,7 @@ impl Rig {
 
     /// The latest state published.
     fn state(&self) -> State {
-        let publish = self
-            .publishes
-            .iter()
-            .rev()
-            .find(|p| p.topic == Topic::State)
-            .expect("a state was published");
-        serde_json::from_slice(&publish.payload).unwrap()
+        latest_state(&self.publishes)
     }
 
     fn published(&self, topic: Topic) -> usize {
@@ -155,6 +149,16 @@ impl Rig {
             v.target = Some(1);
         });
     }
+}
+
+/// The latest state among `publishes`.
+fn latest_state(publishes: &[Publish]) -> State {
+    let publish = publishes
+        .iter()
+        .rev()
+        .find(|p| p.topic == Topic::State)
+        .expect("a state was published");
+    serde_json::from_slice(&publish.payload).unwrap()
 }
 
 fn node_ids(state: &State) -> Vec<String> {
@@ -966,13 +970,7 @@ impl LiveRig {
     }
 
     fn state(&self) -> State {
-        let publish = self
-            .publishes
-            .iter()
-            .rev()
-            .find(|p| p.topic == Topic::State)
-            .expect("a state was published");
-        serde_json::from_slice(&publish.payload).unwrap()
+        latest_state(&self.publishes)
     }
 }
 
