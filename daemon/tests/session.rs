@@ -11,6 +11,7 @@ use tokio::sync::watch;
 use waylink_firmware::Point as RobotPoint;
 use waylink_firmware::{FirmwareConfig, LinkTx};
 use waylink_host::paths;
+use waylink_protocol::sim::{LinkModel, SimLink};
 use waylink_protocol::*;
 use waylink_robot::link::{EmulatedFirmware, LinkConfig, advance, boot, spawn_robot};
 use waylinkd::address::Address;
@@ -43,8 +44,12 @@ struct Bench {
     ticks: f64,
     now: u64,
     cut: bool,
+    /// Drops the robot's acks (a robot that sends telemetry but answers no command).
+    drop_acks: bool,
     sent: Vec<GroundMessage>,
     effects: Vec<Effect>,
+    /// Simulated links, ground to robot and robot to ground (else bytes pass at once).
+    links: Option<(SimLink, SimLink)>,
 }
 
 impl Bench {
@@ -54,13 +59,11 @@ impl Bench {
     }
 
     fn with_boot_id(config: FirmwareConfig, boot_id: u32) -> Self {
-        let mut core = SessionCore::new(
-            "r1",
-            "test",
-            SessionConfig::default(),
-            0,
-            Box::new(RandomIds::seeded(1)),
-        );
+        Self::with_session(config, boot_id, SessionConfig::default())
+    }
+
+    fn with_session(config: FirmwareConfig, boot_id: u32, session: SessionConfig) -> Self {
+        let mut core = SessionCore::new("r1", "test", session, 0, Box::new(RandomIds::seeded(1)));
         core.on_connected(0);
         Self {
             core,
@@ -68,9 +71,21 @@ impl Bench {
             ticks: 0.0,
             now: 0,
             cut: false,
+            drop_acks: false,
             sent: Vec::new(),
             effects: Vec::new(),
+            links: None,
         }
+    }
+
+    /// A bench whose frames cross seeded simulated links shaped as `model` both ways.
+    fn over(model: LinkModel, seed: u64) -> Self {
+        let mut b = Self::new(FirmwareConfig::default());
+        b.links = Some((
+            SimLink::new(model.clone(), seed.wrapping_mul(2)),
+            SimLink::new(model, seed.wrapping_mul(2) + 1),
+        ));
+        b
     }
 
     fn step(&mut self) {
@@ -81,14 +96,47 @@ impl Bench {
         while let Some(Ok(frame)) = decoder.decode_next(&mut input) {
             self.sent.push(frame.message);
         }
+        let mut frames = Frames::default();
+        let mut uplinked = Vec::new();
+        match self.links.as_mut() {
+            Some((up, down)) => {
+                for frame in out.split_inclusive(|&b| b == 0) {
+                    up.send(now, frame);
+                }
+                while let Some(frame) = up.receive(now) {
+                    uplinked.push(frame);
+                }
+                while let Some(frame) = down.receive(now) {
+                    frames.0.push(frame);
+                }
+            }
+            None => uplinked.push(out),
+        }
         if !self.cut {
-            self.robot.receive(now, &out);
+            for bytes in uplinked {
+                self.robot.receive(now, &bytes);
+            }
         }
         advance(&mut self.robot, now, 1.0, &mut self.ticks);
-        let mut frames = Frames::default();
-        self.robot.transmit(&mut frames);
+        match self.links.as_mut() {
+            Some((_, down)) => {
+                let mut sent = Frames::default();
+                self.robot.transmit(&mut sent);
+                for frame in sent.0 {
+                    down.send(now, &frame);
+                }
+            }
+            None => self.robot.transmit(&mut frames),
+        }
         for frame in frames.0 {
-            if !self.cut {
+            let ack = matches!(
+                FrameDecoder::<RobotMessage>::new().decode_next(&mut &frame[..]),
+                Some(Ok(Frame {
+                    message: RobotMessage::Ack { .. },
+                    ..
+                }))
+            );
+            if !self.cut && !(self.drop_acks && ack) {
                 self.core.on_bytes(now, &frame);
             }
         }
@@ -256,7 +304,8 @@ fn an_unanswered_command_times_out_after_its_retries() {
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
     b.cut = true;
-    let id = b.core.command(b.now, Command::Stop).unwrap();
+    let rate = Command::SetTelemetryRate { hz: 10 };
+    let id = b.core.command(b.now, rate).unwrap();
     let mut outcome = None;
     b.run_until(20_000, |b| {
         outcome = b
@@ -268,20 +317,12 @@ fn an_unanswered_command_times_out_after_its_retries() {
         outcome.is_some()
     });
     assert_eq!(outcome, Some(CommandOutcome::TimedOut { attempts: 8 }));
-    let stops = b
+    let sent = b
         .sent
         .iter()
-        .filter(|m| {
-            matches!(
-                m,
-                GroundMessage::Command {
-                    command: Command::Stop,
-                    ..
-                }
-            )
-        })
+        .filter(|m| matches!(m, GroundMessage::Command { command, .. } if *command == rate))
         .count();
-    assert_eq!(stops, 8);
+    assert_eq!(sent, 8);
 }
 
 #[tokio::test(start_paused = true)]
@@ -601,35 +642,178 @@ fn a_robot_that_starts_another_mission_mid_run_ends_the_first_run() {
     );
 }
 
+fn is_stop(message: &GroundMessage) -> bool {
+    matches!(
+        message,
+        GroundMessage::Command {
+            command: Command::Stop,
+            ..
+        }
+    )
+}
+
+/// The outcome of command `id`, once it has one.
+fn outcome_of(b: &mut Bench, id: u16) -> Option<CommandOutcome> {
+    b.core
+        .take_outcomes()
+        .into_iter()
+        .find(|(i, _, _)| *i == id)
+        .map(|(_, _, o)| o)
+}
+
+/// Uploads the rectangle and starts it; returns once the robot drives it.
+fn drive_rectangle(b: &mut Bench) {
+    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(2000, |b| b.robot.state() == MissionState::Running);
+    b.run_until(500, |b| b.core.status().run_id.is_some());
+}
+
 #[test]
-fn a_stop_overtakes_unanswered_commands_and_a_full_queue_refuses() {
+fn a_stop_behind_eight_unanswered_commands_goes_out_at_once_alone_and_cancels_them() {
+    // Issue 28: a robot that sends telemetry but answers nothing, 8 commands waiting.
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
-    b.cut = true;
-    for _ in 0..4 {
-        b.core
-            .command(b.now, Command::SetTelemetryRate { hz: 10 })
-            .unwrap();
-    }
-    b.run_until(1000, |b| b.now >= 500);
-    b.sent.clear();
-    let stop = b.core.command(b.now, Command::Stop).unwrap();
-    b.step();
-    assert!(
-        b.sent.iter().any(|m| *m
-            == GroundMessage::Command {
-                id: stop,
-                command: Command::Stop
-            }),
-        "the stop was not sent at once: {:?}",
-        b.sent
-    );
-    for _ in 0..3 {
-        b.core.command(b.now, Command::Pause).unwrap();
-    }
-    let refused = b.core.command(b.now, Command::Pause).unwrap_err();
+    drive_rectangle(&mut b);
+    b.drop_acks = true;
+    let rate = Command::SetTelemetryRate { hz: 50 };
+    let waiting: Vec<u16> = (0..COMMAND_QUEUE_CAPACITY)
+        .map(|_| b.core.command(b.now, rate).unwrap())
+        .collect();
+    b.run_until(1000, |b| b.now >= 300);
+    let refused = b.core.command(b.now, rate).unwrap_err();
     assert!(matches!(refused, Refusal::Busy(_)), "{refused:?}");
-    assert!(refused.to_string().contains("8 commands"), "{refused}");
+    b.core.take_outcomes();
+    b.sent.clear();
+    let asked_at = b.now;
+    let stop = b.core.command(b.now, Command::Stop).unwrap();
+    let cancelled: Vec<_> = b.core.take_outcomes();
+    assert_eq!(
+        cancelled,
+        waiting
+            .iter()
+            .map(|&id| (id, rate, CommandOutcome::Cancelled { by: stop }))
+            .collect::<Vec<_>>()
+    );
+    b.step();
+    assert_eq!(
+        b.sent,
+        [GroundMessage::Command {
+            id: stop,
+            command: Command::Stop
+        }],
+        "the stop was not sent at once"
+    );
+    assert_eq!(b.core.status().stop.map(|s| s.id), Some(stop));
+    b.run_until(100, |b| b.robot.state() == MissionState::Aborted);
+    // No answer comes: the stop is resent, alone, until the robot's failsafe has certainly
+    // acted (3 s after the last other frame, plus the margin).
+    let mut outcome = None;
+    b.run_until(10_000, |b| {
+        outcome = outcome_of(b, stop);
+        outcome.is_some()
+    });
+    assert!(
+        matches!(outcome, Some(CommandOutcome::TimedOut { attempts }) if attempts > 3),
+        "{outcome:?}"
+    );
+    let given_up = b.now - asked_at;
+    assert!(
+        (3000..=4000 + 10).contains(&given_up),
+        "gave up after {given_up} ms"
+    );
+    assert!(b.sent.iter().all(is_stop), "{:?}", b.sent);
+    assert_eq!(b.core.status().stop, None);
+    // Then the session speaks again.
+    b.sent.clear();
+    b.run_until(1500, |b| {
+        b.sent
+            .iter()
+            .any(|m| matches!(m, GroundMessage::Heartbeat { .. }))
+    });
+}
+
+#[test]
+fn a_stop_while_the_link_is_down_says_so_and_is_delivered_when_it_is_back() {
+    let firmware = FirmwareConfig {
+        failsafe_timeout_ms: 20_000,
+        ..FirmwareConfig::default()
+    };
+    let session = SessionConfig {
+        failsafe_timeout_ms: 20_000,
+        ..SessionConfig::default()
+    };
+    let mut b = Bench::with_session(firmware, 1, session);
+    b.run_until(100, connected);
+    drive_rectangle(&mut b);
+    b.cut = true;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let refusal = b.core.command(b.now, Command::Stop).unwrap_err();
+    let Refusal::Unreachable { failsafe_in_ms, .. } = &refusal else {
+        panic!("{refusal:?}")
+    };
+    // Heartbeats went out until the stop was asked for: the robot may have heard them.
+    assert!(
+        (20_000..=21_000).contains(failsafe_in_ms),
+        "{failsafe_in_ms}"
+    );
+    assert!(
+        refusal.to_string().contains("cannot be reached"),
+        "{refusal}"
+    );
+    let stop = b
+        .core
+        .status()
+        .stop
+        .expect("the stop shows while it is retried");
+    let until = b.now + 5000;
+    b.run_until(5000, |b| b.now >= until);
+    assert_eq!(b.robot.state(), MissionState::Running);
+    assert!(b.core.status().stop.is_some());
+    b.sent.clear();
+    b.cut = false;
+    let mut outcome = None;
+    b.run_until(3000, |b| {
+        outcome = outcome_of(b, stop.id);
+        outcome.is_some()
+    });
+    assert_eq!(outcome, Some(CommandOutcome::Answered(AckResult::Done)));
+    assert_eq!(b.robot.state(), MissionState::Aborted);
+    assert!(is_stop(&b.sent[0]), "{:?}", b.sent);
+    assert_eq!(b.core.status().stop, None);
+}
+
+#[test]
+fn a_stop_that_never_reaches_the_robot_ends_once_its_failsafe_has_certainly_fired() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    drive_rectangle(&mut b);
+    b.cut = true;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let refusal = b.core.command(b.now, Command::Stop).unwrap_err();
+    assert!(
+        matches!(refusal, Refusal::Unreachable { .. }),
+        "{refusal:?}"
+    );
+    let stop = b.core.status().stop.unwrap();
+    let mut outcome = None;
+    b.run_until(10_000, |b| {
+        outcome = outcome_of(b, stop.id);
+        outcome.is_some()
+    });
+    assert!(
+        matches!(outcome, Some(CommandOutcome::TimedOut { .. })),
+        "{outcome:?}"
+    );
+    assert_eq!(
+        b.robot.state(),
+        MissionState::Failsafe,
+        "given up before the failsafe fired"
+    );
+    assert_eq!(b.core.status().stop, None);
 }
 
 #[test]
@@ -657,4 +841,57 @@ fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
     );
     assert!(refused.to_string().contains("1260 mm"), "{refused}");
     assert_eq!(b.robot.state(), MissionState::Ready);
+}
+
+/// The runs the session finished so far: their outcomes.
+fn finished_runs(b: &Bench) -> Vec<RunOutcome> {
+    b.effects
+        .iter()
+        .filter_map(|e| match e {
+            Effect::Persist(Persist::FinishRun { report, .. }) => Some(report.outcome),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn reordered_frames_make_exactly_one_run_per_start_over_many_seeds() {
+    // The `lossy` robot's latency and jitter (waylink.example.toml): frames overtake each
+    // other both ways. A short triangle that ends where it began, started three times.
+    let model = LinkModel {
+        latency_ms: 20,
+        jitter_ms: 10,
+        ..LinkModel::default()
+    };
+    let triangle: Vec<RobotPoint> = [
+        (200.0, 200.0),
+        (320.0, 200.0),
+        (260.0, 300.0),
+        (200.0, 200.0),
+    ]
+    .map(|(x, y)| RobotPoint { x, y })
+    .to_vec();
+    let starts = 3;
+    for seed in 0..24 {
+        let mut b = Bench::over(model.clone(), seed);
+        b.run_until(1000, connected);
+        b.core.upload(b.now, &triangle).unwrap();
+        b.run_until(3000, |b| {
+            b.core.status().mission.state == MissionStateView::Ready
+        });
+        for start in 1..=starts {
+            b.run_until(3000, |b| b.core.command(b.now, Command::Start).is_ok());
+            b.run_until(1000, |b| b.robot.state() == MissionState::Running);
+            b.run_until(30_000, |b| b.robot.state() == MissionState::Completed);
+            // Long enough for every late frame to land.
+            let settle = b.now + 300;
+            b.run_until(1000, |b| b.now >= settle);
+            assert_eq!(
+                finished_runs(&b),
+                vec![RunOutcome::Completed; start],
+                "seed {seed}, start {start}: phantom or missing runs"
+            );
+            assert_eq!(b.core.status().mission.state, MissionStateView::Completed);
+        }
+    }
 }

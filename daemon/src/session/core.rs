@@ -22,6 +22,7 @@ use waylink_protocol::{
 
 use super::effect::{Decisions, Effect, RecordEntry};
 use super::run::{RunLifecycle, Transition};
+use super::sequence::RobotSequence;
 use super::status::*;
 use super::upload::{Uploads, persist_mission};
 use crate::ids::{Hex, IdSource, MissionId, RunId};
@@ -30,6 +31,10 @@ use crate::runs::RunOutcome;
 
 /// Mission ids drawn at most for one upload before it is refused.
 const MISSION_ID_DRAWS: usize = 64;
+
+/// Time added to the robot's failsafe timeout before a stop that was never answered is given
+/// up: the delivery and polling delays of the robot's failsafe check, ms.
+pub const FAILSAFE_MARGIN_MS: u64 = 1000;
 
 /// Timing of a session.
 #[derive(Debug, Clone, Copy)]
@@ -45,11 +50,15 @@ pub struct SessionConfig {
     /// Farthest the robot may stand from the mission's first waypoint for `start`, mm; `None`
     /// is the controller's d_T as last set on the robot.
     pub start_distance_mm: Option<f32>,
+    /// The robot's failsafe timeout, ms: the ground silence after which a driving robot stops
+    /// by itself (the firmware's `failsafe_timeout_ms`). An unanswered stop is retried until
+    /// this much (plus [`FAILSAFE_MARGIN_MS`]) has passed since anything else was sent.
+    pub failsafe_timeout_ms: u32,
 }
 
 impl Default for SessionConfig {
     /// 3 s liveness, 1 s heartbeats, the protocol's default upload and retry settings, a
-    /// start distance of d_T.
+    /// start distance of d_T, the firmware's default failsafe timeout (3 s).
     fn default() -> Self {
         Self {
             link_timeout_ms: waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS,
@@ -57,6 +66,7 @@ impl Default for SessionConfig {
             upload: UploadConfig::default(),
             commands: RetryPolicy::default(),
             start_distance_mm: None,
+            failsafe_timeout_ms: waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS,
         }
     }
 }
@@ -73,6 +83,19 @@ pub enum Refusal {
     /// The session already holds as many commands as it may; try again once they are answered.
     #[error("the robot has not yet answered {0}; try again when it has")]
     Busy(String),
+    /// A stop was asked for while the robot cannot be reached: it is kept, and sent the moment
+    /// the link is back, until the robot's failsafe has certainly stopped it (nothing else is
+    /// sent to the robot meanwhile).
+    #[error(
+        "the robot cannot be reached ({reason}): the stop is sent the moment the link is back, for {:.1} s more, after which the robot's failsafe has stopped it (nothing else is sent to it meanwhile)",
+        *.failsafe_in_ms as f64 / 1000.0
+    )]
+    Unreachable {
+        /// Why the robot cannot be reached.
+        reason: String,
+        /// Time until the robot's failsafe has certainly stopped it, ms.
+        failsafe_in_ms: u64,
+    },
     /// The robot stands too far from the mission's first waypoint to start it.
     #[error(
         "the robot is {distance_mm:.0} mm from the mission's first waypoint, farther than the {limit_mm:.0} mm a start allows: move it there, set its pose, or upload the mission with ?from=robot"
@@ -147,6 +170,7 @@ pub struct SessionCore {
     ids: Box<dyn IdSource>,
     encoder: FrameEncoder,
     pub(super) decoder: FrameDecoder<RobotMessage>,
+    sequence: RobotSequence,
     heartbeat: HeartbeatSchedule,
     liveness: Liveness,
     pub(super) uploads: Uploads,
@@ -168,6 +192,11 @@ pub struct SessionCore {
     pub(super) stats: LinkStats,
     pub(super) rtt_ms: Option<f64>,
     bytes_out: Vec<u8>,
+    /// When the session last wrote a frame other than a stop (what keeps the robot's failsafe
+    /// from firing), if ever.
+    last_other_tx: Option<Millis>,
+    /// When the stop waiting for its answer was first asked for.
+    stop_since: Option<Millis>,
     out: Decisions,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
 }
@@ -190,6 +219,7 @@ impl SessionCore {
             ids,
             encoder: FrameEncoder::new(),
             decoder: FrameDecoder::new(),
+            sequence: RobotSequence::default(),
             heartbeat: HeartbeatSchedule::new(config.heartbeat_ms),
             liveness: Liveness::new(config.link_timeout_ms),
             uploads: Uploads::new(config.upload),
@@ -210,6 +240,8 @@ impl SessionCore {
             stats: LinkStats::default(),
             rtt_ms: None,
             bytes_out: Vec::new(),
+            last_other_tx: None,
+            stop_since: None,
             out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
         }
@@ -257,6 +289,16 @@ impl SessionCore {
         let mut buf = [0u8; MAX_FRAME_LEN];
         match self.encoder.encode(message, &mut buf) {
             Ok(frame) => {
+                let stop = matches!(
+                    message,
+                    GroundMessage::Command {
+                        command: Command::Stop,
+                        ..
+                    }
+                );
+                if !stop {
+                    self.last_other_tx = Some(self.out.now());
+                }
                 self.stats.frames_out += 1;
                 self.stats.bytes_out += frame.len() as u64;
                 self.bytes_out.extend_from_slice(frame);
@@ -274,6 +316,7 @@ impl SessionCore {
         self.transport_open = true;
         self.incompatible = false;
         self.decoder.reset();
+        self.sequence.reset();
         self.liveness.reset();
         self.heartbeat = HeartbeatSchedule::new(self.config.heartbeat_ms);
         self.stats.connects += 1;
@@ -309,7 +352,8 @@ impl SessionCore {
                         continue;
                     }
                     self.liveness.on_frame(now);
-                    self.on_message(now, frame.message);
+                    let fresh = self.sequence.take(frame.seq, now);
+                    self.on_message(now, frame.message, fresh, frame.seq);
                 }
                 Err(FrameError::Version { received, expected }) => {
                     self.mismatch(received, expected)
@@ -400,7 +444,10 @@ impl SessionCore {
         }
     }
 
-    fn on_message(&mut self, now: Millis, message: RobotMessage) {
+    /// Handles a robot message; `fresh` is false for one the robot sent before a frame already
+    /// taken (delayed, reordered or repeated by the link: see [`super::sequence`]), whose
+    /// word on the mission's state is history and changes neither the state nor a run.
+    fn on_message(&mut self, now: Millis, message: RobotMessage, fresh: bool, seq: u8) {
         self.uploads.uploader().on_message(now, &message);
         self.commands.on_message(now, &message);
         match message {
@@ -422,6 +469,9 @@ impl SessionCore {
                 };
                 let rebooted = self.robot.is_some_and(|r| r.boot_id != info.boot_id);
                 if rebooted {
+                    // A new boot numbers its frames from 0 again.
+                    self.sequence.reset();
+                    self.sequence.take(seq, now);
                     let old = self.robot.map_or(Hex(0), |r| r.boot_id);
                     let reason = format!("robot rebooted (boot id {old} → {})", info.boot_id);
                     if self.runs.active().is_some() {
@@ -443,7 +493,9 @@ impl SessionCore {
                 }
                 self.robot = Some(info);
                 self.params = params;
-                self.summary = Some(mission);
+                if fresh || rebooted {
+                    self.summary = Some(mission);
+                }
                 self.want_mission(mission.mission_id);
             }
             RobotMessage::Heartbeat {
@@ -455,12 +507,14 @@ impl SessionCore {
                     self.uploads.uploader().observe_round_trip(u64::from(rtt));
                     self.commands.observe_round_trip(u64::from(rtt));
                 }
-                self.summary = Some(mission);
+                if fresh {
+                    self.summary = Some(mission);
+                }
                 self.want_mission(mission.mission_id);
             }
             RobotMessage::Params(params) => self.params = params,
-            RobotMessage::Telemetry(t) => self.on_telemetry(t),
-            RobotMessage::Event(event) => self.on_event(event),
+            RobotMessage::Telemetry(t) if fresh => self.on_telemetry(t),
+            RobotMessage::Event(event) => self.on_event(event, fresh),
             _ => {}
         }
         if self.robot.is_some() {
@@ -529,7 +583,13 @@ impl SessionCore {
         self.telemetry = Some(t);
     }
 
-    fn on_event(&mut self, event: MissionEvent) {
+    /// A mission event; one that is not `fresh` (sent before a frame already taken) is still
+    /// shown to viewers, but ends or starts no run and changes no state: the newer frame said
+    /// what holds now.
+    fn on_event(&mut self, event: MissionEvent, fresh: bool) {
+        if !fresh {
+            return self.on_late_event(event);
+        }
         let state = match event {
             MissionEvent::Started { .. } => Some(MissionState::Running),
             MissionEvent::Completed { .. } => Some(MissionState::Completed),
@@ -646,7 +706,59 @@ impl SessionCore {
         });
     }
 
+    /// An event the robot sent before a frame already taken: a mission it accepted still names
+    /// what it holds, a waypoint reached still counts for the run, and viewers see it.
+    fn on_late_event(&mut self, event: MissionEvent) {
+        let (kind, mission_id, index) = match event {
+            MissionEvent::Accepted {
+                mission_id,
+                count,
+                crc,
+            } => {
+                if let Some(summary) = self.summary.as_mut() {
+                    *summary = MissionSummary {
+                        mission_id,
+                        count,
+                        crc,
+                        state: summary.state,
+                    };
+                }
+                (MissionEventKind::Accepted, mission_id, None)
+            }
+            MissionEvent::Started { mission_id } => (MissionEventKind::Started, mission_id, None),
+            MissionEvent::WaypointReached { mission_id, index } => {
+                if self.runs.is_running(MissionId::new(mission_id)) {
+                    self.runs.on_waypoint_reached(usize::from(index));
+                }
+                (MissionEventKind::WaypointReached, mission_id, Some(index))
+            }
+            MissionEvent::Completed { mission_id, .. } => {
+                (MissionEventKind::Completed, mission_id, None)
+            }
+            MissionEvent::Aborted { mission_id, .. } => {
+                (MissionEventKind::Aborted, mission_id, None)
+            }
+            MissionEvent::Failsafe { mission_id, .. } => {
+                (MissionEventKind::Failsafe, mission_id, None)
+            }
+            MissionEvent::Stalled {
+                mission_id, target, ..
+            } => (MissionEventKind::Stalled, mission_id, Some(target)),
+            _ => return,
+        };
+        tracing::debug!(robot = %self.name, ?kind, "late mission event: history");
+        self.out.emit(SessionEvent::Mission {
+            event: kind,
+            mission_id: MissionId::new(mission_id),
+            index,
+            detail: Some("delivered late: the robot had already reported what followed".into()),
+        });
+    }
+
     fn collect_outcomes(&mut self) {
+        if self.commands.pending_stop().is_none() {
+            self.stop_since = None;
+        }
         while let Some((id, command, outcome)) = self.commands.poll_outcome() {
             if outcome == CommandOutcome::Answered(AckResult::Done) {
                 match command {
@@ -669,10 +781,13 @@ impl SessionCore {
     /// Runs the timers at `now`: heartbeats (or handshake retries), liveness, retransmissions.
     pub fn poll(&mut self, now: Millis) {
         self.set_now(now);
+        self.expire_stop(now);
         if !self.transport_open || self.incompatible {
+            self.collect_outcomes();
             return;
         }
-        if self.heartbeat.poll(now) {
+        let stopping = self.commands.pending_stop().is_some();
+        if self.heartbeat.poll(now) && !stopping {
             if self.out.recording() {
                 let stats = self.status().stats;
                 self.out.record(RecordEntry::LinkStats(Box::new(stats)));
@@ -694,6 +809,15 @@ impl SessionCore {
                 Some(format!("no frame from the robot for {silent:.1} s")),
             );
         }
+        if stopping {
+            // The stop goes out alone, whatever the link's state, so that the robot either
+            // hears it or hears nothing and its failsafe stops it.
+            while let Some(message) = self.commands.poll_transmit(now) {
+                self.send(&message);
+            }
+            self.collect_outcomes();
+            return;
+        }
         if self.link == LinkState::Connecting {
             return;
         }
@@ -707,10 +831,28 @@ impl SessionCore {
         self.collect_outcomes();
     }
 
+    /// When the robot's failsafe has certainly stopped it, if the stop waiting for its answer
+    /// never reaches it: its failsafe timeout (plus [`FAILSAFE_MARGIN_MS`]) after the last
+    /// frame sent other than the stop (or after the stop was asked for, if none was sent).
+    fn failsafe_certain_at(&self) -> Option<Millis> {
+        let since = self.stop_since?;
+        let heard = self.last_other_tx.unwrap_or(since);
+        Some(heard + u64::from(self.config.failsafe_timeout_ms) + FAILSAFE_MARGIN_MS)
+    }
+
+    /// Gives up the unanswered stop once the robot's failsafe has certainly stopped it.
+    fn expire_stop(&mut self, now: Millis) {
+        if self.failsafe_certain_at().is_some_and(|at| now >= at) {
+            self.commands.expire_stop();
+            self.stop_since = None;
+        }
+    }
+
     /// When [`poll`](Self::poll) must run next, if nothing arrives before.
     pub fn next_deadline(&self) -> Option<Millis> {
+        let stop = self.failsafe_certain_at();
         if !self.transport_open || self.incompatible {
-            return None;
+            return stop;
         }
         let liveness = (self.link == LinkState::Connected)
             .then(|| self.liveness.deadline())
@@ -720,6 +862,7 @@ impl SessionCore {
             liveness,
             self.uploads.poll_timeout(),
             self.commands.poll_timeout(),
+            stop,
         ]
         .into_iter()
         .flatten()
@@ -801,8 +944,15 @@ impl SessionCore {
 
     /// Queues `command` for the robot and returns its id; the outcome comes from
     /// [`take_outcomes`](Self::take_outcomes).
+    ///
+    /// A stop is never refused for pending commands, and is taken even while the robot cannot
+    /// be reached (then it answers [`Refusal::Unreachable`], and the stop is sent the moment
+    /// the link is back, until the robot's failsafe has certainly stopped it).
     pub fn command(&mut self, now: Millis, command: Command) -> Result<u16, Refusal> {
         self.set_now(now);
+        if command == Command::Stop {
+            return self.stop(now);
+        }
         self.require_connected()?;
         if command == Command::Start {
             self.check_start()?;
@@ -812,6 +962,45 @@ impl SessionCore {
         })?;
         self.poll(now);
         Ok(id)
+    }
+
+    fn stop(&mut self, now: Millis) -> Result<u16, Refusal> {
+        if self.incompatible {
+            self.require_connected()?;
+        }
+        let id = self
+            .commands
+            .submit(Command::Stop)
+            .map_err(|error| match error {
+                SubmitError::QueueFull { capacity } => {
+                    Refusal::Busy(format!("{capacity} commands"))
+                }
+            })?;
+        self.stop_since.get_or_insert(now);
+        self.poll(now);
+        match self.require_connected() {
+            Ok(_) => Ok(id),
+            Err(Refusal::NotConnected(reason)) => Err(Refusal::Unreachable {
+                reason,
+                failsafe_in_ms: self
+                    .failsafe_certain_at()
+                    .map_or(0, |at| at.saturating_sub(now)),
+            }),
+            Err(refusal) => Err(refusal),
+        }
+    }
+
+    /// The stop waiting for the robot's answer, for the status.
+    pub fn pending_stop(&self) -> Option<StopView> {
+        let (id, attempts) = self.commands.pending_stop()?;
+        let since = self.stop_since?;
+        let certain = self.failsafe_certain_at()?;
+        Some(StopView {
+            id,
+            attempts,
+            since_unix_ms: self.out.unix_ms() - self.out.now() + since,
+            failsafe_by_unix_ms: self.out.unix_ms() - self.out.now() + certain,
+        })
     }
 
     /// Farthest the robot may stand from waypoint 0 for a start, mm.
