@@ -58,6 +58,13 @@ const MIGRATIONS: &[&str] = &["
 /// Schema version this build writes.
 pub const SCHEMA_VERSION: usize = MIGRATIONS.len();
 
+/// `PRAGMA application_id` of a Waylink run history ("WLNK"), written at every open.
+pub const APPLICATION_ID: i32 = 0x574c_4e4b;
+
+/// The tables of the schema this build writes, which a history of an older daemon (written
+/// before [`APPLICATION_ID`]) is recognised by.
+const TABLES: [&str; 4] = ["link_events", "missions", "runs", "uploads"];
+
 /// The database file's name in the data directory.
 pub const DATABASE_FILE: &str = "waylink.db";
 
@@ -131,23 +138,69 @@ pub struct DamagedRun {
     pub damaged: String,
 }
 
+/// Refuses a database that is not a Waylink run history this build can read: another
+/// program's SQLite file (another application id, or none and other tables), or a history
+/// of a newer schema. A new, empty database and a history written before the application id
+/// pass.
+fn check_history(db: &Connection) -> Result<(), StoreError> {
+    let application: i32 = db.query_row("PRAGMA application_id", [], |row| row.get(0))?;
+    let version: usize = db.query_row("PRAGMA user_version", [], |row| row.get(0))?;
+    let mut statement = db.prepare(
+        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name",
+    )?;
+    let tables = statement
+        .query_map([], |row| row.get::<_, String>(0))?
+        .collect::<rusqlite::Result<Vec<_>>>()?;
+    let ours = match application {
+        APPLICATION_ID => true,
+        0 if version == 0 => tables.is_empty(),
+        0 => TABLES.iter().all(|table| tables.iter().any(|t| t == table)),
+        _ => false,
+    };
+    if !ours {
+        let found = if tables.is_empty() {
+            "no tables".to_string()
+        } else {
+            format!("the tables {}", tables.join(", "))
+        };
+        return Err(StoreError::Corrupt(format!(
+            "{DATABASE_FILE} is an SQLite database but not a Waylink run history (application id {application:#010x}, schema version {version}, {found}); move it away to start a new history"
+        )));
+    }
+    if version > SCHEMA_VERSION {
+        return Err(StoreError::Corrupt(format!(
+            "{DATABASE_FILE} was written by a newer waylinkd (schema version {version}; this one reads up to {SCHEMA_VERSION}): run that version, or move the file away to start a new history"
+        )));
+    }
+    Ok(())
+}
+
 fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
     StoreError::Corrupt(format!("{what}: {error}"))
 }
 
 impl Database {
-    /// Opens (creating if needed) [`DATABASE_FILE`] in the data directory `root`, migrates it
-    /// and checks its integrity; refuses a file that exists but is empty (SQLite would take it
-    /// for a new database). `max_bytes` caps the database's size: a write past it fails as on a
-    /// full disk.
+    /// Opens (creating if needed) [`DATABASE_FILE`] in the data directory `root`, checks that
+    /// it is a Waylink run history ([`check_history`]), migrates it and checks its integrity.
+    /// Refuses a file that exists but is empty (SQLite would take it for a new database),
+    /// with or without a write-ahead log beside it. `max_bytes` caps the database's size: a
+    /// write past it fails as on a full disk.
     pub fn open(root: &Path, max_bytes: Option<u64>) -> Result<Self, StoreError> {
         let path = root.join(DATABASE_FILE);
         let len = |path: &Path| std::fs::metadata(path).map(|m| m.len()).ok();
         let wal = root.join(format!("{DATABASE_FILE}-wal"));
-        if len(&path) == Some(0) && len(&wal).unwrap_or(0) == 0 {
-            return Err(StoreError::Corrupt(format!(
-                "{DATABASE_FILE} is empty (0 bytes) where a run history was expected; move it away to start a new history"
-            )));
+        if len(&path) == Some(0) {
+            // SQLite writes the database's first page before any write-ahead log, so an empty
+            // file beside a log was cut off after the fact; opening it would replay the log
+            // onto nothing and show an empty history.
+            return Err(StoreError::Corrupt(match len(&wal).filter(|&n| n > 0) {
+                Some(n) => format!(
+                    "{DATABASE_FILE} is empty (0 bytes) but its write-ahead log {DATABASE_FILE}-wal holds {n} bytes: the database was truncated after an unclean stop; restore {DATABASE_FILE} from a backup, or move both files away to start a new history"
+                ),
+                None => format!(
+                    "{DATABASE_FILE} is empty (0 bytes) where a run history was expected; move it away to start a new history"
+                ),
+            }));
         }
         let mut db = Connection::open(&path)?;
         db.pragma_update(None, "journal_mode", "WAL")?;
@@ -159,6 +212,7 @@ impl Database {
                 "the integrity check reported {report}"
             )));
         }
+        check_history(&db)?;
         let version: usize = db.query_row("PRAGMA user_version", [], |row| row.get(0))?;
         for (index, migration) in MIGRATIONS.iter().enumerate().skip(version) {
             let tx = db.transaction()?;
@@ -167,6 +221,7 @@ impl Database {
             tx.commit()?;
             tracing::info!(version = index + 1, "database migrated");
         }
+        db.pragma_update(None, "application_id", APPLICATION_ID)?;
         if let Some(bytes) = max_bytes {
             let page: u64 = db.query_row("PRAGMA page_size", [], |row| row.get(0))?;
             db.pragma_update(None, "max_page_count", (bytes / page).max(1))?;
@@ -525,6 +580,107 @@ mod tests {
             0,
             "the file is left as found"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn refusal(dir: &Path) -> String {
+        Database::open(dir, None)
+            .err()
+            .expect("refused")
+            .to_string()
+    }
+
+    #[test]
+    fn an_empty_database_file_beside_a_write_ahead_log_is_refused() {
+        let (dir, cut) = (temp(), temp());
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::create_dir_all(&cut).unwrap();
+        let mut db = Database::open(&dir, None).unwrap();
+        let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
+        for tag in [1, 2] {
+            let report = RunScorer::new(
+                RunId::new(5, tag),
+                "emu",
+                MissionId::new(1),
+                path.clone(),
+                40.0,
+                5,
+            )
+            .finish(RunOutcome::Completed, None, None, 6);
+            db.add_run(&report).unwrap();
+        }
+        // What a kill -9 leaves (the log not checkpointed), with the database then cut to 0.
+        let wal = format!("{DATABASE_FILE}-wal");
+        std::fs::copy(dir.join(&wal), cut.join(&wal)).unwrap();
+        std::fs::write(cut.join(DATABASE_FILE), b"").unwrap();
+        let error = refusal(&cut);
+        assert!(
+            error.contains(
+                "waylink.db is empty (0 bytes) but its write-ahead log waylink.db-wal holds"
+            ),
+            "{error}"
+        );
+        assert_eq!(std::fs::metadata(cut.join(DATABASE_FILE)).unwrap().len(), 0);
+        assert!(
+            std::fs::metadata(cut.join(&wal)).unwrap().len() > 0,
+            "the log is left as found"
+        );
+        drop(db);
+        std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::remove_dir_all(&cut).unwrap();
+    }
+
+    #[test]
+    fn another_programs_sqlite_file_is_refused_with_what_was_found() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        let foreign = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+        foreign
+            .execute_batch(
+                "CREATE TABLE photos (id INTEGER PRIMARY KEY, data BLOB); PRAGMA user_version = 3;",
+            )
+            .unwrap();
+        drop(foreign);
+        let error = refusal(&dir);
+        assert!(
+            error.contains("waylink.db is an SQLite database but not a Waylink run history (application id 0x00000000, schema version 3, the tables photos)"),
+            "{error}"
+        );
+        let foreign = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+        foreign
+            .execute_batch("PRAGMA application_id = 1234; PRAGMA user_version = 1;")
+            .unwrap();
+        drop(foreign);
+        let error = refusal(&dir);
+        assert!(error.contains("application id 0x000004d2"), "{error}");
+        let tables: i64 = Connection::open(dir.join(DATABASE_FILE))
+            .unwrap()
+            .query_row("SELECT COUNT(*) FROM sqlite_master", [], |row| row.get(0))
+            .unwrap();
+        assert_eq!(tables, 1, "nothing was added to the foreign file");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_history_of_a_newer_schema_is_refused_and_an_older_daemons_is_taken() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        drop(Database::open(&dir, None).unwrap());
+        let db = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+        // A history written before the application id was.
+        db.execute_batch("PRAGMA application_id = 0").unwrap();
+        drop(db);
+        drop(Database::open(&dir, None).unwrap());
+        let db = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+        let id: i32 = db
+            .query_row("PRAGMA application_id", [], |row| row.get(0))
+            .unwrap();
+        assert_eq!(id, APPLICATION_ID, "stamped");
+        db.execute_batch(&format!("PRAGMA user_version = {}", SCHEMA_VERSION + 1))
+            .unwrap();
+        drop(db);
+        let error = refusal(&dir);
+        assert!(error.contains("written by a newer waylinkd"), "{error}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
