@@ -21,8 +21,10 @@ use crate::session::core::SessionConfig;
 use crate::session::task::{SessionError, SessionHandle, spawn_session};
 use crate::store::{Store, StoreError};
 
-/// Longest wait at shutdown for the sessions to finish (they hand the store what they hold).
-const SESSION_STOP: Duration = Duration::from_secs(3);
+/// Longest wait at shutdown for the sessions to finish: to stop their driving robots
+/// ([`crate::session::task::STOP_ACK_WAIT`]) and hand the store what they hold
+/// ([`crate::session::outbox::DRAIN_LIMIT`]).
+const SESSION_STOP: Duration = Duration::from_secs(5);
 /// Longest wait at shutdown for the store to write what was queued.
 const STORE_DRAIN: Duration = Duration::from_secs(5);
 

@@ -1,5 +1,6 @@
 //! The `waylinkd` binary: starts, serves, logs its URL (as text without colours on a pipe, or
-//! as JSON lines), and exits 0 on SIGTERM and SIGINT.
+//! as JSON lines), and exits 0 on SIGTERM and SIGINT, having stopped a driving robot and
+//! stored its run as interrupted.
 
 use std::cell::RefCell;
 use std::io::{BufRead, BufReader};
@@ -57,10 +58,19 @@ impl Log {
 /// runs (given its HTTP address and its log), then sends `signal`, expects a clean exit and
 /// returns the log.
 fn run_and_signal(signal: i32, args: &[&str], check: impl FnOnce(&str, &Log)) -> Log {
-    let dir = common::TempDir::new("binary");
+    run_and_signal_in(&common::TempDir::new("binary").0, signal, args, check)
+}
+
+/// [`run_and_signal`] with the data directory `dir`, which stays.
+fn run_and_signal_in(
+    dir: &std::path::Path,
+    signal: i32,
+    args: &[&str],
+    check: impl FnOnce(&str, &Log),
+) -> Log {
     let mut child = Command::new(env!("CARGO_BIN_EXE_waylinkd"))
         .args(["--listen", "127.0.0.1:0", "--data-dir"])
-        .arg(&dir.0)
+        .arg(dir)
         .args(args)
         .env("RUST_LOG", "info")
         .env_remove("NO_COLOR")
@@ -126,6 +136,85 @@ fn http_head(addr: &str, request: &str) -> String {
     let mut body = vec![0u8; length];
     std::io::Read::read_exact(&mut stream, &mut body).unwrap();
     text + &String::from_utf8_lossy(&body)
+}
+
+/// Sends `method path` with a JSON `body` (if any) and returns the response.
+fn http(addr: &str, method: &str, path: &str, body: Option<&str>) -> String {
+    let body = body.unwrap_or("");
+    http_head(
+        addr,
+        &format!(
+            "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        ),
+    )
+}
+
+/// Polls `GET /api/robots/{robot}` until its JSON satisfies `condition`, for at most 20 s.
+fn wait_robot(
+    addr: &str,
+    robot: &str,
+    what: &str,
+    condition: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let response = http(addr, "GET", &format!("/api/robots/{robot}"), None);
+        let body = response.split("\r\n\r\n").nth(1).unwrap_or("");
+        if let Ok(status) = serde_json::from_str::<serde_json::Value>(body)
+            && condition(&status)
+        {
+            return status;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{robot} not {what} within 20 s: {response}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A robot on TCP, hosted here by the robot emulator's library: waylinkd reaches it at
+/// `tcp:{addr}` as any networked robot.
+struct TcpRobot {
+    addr: std::net::SocketAddr,
+    runtime: tokio::runtime::Runtime,
+    stop: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<Box<waylink_robot::link::EmulatedFirmware>>,
+}
+
+impl TcpRobot {
+    fn start(options: &str) -> Self {
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        let (firmware, link) = waylink_robot::options::EmulatorOptions::from_key_values(options)
+            .unwrap()
+            .boot()
+            .unwrap();
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let (addr, task) = runtime.block_on(async {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let (robot, task) = waylink_robot::link::spawn_robot(firmware, link, stopped);
+            let addr = listener.local_addr().unwrap();
+            tokio::spawn(async move {
+                while let Ok((stream, _)) = listener.accept().await {
+                    robot.connect(stream).await;
+                }
+            });
+            (addr, task)
+        });
+        Self {
+            addr,
+            runtime,
+            stop,
+            task,
+        }
+    }
+
+    /// Stops the robot and hands back its firmware, to look at.
+    fn finish(self) -> Box<waylink_robot::link::EmulatedFirmware> {
+        self.stop.send_replace(true);
+        self.runtime.block_on(self.task).unwrap()
+    }
 }
 
 fn health(addr: &str, _log: &Log) {
@@ -291,4 +380,50 @@ fn plans_from_a_file_and_reports_impossible_requests() {
     assert_eq!(output.status.code(), Some(1), "an error, not an abort");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("at most 100000 mm"), "{stderr}");
+}
+
+#[test]
+fn sigterm_during_a_run_stops_the_robot_and_stores_the_run_interrupted() {
+    let dir = common::TempDir::new("shutdown");
+    // The robot's own failsafe would stop it only after a minute of silence.
+    let robot = TcpRobot::start("speed=1,telemetry_hz=50,failsafe_timeout=60000");
+    let target = format!("r1=tcp:{}", robot.addr);
+    let mut run = String::new();
+    let log = run_and_signal_in(&dir.0, 15, &["--robot", &target], |addr, _| {
+        wait_robot(addr, "r1", "connected", |s| s["link"] == "connected");
+        let mission = common::rectangle().to_string();
+        let answer = http(addr, "PUT", "/api/robots/r1/mission", Some(&mission));
+        assert!(answer.starts_with("HTTP/1.1 202"), "{answer}");
+        wait_robot(addr, "r1", "ready", |s| s["mission"]["state"] == "ready");
+        let answer = http(addr, "POST", "/api/robots/r1/start", None);
+        assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+        let running = wait_robot(addr, "r1", "running", |s| s["run_id"].is_string());
+        run = running["run_id"].as_str().unwrap().to_string();
+    })
+    .all();
+    let firmware = robot.finish();
+    assert_eq!(
+        firmware.state(),
+        waylink_protocol::MissionState::Aborted,
+        "the robot was stopped: {log:#?}"
+    );
+    assert!(
+        log.iter()
+            .any(|line| line.contains("the robot acknowledged the stop")),
+        "{log:#?}"
+    );
+    let db = rusqlite::Connection::open(dir.0.join("waylink.db")).unwrap();
+    let (outcome, report): (String, String) = db
+        .query_row(
+            "SELECT outcome, report FROM runs WHERE id = ?1",
+            [&run],
+            |row| Ok((row.get(0)?, row.get(1)?)),
+        )
+        .unwrap_or_else(|error| panic!("run {run} is stored ({error}): {log:#?}"));
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert_eq!(outcome, "interrupted");
+    assert_eq!(report["reason"], "the ground station shut down");
+    let recording = format!("{run}.mcap");
+    assert_eq!(report["recording"], recording.as_str());
+    assert!(dir.0.join("recordings").join(&recording).is_file());
 }

@@ -28,6 +28,9 @@ use crate::ids::{Hex, IdSource, MissionId, RunId};
 use crate::mission::{KnownMissions, StoredMission};
 use crate::runs::RunOutcome;
 
+/// The reason of a run ended by the daemon's shutdown.
+pub const SHUT_DOWN: &str = "the ground station shut down";
+
 /// Mission ids drawn at most for one upload before it is refused.
 const MISSION_ID_DRAWS: usize = 64;
 
@@ -812,6 +815,31 @@ impl SessionCore {
         })?;
         self.poll(now);
         Ok(id)
+    }
+
+    /// At shutdown, at `now`: sends a stop if the robot drives (or pauses) a mission, and ends
+    /// the run in progress as interrupted ([`SHUT_DOWN`]), closing its recording. The stop's
+    /// command id, whose outcome comes from [`take_outcomes`](Self::take_outcomes); `None` if
+    /// there was nothing to stop; or why no stop could be sent.
+    pub fn shut_down(&mut self, now: Millis) -> Result<Option<u16>, Refusal> {
+        self.set_now(now);
+        let driving = self.runs.active().is_some()
+            || matches!(
+                self.summary.map(|s| s.state),
+                Some(MissionState::Running | MissionState::Paused)
+            );
+        let stop = if driving {
+            self.command(now, Command::Stop).map(Some)
+        } else {
+            Ok(None)
+        };
+        self.runs.end(
+            &mut self.out,
+            RunOutcome::Interrupted,
+            Some(SHUT_DOWN.into()),
+            None,
+        );
+        stop
     }
 
     /// Farthest the robot may stand from waypoint 0 for a start, mm.

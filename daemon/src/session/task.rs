@@ -36,6 +36,8 @@ pub const BACKOFF_START: Duration = Duration::from_millis(250);
 pub const BACKOFF_CAP: Duration = Duration::from_secs(5);
 /// Longest wait for a transport to open or a write to complete.
 const IO_TIMEOUT: Duration = Duration::from_secs(5);
+/// Longest wait at shutdown for a driving robot to acknowledge its stop.
+pub const STOP_ACK_WAIT: Duration = Duration::from_secs(2);
 /// Events kept for slow WebSocket clients before they are told they missed some.
 const EVENT_BACKLOG: usize = 1024;
 
@@ -139,9 +141,12 @@ enum Connector {
     Tcp {
         target: String,
     },
+    /// An in-process robot, which runs until `_stop` is dropped with the connector: after
+    /// the session has stopped it at shutdown.
     #[cfg(feature = "emulator")]
     Emulator {
         robot: RobotHandle,
+        _stop: watch::Sender<bool>,
     },
     Replay {
         rx: Arc<Vec<(u64, Vec<u8>)>>,
@@ -151,12 +156,7 @@ enum Connector {
 
 impl Connector {
     /// The connector for `address`, and the mission a replayed recording drove.
-    fn new(
-        address: &Address,
-        shutdown: &watch::Receiver<bool>,
-    ) -> Result<(Self, Option<StoredMission>), SessionError> {
-        #[cfg(not(feature = "emulator"))]
-        let _ = shutdown;
+    fn new(address: &Address) -> Result<(Self, Option<StoredMission>), SessionError> {
         let mut mission = None;
         let connector = match address {
             Address::Serial { path, baud } => Self::Serial {
@@ -169,8 +169,9 @@ impl Connector {
             #[cfg(feature = "emulator")]
             Address::Emulator(options) => {
                 let (firmware, link) = options.boot()?;
-                let (robot, _task) = spawn_robot(firmware, link, shutdown.clone());
-                Self::Emulator { robot }
+                let (stop, stopped) = watch::channel(false);
+                let (robot, _task) = spawn_robot(firmware, link, stopped);
+                Self::Emulator { robot, _stop: stop }
             }
             Address::Replay { file, speed } => {
                 let replay = crate::recording::read_replay(file)?;
@@ -198,7 +199,7 @@ impl Connector {
                 Ok(Box::new(stream))
             }
             #[cfg(feature = "emulator")]
-            Self::Emulator { robot } => {
+            Self::Emulator { robot, .. } => {
                 let (ours, theirs) = tokio::io::duplex(64 * 1024);
                 if !robot.connect(theirs).await {
                     return Err(io::Error::other("the emulated robot has stopped"));
@@ -247,7 +248,7 @@ pub fn spawn_session(
     store: Store,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(SessionHandle, tokio::task::JoinHandle<()>), SessionError> {
-    let (connector, replayed) = Connector::new(address, &shutdown)?;
+    let (connector, replayed) = Connector::new(address)?;
     let mut core = SessionCore::new(
         name,
         &address.to_string(),
@@ -286,6 +287,8 @@ pub fn spawn_session(
         pending: HashMap::new(),
         published_seq: 0,
         shutdown,
+        stopping: None,
+        stopped: None,
     };
     let task = tokio::spawn(shell.run(connector));
     Ok((handle, task))
@@ -305,6 +308,10 @@ struct Shell {
     pending: HashMap<u16, oneshot::Sender<Result<CommandOutcome, Refusal>>>,
     published_seq: u64,
     shutdown: watch::Receiver<bool>,
+    /// At shutdown: the stop sent to the robot and when waiting for its acknowledgement ends.
+    stopping: Option<(u16, Instant)>,
+    /// The outcome of that stop, once it came.
+    stopped: Option<CommandOutcome>,
 }
 
 enum Ended {
@@ -344,6 +351,9 @@ impl Shell {
             self.mission.send_replace(mission);
         }
         for (id, _, outcome) in self.core.take_outcomes() {
+            if self.stopping.is_some_and(|(stop, _)| stop == id) {
+                self.stopped = Some(outcome);
+            }
             if let Some(reply) = self.pending.remove(&id) {
                 let _ = reply.send(Ok(outcome));
             }
@@ -404,20 +414,65 @@ impl Shell {
         }
     }
 
-    /// Runs the session until shutdown, then hands the store what it still holds.
+    /// Runs the session until shutdown (which stops a driving robot and ends its run), then
+    /// hands the store what it still holds.
     async fn run(mut self, connector: Connector) {
-        self.run_until_shutdown(connector).await;
+        self.run_until_shutdown(&connector).await;
+        drop(connector);
         self.publish();
         self.outbox.drain().await;
     }
 
-    async fn run_until_shutdown(&mut self, connector: Connector) {
+    /// At shutdown: stops the robot if it drives, and ends its run as interrupted. Returns
+    /// when the robot's acknowledgement is to be awaited until, or `None` if there is none
+    /// to wait for (nothing to stop, or no stop could be sent, which is logged).
+    fn begin_shutdown(&mut self) -> Option<Instant> {
+        let now = self.now();
+        let stop = self.core.shut_down(now);
+        self.publish();
+        let robot = self.core.name.clone();
+        match stop {
+            Ok(Some(id)) => {
+                let until = Instant::now() + STOP_ACK_WAIT;
+                tracing::info!(%robot, "shutting down: stop sent to the driving robot");
+                self.stopping = Some((id, until));
+                Some(until)
+            }
+            Ok(None) => None,
+            Err(refusal) => {
+                tracing::error!(%robot, %refusal, "shutting down: no stop could be sent; the robot may drive on until its failsafe stops it");
+                None
+            }
+        }
+    }
+
+    /// Logs how the shutdown's stop ended: `outcome`, or `None` if none came (`why`).
+    fn end_shutdown(&self, outcome: Option<CommandOutcome>, why: &str) -> Ended {
+        let robot = &self.core.name;
+        match outcome {
+            Some(CommandOutcome::Answered(_)) => {
+                tracing::info!(%robot, "shutting down: the robot acknowledged the stop");
+            }
+            Some(other) => {
+                tracing::error!(%robot, outcome = ?other, "shutting down: the robot did not acknowledge the stop; it may drive on until its failsafe stops it");
+            }
+            None => {
+                tracing::error!(%robot, "shutting down: the robot did not acknowledge the stop ({why}); it may drive on until its failsafe stops it");
+            }
+        }
+        Ended::Shutdown
+    }
+
+    async fn run_until_shutdown(&mut self, connector: &Connector) {
         let mut backoff = BACKOFF_START;
         loop {
             self.publish();
             let opened = tokio::select! {
                 opened = tokio::time::timeout(IO_TIMEOUT, connector.open()) => opened,
-                _ = self.shutdown.changed() => return,
+                _ = self.shutdown.changed() => {
+                    self.begin_shutdown();
+                    return;
+                }
             };
             let reason = match opened {
                 Ok(Ok(stream)) => {
@@ -427,6 +482,10 @@ impl Shell {
                     self.core.on_connected(now);
                     match self.serve(stream).await {
                         Ended::Shutdown => return,
+                        Ended::Link(reason) if self.stopping.is_some() => {
+                            self.end_shutdown(None, &reason);
+                            return;
+                        }
                         Ended::Link(reason) => reason,
                     }
                 }
@@ -449,7 +508,10 @@ impl Shell {
                     Some(permit) = self.outbox.room(), if self.outbox.is_waiting() => {
                         self.outbox.send_held(permit);
                     }
-                    _ = self.shutdown.changed() => return,
+                    _ = self.shutdown.changed() => {
+                        self.begin_shutdown();
+                        return;
+                    }
                 }
                 self.publish();
             }
@@ -474,15 +536,26 @@ impl Shell {
                 }
             }
             self.publish();
+            if let Some(outcome) = self.stopped.take() {
+                return self.end_shutdown(Some(outcome), "");
+            }
             let deadline = self
                 .core
                 .next_deadline()
                 .map(|at| self.start + Duration::from_millis(at));
+            let stop_wait = self.stopping.map(|(_, until)| until);
             tokio::select! {
-                // A shutdown also stops in-process emulators: see it before their closed link.
-                // The robot's bytes come last, so a chatty robot starves nothing else.
+                // A shutdown comes first; the robot's bytes come last, so a chatty robot
+                // starves nothing else.
                 biased;
-                _ = self.shutdown.changed() => return Ended::Shutdown,
+                _ = self.shutdown.changed(), if stop_wait.is_none() => {
+                    if self.begin_shutdown().is_none() {
+                        return Ended::Shutdown;
+                    }
+                }
+                () = sleep_until_or_never(stop_wait) => {
+                    return self.end_shutdown(None, &format!("no answer within {} s", STOP_ACK_WAIT.as_secs()));
+                }
                 Some((id, answer)) = self.loaded.recv() => self.on_loaded(id, answer),
                 Some(permit) = self.outbox.room(), if self.outbox.is_waiting() => {
                     self.outbox.send_held(permit);
