@@ -389,3 +389,99 @@ async fn a_run_finished_on_a_full_disk_is_shown_not_saved_and_saved_on_retry() {
         .unwrap();
     assert_eq!(stored, 1, "the report is in the database");
 }
+
+#[tokio::test]
+async fn a_recording_without_a_run_is_named_in_the_log_and_in_healthz_at_start() {
+    use waylinkd::ids::{MissionId, RunId};
+    use waylinkd::runs::{RunOutcome, RunScorer};
+    let dir = temp_dir("orphan");
+    std::fs::create_dir_all(dir.join("recordings")).unwrap();
+    let mut db = waylinkd::store::db::Database::open(&dir, None).unwrap();
+    let path = vec![
+        waylink_firmware::Point { x: 0.0, y: 0.0 },
+        waylink_firmware::Point { x: 100.0, y: 0.0 },
+    ];
+    let report = RunScorer::new(RunId::new(5, 1), "emu", MissionId::new(1), path, 40.0, 5).finish(
+        RunOutcome::Completed,
+        None,
+        None,
+        6,
+    );
+    db.add_run(&report).unwrap();
+    drop(db);
+    // The stored run's recording, and one of a run the daemon never ended (a kill -9).
+    let stored = format!("{}.mcap", report.id);
+    std::fs::write(dir.join("recordings").join(&stored), b"mcap").unwrap();
+    std::fs::write(dir.join("recordings/0019b1a2c3d4e5f6a.mcap"), b"mcap").unwrap();
+    let d = TestDaemon::start_in(dir, &[("emu", "emulator:")], None, |_| {}).await;
+    let (code, health) = d.get("/healthz").await;
+    assert_eq!(code, StatusCode::OK);
+    assert_eq!(health["status"], "degraded", "{health}");
+    let reason = health["reasons"][0].as_str().unwrap();
+    assert!(
+        reason.starts_with("1 recording(s) in the recordings folder belong to no stored run"),
+        "{reason}"
+    );
+    assert!(reason.contains("0019b1a2c3d4e5f6a.mcap"), "{reason}");
+    assert!(!reason.contains(&stored), "{reason}");
+}
+
+#[tokio::test]
+async fn an_upload_the_full_history_cannot_keep_answers_507_and_sends_nothing() {
+    let d = TestDaemon::start_with(
+        &[("emu", "emulator:speed=20,telemetry_hz=200")],
+        None,
+        |s| s.database_max_bytes = Some(1 << 20),
+    )
+    .await;
+    d.connected("emu").await;
+    // Another program fills the database up to its limit.
+    let filler = rusqlite::Connection::open(d.dir.join("waylink.db")).unwrap();
+    filler
+        .execute_batch(
+            "CREATE TABLE filler (b BLOB); INSERT INTO filler VALUES (zeroblob(2097152));",
+        )
+        .unwrap();
+    // The first upload finds the database full (its waypoints need pages the limit does not
+    // give): its mission is held, and /healthz says so.
+    let zigzag: Vec<_> = (0..300)
+        .map(|i| json!({"x": 200 + (i % 20) * 20, "y": 200 + (i / 20) * 20}))
+        .collect();
+    let (code, first) = d
+        .put_json("/api/robots/emu/mission", &json!({ "waypoints": zigzag }))
+        .await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{first}");
+    let first = first["mission_id"].as_str().unwrap().to_string();
+    let health = health_becomes(&d, "degraded").await;
+    let reason = health["reasons"][0].as_str().unwrap();
+    assert!(
+        reason.starts_with("1 uploaded mission(s) not stored") && reason.contains("full"),
+        "{health}"
+    );
+    d.wait_for("emu", 10, "ready", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    // Every further upload is refused before anything goes to the robot.
+    let (code, body) = d
+        .put_json(
+            "/api/robots/emu/mission",
+            &json!({"waypoints": [{"x": 200, "y": 200}, {"x": 300, "y": 200}]}),
+        )
+        .await;
+    assert_eq!(code, StatusCode::INSUFFICIENT_STORAGE, "{body}");
+    let error = body["error"].as_str().unwrap();
+    assert!(error.contains("nothing was sent to the robot"), "{error}");
+    let status = d.session("emu").status();
+    let upload = status.mission.upload.unwrap();
+    assert_eq!(upload.mission_id.to_string(), first, "no new upload");
+    // Room again: the held mission is stored on retry, and uploads are taken again.
+    filler.execute_batch("DELETE FROM filler").unwrap();
+    health_becomes(&d, "ok").await;
+    let stored: i64 = filler
+        .query_row("SELECT COUNT(*) FROM missions", [], |row| row.get(0))
+        .unwrap();
+    assert_eq!(stored, 1, "the held mission is in the database");
+    let (code, body) = d.put_json("/api/robots/emu/mission", &rectangle()).await;
+    assert_eq!(code, StatusCode::ACCEPTED, "{body}");
+}

@@ -55,6 +55,7 @@ impl From<Refusal> for ApiError {
             Refusal::NotConnected(_) | Refusal::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
             Refusal::Conflict(_) | Refusal::TooFar { .. } => StatusCode::CONFLICT,
             Refusal::OverCapacity { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            Refusal::Unstorable(_) => StatusCode::INSUFFICIENT_STORAGE,
         };
         let detail = match &refusal {
             Refusal::OverCapacity { count, capacity } => {

@@ -76,6 +76,9 @@ pub enum Refusal {
     /// The session already holds as many commands as it may; try again once they are answered.
     #[error("the robot has not yet answered {0}; try again when it has")]
     Busy(String),
+    /// The run history cannot store the mission (a full disk): nothing was sent.
+    #[error("{0}")]
+    Unstorable(String),
     /// The robot stands too far from the mission's first waypoint to start it.
     #[error(
         "the robot is {distance_mm:.0} mm from the mission's first waypoint, farther than the {limit_mm:.0} mm a start allows: move it there, set its pose, or upload the mission with ?from=robot"

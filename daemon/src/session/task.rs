@@ -392,7 +392,11 @@ impl Shell {
                 from_robot,
                 reply,
             } => {
-                let points = if from_robot {
+                // A mission the history cannot keep is not sent (its runs could not be
+                // scored after a restart); the check reads memory, never the disk.
+                let points = if let Some(reason) = self.outbox.store().refusing_uploads() {
+                    Err(Refusal::Unstorable(reason))
+                } else if from_robot {
                     self.core.begin_at_robot(points)
                 } else {
                     Ok(points)

@@ -337,6 +337,13 @@ impl Database {
         self.damaged.len()
     }
 
+    /// The ids of every stored run, damaged rows included.
+    pub fn run_ids(&self) -> Result<HashSet<String>, StoreError> {
+        let mut statement = self.db.prepare("SELECT id FROM runs")?;
+        let ids = statement.query_map([], |row| row.get::<_, String>(0))?;
+        Ok(ids.collect::<rusqlite::Result<_>>()?)
+    }
+
     /// Number of stored runs.
     pub fn run_count(&self) -> Result<usize, StoreError> {
         let count: i64 = self

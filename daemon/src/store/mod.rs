@@ -100,9 +100,13 @@ pub const MAX_UNSAVED: usize = 64;
 /// listed by the API and retried every [`RETRY_EVERY`] until they are stored.
 type Unsaved = Arc<Mutex<VecDeque<(RunReport, String)>>>;
 
-fn lock(unsaved: &Unsaved) -> std::sync::MutexGuard<'_, VecDeque<(RunReport, String)>> {
-    unsaved
-        .lock()
+/// Uploaded missions the database refused, oldest first, each with its time (Unix ms) and the
+/// reason: kept in memory, found by look-ups and retried with the runs. While any mission or
+/// run waits here, uploads are refused ([`Store::refusing_uploads`]).
+type UnsavedMissions = Arc<Mutex<VecDeque<(Arc<StoredMission>, u64, String)>>>;
+
+fn lock<T>(held: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    held.lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
@@ -115,6 +119,24 @@ pub struct StoreStats {
     pub dropped_records: AtomicU64,
     /// Stored runs whose report does not read back, among those read since the start.
     pub damaged_runs: AtomicU64,
+}
+
+/// Recordings named at most by the note on recordings without a run.
+const ORPHANS_NAMED: usize = 8;
+
+/// The note on recordings of the recordings folder that belong to no stored run, if any.
+fn orphans_note(orphans: &[String]) -> Option<String> {
+    if orphans.is_empty() {
+        return None;
+    }
+    let mut names = orphans[..orphans.len().min(ORPHANS_NAMED)].join(", ");
+    if orphans.len() > ORPHANS_NAMED {
+        names.push_str(&format!(" and {} more", orphans.len() - ORPHANS_NAMED));
+    }
+    Some(format!(
+        "{} recording(s) in the recordings folder belong to no stored run (the daemon stopped during those runs without ending them, e.g. killed): {names}; each replays with --robot NAME=replay:FILE, and this note goes once they are moved out of the folder",
+        orphans.len()
+    ))
 }
 
 /// The file name of run `run`'s recording in the recordings folder.
@@ -130,6 +152,7 @@ pub struct Store {
     stats: Arc<StoreStats>,
     stopped: watch::Receiver<bool>,
     unsaved: Unsaved,
+    unsaved_missions: UnsavedMissions,
     notes: Arc<Vec<String>>,
 }
 
@@ -174,30 +197,44 @@ impl Store {
             source,
         })?;
         let mut notes = Vec::new();
-        if new_history {
-            let orphans = std::fs::read_dir(&recordings)
-                .map_err(|source| StoreError::Io {
-                    what: "cannot read the recordings folder",
-                    source,
-                })?
-                .filter_map(Result::ok)
-                .filter(|entry| entry.path().extension().is_some_and(|e| e == "mcap"))
-                .count();
-            if orphans > 0 {
-                let note = format!(
-                    "no run history database ({}) was found, but the recordings folder holds {orphans} recording(s): a new, empty history was started and the reports of those runs are not in it",
-                    db::DATABASE_FILE
-                );
+        let mut files = std::fs::read_dir(&recordings)
+            .map_err(|source| StoreError::Io {
+                what: "cannot read the recordings folder",
+                source,
+            })?
+            .filter_map(Result::ok)
+            .filter_map(|entry| entry.file_name().into_string().ok())
+            .filter(|name| name.ends_with(".mcap"))
+            .collect::<Vec<_>>();
+        files.sort();
+        if new_history && !files.is_empty() {
+            let note = format!(
+                "no run history database ({}) was found, but the recordings folder holds {} recording(s): a new, empty history was started and the reports of those runs are not in it",
+                db::DATABASE_FILE,
+                files.len()
+            );
+            tracing::warn!("{note}");
+            notes.push(note);
+        }
+        let db = Database::open(root, max_database_bytes)?;
+        if !new_history {
+            let runs = db.run_ids()?;
+            let orphans: Vec<_> = files
+                .into_iter()
+                .filter(|name| !runs.contains(name.trim_end_matches(".mcap")))
+                .collect();
+            if let Some(note) = orphans_note(&orphans) {
                 tracing::warn!("{note}");
                 notes.push(note);
             }
         }
-        let db = Database::open(root, max_database_bytes)?;
         let (queue, ops) = mpsc::channel(capacity.max(1));
         let (stopped_tx, stopped) = watch::channel(false);
         let stats = Arc::new(StoreStats::default());
         let unsaved = Unsaved::default();
+        let unsaved_missions = UnsavedMissions::default();
         let writer = Writer {
+            unsaved_missions: unsaved_missions.clone(),
             db,
             recordings: recordings.clone(),
             open: HashMap::new(),
@@ -236,6 +273,7 @@ impl Store {
             stats,
             stopped,
             unsaved,
+            unsaved_missions,
             notes: Arc::new(notes),
         })
     }
@@ -244,6 +282,15 @@ impl Store {
     /// what was found at start, and finished runs not saved yet.
     pub fn problems(&self) -> Vec<String> {
         let mut problems = (*self.notes).clone();
+        let missions = lock(&self.unsaved_missions);
+        if let Some((_, _, reason)) = missions.back() {
+            problems.push(format!(
+                "{} uploaded mission(s) not stored, kept in memory and retried every {} s (uploads are refused meanwhile): {reason}",
+                missions.len(),
+                RETRY_EVERY.as_secs()
+            ));
+        }
+        drop(missions);
         let unsaved = lock(&self.unsaved);
         if let Some((_, reason)) = unsaved.back() {
             problems.push(format!(
@@ -253,6 +300,21 @@ impl Store {
             ));
         }
         problems
+    }
+
+    /// Why a new mission would not be stored now, if it would not: the database refused
+    /// missions or runs that are held to be retried (a full disk, or `database_max_mib`
+    /// reached). Reads memory only, so an upload checks it without waiting for the disk.
+    pub fn refusing_uploads(&self) -> Option<String> {
+        let missions = lock(&self.unsaved_missions);
+        let runs = lock(&self.unsaved);
+        let reason = missions
+            .back()
+            .map(|(_, _, reason)| reason)
+            .or(runs.back().map(|(_, reason)| reason))?;
+        Some(format!(
+            "the run history cannot store a new mission now ({reason}); nothing was sent to the robot: free disk space or raise database_max_mib, then upload again"
+        ))
     }
 
     /// Finished runs not saved yet.
@@ -405,7 +467,15 @@ impl Store {
 
     /// A mission uploaded earlier, by id.
     pub async fn mission(&self, id: MissionId) -> Result<Option<StoredMission>, StoreError> {
-        self.call(move |db| db.mission(id)).await
+        let unsaved = self.unsaved_missions.clone();
+        self.call(move |db| match db.mission(id)? {
+            Some(mission) => Ok(Some(mission)),
+            None => Ok(lock(&unsaved)
+                .iter()
+                .find(|(mission, _, _)| mission.mission_id == id)
+                .map(|(mission, _, _)| (**mission).clone())),
+        })
+        .await
     }
 
     /// Number of stored runs.
@@ -442,6 +512,7 @@ struct Writer {
     open: HashMap<RunId, Recorder>,
     stats: Arc<StoreStats>,
     unsaved: Unsaved,
+    unsaved_missions: UnsavedMissions,
 }
 
 impl Writer {
@@ -464,6 +535,9 @@ impl Writer {
             }
         }
         self.retry_unsaved();
+        for (mission, _, reason) in lock(&self.unsaved_missions).drain(..) {
+            tracing::error!(mission = %mission.mission_id, %reason, "the daemon stops with an uploaded mission not stored");
+        }
         for (report, reason) in lock(&self.unsaved).drain(..) {
             tracing::error!(run = %report.id, %reason, "the daemon stops with a finished run not saved");
         }
@@ -486,8 +560,40 @@ impl Writer {
         Err(error)
     }
 
-    /// Tries again to store the runs the database refused, oldest first, until one fails.
+    /// Stores `mission`; if the database refuses it, keeps it to retry.
+    fn save_mission(&mut self, mission: Arc<StoredMission>, at_ms: u64) -> Result<(), StoreError> {
+        let Err(error) = self.db.add_mission(&mission, at_ms) else {
+            return Ok(());
+        };
+        let mut unsaved = lock(&self.unsaved_missions);
+        if unsaved.len() >= MAX_UNSAVED
+            && let Some((dropped, _, _)) = unsaved.pop_front()
+        {
+            self.stats.write_errors.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(mission = %dropped.mission_id, "too many missions not stored: the oldest is given up");
+        }
+        tracing::error!(mission = %mission.mission_id, %error, "mission not stored: kept in memory and retried; uploads are refused meanwhile");
+        unsaved.push_back((mission, at_ms, error.to_string()));
+        Err(error)
+    }
+
+    /// Tries again to store the missions, then the runs, the database refused, oldest first,
+    /// until one fails.
     fn retry_unsaved(&mut self) {
+        let mut missions = lock(&self.unsaved_missions);
+        while let Some((mission, at_ms, reason)) = missions.front_mut() {
+            match self.db.add_mission(mission, *at_ms) {
+                Ok(()) => {
+                    tracing::info!(mission = %mission.mission_id, "mission stored on retry");
+                    missions.pop_front();
+                }
+                Err(error) => {
+                    *reason = error.to_string();
+                    return;
+                }
+            }
+        }
+        drop(missions);
         let mut unsaved = lock(&self.unsaved);
         while let Some((report, reason)) = unsaved.front_mut() {
             match self.db.add_run(report) {
@@ -505,7 +611,7 @@ impl Writer {
 
     fn persist(&mut self, write: Persist) -> Result<(), StoreError> {
         match write {
-            Persist::Mission { mission, at_ms } => self.db.add_mission(&mission, at_ms),
+            Persist::Mission { mission, at_ms } => self.save_mission(mission, at_ms),
             Persist::Upload { record, at_ms } => self.db.add_upload(&record, at_ms),
             Persist::LinkEvent {
                 robot,
