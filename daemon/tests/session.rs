@@ -658,3 +658,69 @@ fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
     assert!(refused.to_string().contains("1260 mm"), "{refused}");
     assert_eq!(b.robot.state(), MissionState::Ready);
 }
+
+#[test]
+fn a_robot_still_driving_the_mission_of_a_run_ended_at_shutdown_is_stopped_not_taken_up() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.run_until(2000, |b| {
+        b.core.status().mission.state == MissionStateView::Ready
+    });
+    b.core.command(b.now, Command::Start).unwrap();
+    b.run_until(2000, |b| b.core.status().run_id.is_some());
+    let run = b.core.status().run_id.unwrap().to_string();
+    // The daemon shuts down and its stop never reaches the robot.
+    b.cut = true;
+    assert!(
+        b.core.shut_down(b.now).unwrap().is_some(),
+        "a stop was sent"
+    );
+    let ended = b.core.take_effects().into_iter().find_map(|e| match e {
+        Effect::Persist(Persist::FinishRun { report, .. }) => Some(report),
+        _ => None,
+    });
+    let ended = ended.expect("the run ended");
+    assert_eq!(
+        (ended.outcome, ended.reason.as_deref()),
+        (
+            RunOutcome::Interrupted,
+            Some("the ground station shut down")
+        )
+    );
+    b.step();
+    assert_eq!(
+        b.robot.state(),
+        MissionState::Running,
+        "the robot drives on"
+    );
+    // The restarted daemon, told by its store how that run ended, meets the robot mid-run.
+    b.cut = false;
+    b.core = SessionCore::new(
+        "r1",
+        "test",
+        SessionConfig::default(),
+        0,
+        Box::new(RandomIds::seeded(2)),
+    );
+    b.core.left_at_shutdown(run.clone(), id);
+    b.core.on_connected(b.now);
+    b.effects.clear();
+    b.run_until(2000, |b| b.robot.state() == MissionState::Aborted);
+    b.step();
+    let status = b.core.status();
+    assert!(status.run_id.is_none(), "no new run: {status:#?}");
+    assert!(
+        !b.effects
+            .iter()
+            .any(|e| matches!(e, Effect::Persist(Persist::OpenRecording { .. }))),
+        "no recording opened"
+    );
+    let reason = status.mission.reason.unwrap_or_default();
+    assert!(
+        reason.contains(&format!(
+            "whose run {run} ended when the ground station shut down"
+        )),
+        "{reason}"
+    );
+}

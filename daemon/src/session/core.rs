@@ -176,6 +176,9 @@ pub struct SessionCore {
     bytes_out: Vec<u8>,
     out: Decisions,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
+    /// The robot's last run (id, mission) if it ended with the daemon's shutdown: a robot
+    /// found still driving that mission is stopped, not taken up as a new run.
+    left_at_shutdown: Option<(String, MissionId)>,
 }
 
 impl SessionCore {
@@ -218,7 +221,16 @@ impl SessionCore {
             bytes_out: Vec::new(),
             out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
+            left_at_shutdown: None,
         }
+    }
+
+    /// The robot's last run, `run` of `mission`, ended when the ground station shut down (as
+    /// the store found at start): if the robot is found still driving `mission` (its stop did
+    /// not get through), the session stops it rather than score a new run, until a start is
+    /// asked for.
+    pub fn left_at_shutdown(&mut self, run: String, mission: MissionId) {
+        self.left_at_shutdown = Some((run, mission));
     }
 
     /// Makes `mission` known (a replay's mission, read from its recording) and keeps it in
@@ -500,6 +512,19 @@ impl SessionCore {
 
     fn start_run(&mut self, id: MissionId) {
         if self.runs.is_running(id) {
+            return;
+        }
+        if let Some((run, mission)) = self.left_at_shutdown.take()
+            && mission == id
+        {
+            let reason = format!(
+                "the robot was still driving mission {id}, whose run {run} ended when the ground station shut down: it was stopped, not taken up as a new run"
+            );
+            tracing::warn!(robot = %self.name, "{reason}");
+            if let Err(error) = self.commands.submit(Command::Stop) {
+                tracing::error!(robot = %self.name, %error, "cannot queue the stop");
+            }
+            self.notice = Some((MissionStateView::Interrupted, reason));
             return;
         }
         if self.runs.active().is_some() {
@@ -812,6 +837,7 @@ impl SessionCore {
         self.require_connected()?;
         if command == Command::Start {
             self.check_start()?;
+            self.left_at_shutdown = None;
         }
         let id = self.commands.submit(command).map_err(|error| match error {
             SubmitError::QueueFull { capacity } => Refusal::Busy(format!("{capacity} commands")),

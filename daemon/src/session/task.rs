@@ -259,6 +259,9 @@ pub fn spawn_session(
     if let Some(mission) = replayed {
         core.add_mission(mission);
     }
+    if let Some((run, mission)) = store.left_at_shutdown(name) {
+        core.left_at_shutdown(run, mission);
+    }
     let (requests_tx, requests_rx) = mpsc::channel(64);
     let (status_tx, status_rx) = watch::channel(core.status());
     let (poses_tx, poses_rx) = watch::channel(None);

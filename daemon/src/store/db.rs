@@ -7,7 +7,7 @@
 //! versioned (`PRAGMA user_version`) and migrated forward at open; the integrity is checked at
 //! open too.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use rusqlite::{Connection, OptionalExtension, params};
@@ -16,6 +16,7 @@ use super::StoreError;
 use crate::ids::{Hex, MissionId};
 use crate::mission::StoredMission;
 use crate::runs::RunReport;
+use crate::session::core::SHUT_DOWN;
 use crate::session::effect::UploadRecord;
 use crate::session::status::{LinkState, UploadState};
 
@@ -335,6 +336,33 @@ impl Database {
     /// read back whole since).
     pub fn damaged_runs(&self) -> usize {
         self.damaged.len()
+    }
+
+    /// For each robot whose latest run ended with the daemon's shutdown (interrupted, for
+    /// [`SHUT_DOWN`]): that run's id and mission.
+    pub fn left_at_shutdown(&self) -> Result<HashMap<String, (String, MissionId)>, StoreError> {
+        let mut statement = self.db.prepare(
+            "SELECT robot, id, mission_id, report FROM runs AS r WHERE outcome = 'interrupted' AND started_at_ms = (SELECT MAX(started_at_ms) FROM runs WHERE robot = r.robot)",
+        )?;
+        let rows = statement.query_map([], |row| {
+            Ok((
+                row.get::<_, String>(0)?,
+                row.get::<_, String>(1)?,
+                row.get::<_, i64>(2)?,
+                row.get::<_, String>(3)?,
+            ))
+        })?;
+        let mut left = HashMap::new();
+        for row in rows {
+            let (robot, id, mission, report) = row?;
+            let reason = serde_json::from_str::<serde_json::Value>(&report)
+                .ok()
+                .and_then(|report| report["reason"].as_str().map(str::to_string));
+            if reason.as_deref() == Some(SHUT_DOWN) {
+                left.insert(robot, (id, MissionId::new(mission as u32)));
+            }
+        }
+        Ok(left)
     }
 
     /// The ids of every stored run, damaged rows included.

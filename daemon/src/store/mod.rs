@@ -154,6 +154,7 @@ pub struct Store {
     unsaved: Unsaved,
     unsaved_missions: UnsavedMissions,
     notes: Arc<Vec<String>>,
+    left_at_shutdown: Arc<HashMap<String, (String, MissionId)>>,
 }
 
 /// Room for one write in the writer's queue.
@@ -217,6 +218,7 @@ impl Store {
             notes.push(note);
         }
         let db = Database::open(root, max_database_bytes)?;
+        let left_at_shutdown = Arc::new(db.left_at_shutdown()?);
         if !new_history {
             let runs = db.run_ids()?;
             let orphans: Vec<_> = files
@@ -275,6 +277,7 @@ impl Store {
             unsaved,
             unsaved_missions,
             notes: Arc::new(notes),
+            left_at_shutdown,
         })
     }
 
@@ -315,6 +318,12 @@ impl Store {
         Some(format!(
             "the run history cannot store a new mission now ({reason}); nothing was sent to the robot: free disk space or raise database_max_mib, then upload again"
         ))
+    }
+
+    /// Robot `robot`'s run (id, mission) that ended with the daemon's last shutdown, if that
+    /// was its latest run when the store opened.
+    pub fn left_at_shutdown(&self, robot: &str) -> Option<(String, MissionId)> {
+        self.left_at_shutdown.get(robot).cloned()
     }
 
     /// Finished runs not saved yet.
