@@ -231,7 +231,7 @@ async fn a_usb_unplug_and_replug_at_the_same_path_reconnects_and_flies_again() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_daemon_restart_keeps_the_runs_and_picks_up_the_driving_robot() {
+async fn a_daemon_restart_keeps_the_runs_and_its_sigterm_stops_the_driving_robot() {
     let dir = TempDir::new("restart");
     let robot = emulator(
         &dir,
@@ -259,11 +259,11 @@ async fn a_daemon_restart_keeps_the_runs_and_picks_up_the_driving_robot() {
     });
     let (_, finished) = daemon.get("/api/runs").unwrap();
     assert_eq!(finished.as_array().unwrap().len(), 1);
-    // A second run, interrupted by a daemon restart.
+    // A second run, interrupted by a daemon restart: the SIGTERM stops the robot.
     let status = upload(&daemon, &rectangle(), Duration::from_secs(10));
     let mission_id = status["mission"]["mission_id"].clone();
     assert_eq!(daemon.post("/api/robots/r1/start").0, 200);
-    daemon.wait_robot("r1", Duration::from_secs(5), "running", |s| {
+    let running = daemon.wait_robot("r1", Duration::from_secs(5), "running", |s| {
         s["run_id"].is_string()
     });
     daemon.process.signal(15);
@@ -272,28 +272,21 @@ async fn a_daemon_restart_keeps_the_runs_and_picks_up_the_driving_robot() {
     });
     let daemon = serial_daemon(&dir, &pty);
     let (_, runs) = daemon.get("/api/runs").unwrap();
+    let runs = runs.as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{runs:?}");
     assert_eq!(
         runs[0]["id"], finished[0]["id"],
         "the finished run is still there"
     );
-    let picked_up = daemon.wait_robot(
-        "r1",
-        Duration::from_secs(5),
-        "driving the same mission",
-        |s| {
-            s["mission"]["state"] == "running"
-                && s["mission"]["mission_id"] == mission_id
-                && s["run_id"].is_string()
-        },
-    );
-    assert!(picked_up["pose"]["x"].as_f64().unwrap() > 200.0);
-    daemon.wait_robot("r1", Duration::from_secs(30), "completed", |s| {
-        s["mission"]["state"] == "completed"
+    let interrupted = &runs[1];
+    assert_eq!(interrupted["id"], running["run_id"]);
+    assert_eq!(interrupted["outcome"], "interrupted");
+    assert_eq!(interrupted["reason"], "the ground station shut down");
+    assert_eq!(interrupted["mission_id"], mission_id);
+    let stopped = daemon.wait_robot("r1", Duration::from_secs(5), "stopped", |s| {
+        s["mission"]["state"] == "aborted"
     });
-    let (_, runs) = daemon.get("/api/runs").unwrap();
-    let last = runs.as_array().unwrap().last().unwrap();
-    assert_eq!(last["outcome"], "completed");
-    assert_eq!(last["mission_id"], mission_id);
+    assert!(stopped["run_id"].is_null(), "no new run: {stopped}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
