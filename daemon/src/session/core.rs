@@ -29,6 +29,9 @@ use crate::ids::{Hex, IdSource, MissionId, RunId};
 use crate::mission::{KnownMissions, StoredMission};
 use crate::runs::RunOutcome;
 
+/// The reason of a run ended by the daemon's shutdown.
+pub const SHUT_DOWN: &str = "the ground station shut down";
+
 /// Mission ids drawn at most for one upload before it is refused.
 const MISSION_ID_DRAWS: usize = 64;
 
@@ -96,6 +99,9 @@ pub enum Refusal {
         /// Time until the robot's failsafe has certainly stopped it, ms.
         failsafe_in_ms: u64,
     },
+    /// The run history cannot store the mission (a full disk): nothing was sent.
+    #[error("{0}")]
+    Unstorable(String),
     /// The robot stands too far from the mission's first waypoint to start it.
     #[error(
         "the robot is {distance_mm:.0} mm from the mission's first waypoint, farther than the {limit_mm:.0} mm a start allows: move it there, set its pose, or upload the mission with ?from=robot"
@@ -199,6 +205,9 @@ pub struct SessionCore {
     stop_since: Option<Millis>,
     out: Decisions,
     outcomes: Vec<(u16, Command, CommandOutcome)>,
+    /// The robot's last run (id, mission) if it ended with the daemon's shutdown: a robot
+    /// found still driving that mission is stopped, not taken up as a new run.
+    left_at_shutdown: Option<(String, MissionId)>,
 }
 
 impl SessionCore {
@@ -244,7 +253,16 @@ impl SessionCore {
             stop_since: None,
             out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
+            left_at_shutdown: None,
         }
+    }
+
+    /// The robot's last run, `run` of `mission`, ended when the ground station shut down (as
+    /// the store found at start): if the robot is found still driving `mission` (its stop did
+    /// not get through), the session stops it rather than score a new run, until a start is
+    /// asked for.
+    pub fn left_at_shutdown(&mut self, run: String, mission: MissionId) {
+        self.left_at_shutdown = Some((run, mission));
     }
 
     /// Makes `mission` known (a replay's mission, read from its recording) and keeps it in
@@ -548,6 +566,19 @@ impl SessionCore {
 
     fn start_run(&mut self, id: MissionId) {
         if self.runs.is_running(id) {
+            return;
+        }
+        if let Some((run, mission)) = self.left_at_shutdown.take()
+            && mission == id
+        {
+            let reason = format!(
+                "the robot was still driving mission {id}, whose run {run} ended when the ground station shut down: it was stopped, not taken up as a new run"
+            );
+            tracing::warn!(robot = %self.name, "{reason}");
+            if let Err(error) = self.commands.submit(Command::Stop) {
+                tracing::error!(robot = %self.name, %error, "cannot queue the stop");
+            }
+            self.notice = Some((MissionStateView::Interrupted, reason));
             return;
         }
         if self.runs.active().is_some() {
@@ -956,6 +987,7 @@ impl SessionCore {
         self.require_connected()?;
         if command == Command::Start {
             self.check_start()?;
+            self.left_at_shutdown = None;
         }
         let id = self.commands.submit(command).map_err(|error| match error {
             SubmitError::QueueFull { capacity } => Refusal::Busy(format!("{capacity} commands")),
@@ -1001,6 +1033,31 @@ impl SessionCore {
             since_unix_ms: self.out.unix_ms() - self.out.now() + since,
             failsafe_by_unix_ms: self.out.unix_ms() - self.out.now() + certain,
         })
+    }
+
+    /// At shutdown, at `now`: sends a stop if the robot drives (or pauses) a mission, and ends
+    /// the run in progress as interrupted ([`SHUT_DOWN`]), closing its recording. The stop's
+    /// command id, whose outcome comes from [`take_outcomes`](Self::take_outcomes); `None` if
+    /// there was nothing to stop; or why no stop could be sent.
+    pub fn shut_down(&mut self, now: Millis) -> Result<Option<u16>, Refusal> {
+        self.set_now(now);
+        let driving = self.runs.active().is_some()
+            || matches!(
+                self.summary.map(|s| s.state),
+                Some(MissionState::Running | MissionState::Paused)
+            );
+        let stop = if driving {
+            self.command(now, Command::Stop).map(Some)
+        } else {
+            Ok(None)
+        };
+        self.runs.end(
+            &mut self.out,
+            RunOutcome::Interrupted,
+            Some(SHUT_DOWN.into()),
+            None,
+        );
+        stop
     }
 
     /// Farthest the robot may stand from waypoint 0 for a start, mm.
