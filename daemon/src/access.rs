@@ -20,6 +20,9 @@ pub enum Denied {
     /// No `Host` header (HTTP/1.1 requires one).
     #[error("the request has no Host header")]
     NoHost,
+    /// More than one `Host` header (only one may name the daemon).
+    #[error("the request has {0} Host headers; send exactly one")]
+    ManyHosts(usize),
     /// A `Host` header that is not `NAME[:PORT]`.
     #[error("Host `{0}` is not a host name with an optional port")]
     BadHost(String),
@@ -45,7 +48,7 @@ impl Denied {
     /// The HTTP status of the refusal: 400, 421 (Misdirected Request), 403 or 401.
     pub fn status(&self) -> u16 {
         match self {
-            Self::NoHost | Self::BadHost(_) => 400,
+            Self::NoHost | Self::ManyHosts(_) | Self::BadHost(_) => 400,
             Self::ForeignHost(_) => 421,
             Self::ForeignOrigin(_) | Self::CrossSite => 403,
             Self::Token => 401,
@@ -146,6 +149,21 @@ impl HostRules {
         }
     }
 
+    /// Checks the `Host` headers of a request, as they came: exactly one, and it must name
+    /// this daemon ([`Self::check_host`]).
+    pub fn check_hosts<'a>(&self, hosts: impl IntoIterator<Item = &'a [u8]>) -> Result<(), Denied> {
+        let hosts: Vec<&[u8]> = hosts.into_iter().collect();
+        let host = match hosts.as_slice() {
+            [] => None,
+            [host] => Some(
+                std::str::from_utf8(host)
+                    .map_err(|_| Denied::BadHost(String::from_utf8_lossy(host).into_owned()))?,
+            ),
+            many => return Err(Denied::ManyHosts(many.len())),
+        };
+        self.check_host(host)
+    }
+
     /// Checks a state-changing request (a method other than GET, HEAD and OPTIONS, or a
     /// WebSocket upgrade): an `Origin`, when present, must be `http://` or `https://` one of
     /// this daemon's names and ports, and `Sec-Fetch-Site` must not be `cross-site`. Requests
@@ -244,6 +262,24 @@ mod tests {
             );
         }
         assert_eq!(rules.check_host(None), Err(Denied::NoHost));
+    }
+
+    #[test]
+    fn exactly_one_host_header_is_accepted() {
+        let rules = loopback();
+        let good: &[u8] = b"127.0.0.1:8080";
+        assert_eq!(rules.check_hosts([good]), Ok(()));
+        assert_eq!(
+            rules.check_hosts([good, b"evil.example:8080"]),
+            Err(Denied::ManyHosts(2))
+        );
+        assert_eq!(rules.check_hosts([good, good]), Err(Denied::ManyHosts(2)));
+        assert_eq!(Denied::ManyHosts(2).status(), 400);
+        assert_eq!(rules.check_hosts([]), Err(Denied::NoHost));
+        assert!(matches!(
+            rules.check_hosts([b"\xff:8080".as_slice()]),
+            Err(Denied::BadHost(_))
+        ));
     }
 
     #[test]

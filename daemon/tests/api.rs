@@ -695,6 +695,14 @@ async fn a_pose_that_is_not_finite_or_out_of_range_is_refused_and_changes_nothin
             StatusCode::BAD_REQUEST,
         ),
         ("{\"x\": 1e300, \"y\": 0}", StatusCode::UNPROCESSABLE_ENTITY),
+        (
+            "{\"x\": 0, \"y\": 0, \"theta\": 1e39}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+        (
+            "{\"x\": 0, \"y\": 0, \"theta\": -6.3}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
     ];
     for (body, expected) in cases {
         let (code, answer) = d

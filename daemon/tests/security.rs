@@ -171,6 +171,23 @@ async fn a_foreign_host_is_misdirected() {
         .call_with(Method::GET, "/healthz", &[("host", "")], Body::empty())
         .await;
     assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    // A second Host is not ignored, whichever comes first.
+    let own = format!("127.0.0.1:{port}");
+    for hosts in [[own.as_str(), evil.as_str()], [evil.as_str(), own.as_str()]] {
+        let (status, body) = d
+            .call_with(
+                Method::GET,
+                "/api/runs",
+                &[("host", hosts[0]), ("host", hosts[1])],
+                Body::empty(),
+            )
+            .await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{hosts:?}: {body}");
+        assert!(
+            body["error"].as_str().unwrap().contains("2 Host headers"),
+            "{body}"
+        );
+    }
 }
 
 #[tokio::test]

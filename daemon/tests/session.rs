@@ -658,3 +658,39 @@ fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
     assert!(refused.to_string().contains("1260 mm"), "{refused}");
     assert_eq!(b.robot.state(), MissionState::Ready);
 }
+
+#[test]
+fn a_pose_that_is_not_finite_keeps_the_last_finite_one() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.run_until(1000, |b| b.core.status().pose.is_some());
+    let last = b.core.status().pose.unwrap();
+    let mut encoder = FrameEncoder::new();
+    for (i, bad) in [f32::NAN, f32::INFINITY].into_iter().enumerate() {
+        let telemetry = Telemetry {
+            time_ms: last.t_ms + 1 + i as u32,
+            pose: Pose {
+                x: bad,
+                y: 0.0,
+                theta: bad,
+            },
+            v_cmd: 0.0,
+            omega_cmd: 0.0,
+            v_meas: 0.0,
+            omega_meas: 0.0,
+            target_index: 0,
+            mission_id: 0,
+            state: MissionState::Empty,
+            steps_right: 0,
+            steps_left: 0,
+        };
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let frame = encoder
+            .encode(&RobotMessage::Telemetry(telemetry), &mut buf)
+            .unwrap();
+        b.core.on_bytes(b.now, frame);
+        let pose = b.core.status().pose.unwrap();
+        assert_eq!(pose.t_ms, telemetry.time_ms, "the frame was taken");
+        assert_eq!((pose.x, pose.y, pose.theta), (last.x, last.y, last.theta));
+    }
+}

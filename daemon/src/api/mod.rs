@@ -164,7 +164,9 @@ async fn check_request(
     next: Next,
 ) -> Result<Response, ApiError> {
     let headers = request.headers();
-    state.hosts.check_host(header_str(headers, &header::HOST))?;
+    state
+        .hosts
+        .check_hosts(headers.get_all(header::HOST).iter().map(|v| v.as_bytes()))?;
     let safe = matches!(
         *request.method(),
         Method::GET | Method::HEAD | Method::OPTIONS

@@ -29,12 +29,16 @@ pub async fn post(
         })?;
         let pose = session(&state, name)?.status().pose;
         if !fields.contains_key("start") {
-            let pose = pose.ok_or_else(|| {
-                ApiError::new(
-                    StatusCode::CONFLICT,
-                    format!("robot `{name}` has not reported its pose yet; give a `start`"),
-                )
-            })?;
+            let pose = pose
+                .filter(|pose| pose.x.is_finite() && pose.y.is_finite())
+                .ok_or_else(|| {
+                    ApiError::new(
+                        StatusCode::CONFLICT,
+                        format!(
+                            "robot `{name}` has not reported a finite pose yet; give a `start`"
+                        ),
+                    )
+                })?;
             fields.insert("start".into(), json!({ "x": pose.x, "y": pose.y }));
         }
     }

@@ -253,13 +253,15 @@ pub async fn set_pose(
     session(&state, &name)?;
     let pose: PoseBody = json_body(&headers, &body(raw)?)?;
     let limit = waylink_firmware::path::MAX_COORDINATE_MM;
+    let turn = std::f64::consts::TAU;
     if ![pose.x, pose.y, pose.theta].iter().all(|v| v.is_finite())
         || pose.x.abs() > limit
         || pose.y.abs() > limit
+        || pose.theta.abs() > turn
     {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            format!("pose must be finite, |x|, |y| ≤ {limit} mm"),
+            format!("pose must be finite, |x|, |y| ≤ {limit} mm and |theta| ≤ 2π ({turn:.4}) rad"),
         ));
     }
     let theta = waylink_firmware::control::wrap_angle(pose.theta);

@@ -98,8 +98,12 @@ pub fn admit(head: &[u8], token: Option<&str>, hosts: &HostRules) -> Result<(), 
             .find(|h| h.name.eq_ignore_ascii_case(name))
             .and_then(|h| std::str::from_utf8(h.value).ok())
     };
+    let host_lines = request
+        .headers
+        .iter()
+        .filter(|h| h.name.eq_ignore_ascii_case("host"));
     hosts
-        .check_host(header("host"))
+        .check_hosts(host_lines.map(|h| h.value))
         .map_err(|denied| Refusal::new(denied.status(), denied.to_string()))?;
     let Some(expected) = token else {
         return Ok(());
@@ -405,6 +409,11 @@ mod tests {
         let head = "GET / HTTP/1.1\r\n\r\n";
         assert_eq!(
             admit(head.as_bytes(), None, &hosts()).unwrap_err().status,
+            400
+        );
+        let two = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nHost: evil.example\r\n\r\n";
+        assert_eq!(
+            admit(two.as_bytes(), None, &hosts()).unwrap_err().status,
             400
         );
     }

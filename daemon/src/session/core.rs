@@ -519,13 +519,27 @@ impl SessionCore {
         }
         match self.runs.transition(t.state, MissionId::new(t.mission_id)) {
             Transition::Start(id) => {
-                self.telemetry = Some(t);
+                self.keep_telemetry(t);
                 self.start_run(id);
             }
             Transition::End(outcome, reason) => self.runs.end(&mut self.out, outcome, reason, None),
             Transition::None => {}
         }
         self.runs.on_telemetry(&mut self.out, &t);
+        self.keep_telemetry(t);
+    }
+
+    /// Keeps `t` as the latest telemetry, with the last finite pose in place of one that is
+    /// not (a robot's estimate gone bad must not erase where it was last known to be).
+    fn keep_telemetry(&mut self, mut t: Telemetry) {
+        let finite =
+            |p: waylink_protocol::Pose| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite();
+        if !finite(t.pose)
+            && let Some(last) = self.telemetry.filter(|last| finite(last.pose))
+        {
+            tracing::debug!(robot = %self.name, "telemetry with a pose that is not finite: the last finite pose is kept");
+            t.pose = last.pose;
+        }
         self.telemetry = Some(t);
     }
 
