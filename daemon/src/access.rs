@@ -275,7 +275,7 @@ mod tests {
         );
         assert_eq!(rules.check_hosts([good, good]), Err(Denied::ManyHosts(2)));
         assert_eq!(Denied::ManyHosts(2).status(), 400);
-        assert_eq!(rules.check_hosts([]), Err(Denied::NoHost));
+        assert_eq!(rules.check_hosts(std::iter::empty()), Err(Denied::NoHost));
         assert!(matches!(
             rules.check_hosts([b"\xff:8080".as_slice()]),
             Err(Denied::BadHost(_))

@@ -292,3 +292,32 @@ async fn the_token_is_checked_at_the_door() {
     assert!(connect(&format!("ws://{addr}/?token=s3cret")).await.is_ok());
     live.stop().await;
 }
+
+#[tokio::test]
+async fn unadmitted_connections_do_not_lock_out_a_client_with_the_token() {
+    let d = TestDaemon::emulated().await;
+    let live = LiveServer::start(
+        "127.0.0.1:0".parse().unwrap(),
+        Some("s3cret".into()),
+        &[],
+        &d.sessions,
+    )
+    .await
+    .unwrap();
+    let addr = live.local_addr();
+    let mut waiting = Vec::new();
+    for _ in 0..waylinkd::live::gate::MAX_CLIENTS + 1 {
+        let mut raw = tokio::net::TcpStream::connect(addr).await.unwrap();
+        tokio::io::AsyncWriteExt::write_all(&mut raw, b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n")
+            .await
+            .unwrap();
+        waiting.push(raw);
+    }
+    let mut socket = connect(&format!("ws://{addr}/?token=s3cret"))
+        .await
+        .expect("admitted while unauthenticated heads wait");
+    let channels = advertised(&mut socket, ROBOT_TOPICS.len()).await;
+    assert!(ROBOT_TOPICS.iter().all(|t| channels.contains_key(*t)));
+    drop(waiting);
+    live.stop().await;
+}

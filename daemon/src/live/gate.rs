@@ -21,7 +21,7 @@ use std::time::Duration;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::Semaphore;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 use crate::access::{self, HostRules};
 
@@ -29,8 +29,12 @@ use crate::access::{self, HostRules};
 pub const MAX_HEAD: usize = 8 * 1024;
 /// Time a client has to send its request head.
 pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
-/// Connections relayed at once; more are refused with 503.
+/// Connections relayed at once (admitted ones only); more are refused with 503.
 pub const MAX_CLIENTS: usize = 64;
+/// Connections whose request head is being read at once, before admission; more are refused
+/// with 503. Each waits at most [`HEAD_TIMEOUT`], and never holds one of the
+/// [`MAX_CLIENTS`] slots.
+pub const MAX_PENDING_HEADS: usize = 256;
 /// The Foxglove WebSocket protocol's first subprotocol name, which the SDK does not know.
 pub const LEGACY_SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// The SDK's name for the same protocol.
@@ -192,6 +196,7 @@ pub async fn serve(
     hosts: Arc<HostRules>,
 ) {
     let slots = Arc::new(Semaphore::new(MAX_CLIENTS));
+    let heads = Arc::new(Semaphore::new(MAX_PENDING_HEADS));
     loop {
         let (client, peer) = match listener.accept().await {
             Ok(accepted) => accepted,
@@ -201,18 +206,26 @@ pub async fn serve(
                 continue;
             }
         };
-        let slot = slots.clone().try_acquire_owned();
-        let token = token.clone();
-        let hosts = hosts.clone();
+        let head_slot = heads.clone().try_acquire_owned();
+        let (slots, token, hosts) = (slots.clone(), token.clone(), hosts.clone());
         tokio::spawn(async move {
-            let result = match slot {
-                Ok(_slot) => relay(client, upstream, token.as_deref(), &hosts).await,
-                Err(_) => {
-                    refuse(
+            let result = match head_slot {
+                Ok(head_slot) => {
+                    relay(
                         client,
-                        &Refusal::new(503, format!("{MAX_CLIENTS} Foxglove clients at most")),
+                        upstream,
+                        token.as_deref(),
+                        &hosts,
+                        head_slot,
+                        &slots,
                     )
                     .await
+                }
+                Err(_) => {
+                    let busy = format!(
+                        "{MAX_PENDING_HEADS} Foxglove connections waiting to be admitted at most"
+                    );
+                    refuse(client, &Refusal::new(503, busy)).await
                 }
             };
             match result {
@@ -275,18 +288,29 @@ async fn read_head(client: &mut TcpStream) -> Result<(Vec<u8>, usize), RelayErro
     Ok((buf, end))
 }
 
+/// Reads and checks the client's head under `head_slot`; once admitted, trades it for one of
+/// the `slots` and relays.
 async fn relay(
     mut client: TcpStream,
     upstream: SocketAddr,
     token: Option<&str>,
     hosts: &HostRules,
+    head_slot: OwnedSemaphorePermit,
+    slots: &Arc<Semaphore>,
 ) -> Result<(), RelayError> {
     let admitted = read_head(&mut client).await.and_then(|(head, end)| {
         admit(&head[..end], token, hosts).map_err(RelayError::Refused)?;
-        Ok((head, end))
+        let slot = slots.clone().try_acquire_owned().map_err(|_| {
+            RelayError::Refused(Refusal::new(
+                503,
+                format!("{MAX_CLIENTS} Foxglove clients at most"),
+            ))
+        })?;
+        Ok((head, end, slot))
     });
-    let (head, end) = match admitted {
-        Ok(head) => head,
+    drop(head_slot);
+    let (head, end, _slot) = match admitted {
+        Ok(admitted) => admitted,
         Err(RelayError::Refused(refusal)) => return refuse(client, &refusal).await,
         Err(error) => return Err(error),
     };
