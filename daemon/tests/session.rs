@@ -20,6 +20,7 @@ use waylinkd::mission::StoredMission;
 use waylinkd::runs::RunOutcome;
 use waylinkd::session::core::{Refusal, SessionConfig, SessionCore};
 use waylinkd::session::effect::{Effect, Persist, RecordEntry};
+use waylinkd::session::sequence::REORDER_HORIZON_MS;
 use waylinkd::session::status::{LinkState, MissionStateView, SessionEvent};
 use waylinkd::session::task::spawn_session;
 use waylinkd::store::Store;
@@ -959,4 +960,45 @@ fn a_robot_still_driving_the_mission_of_a_run_ended_at_shutdown_is_stopped_not_t
         )),
         "{reason}"
     );
+}
+
+#[test]
+fn a_pose_that_is_not_finite_keeps_the_last_finite_one() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    b.run_until(1000, |b| b.core.status().pose.is_some());
+    let last = b.core.status().pose.unwrap();
+    // The hand-made frames are numbered from 0: past the reordering horizon after the robot's
+    // last frame, they are taken as the newest whatever their number.
+    b.cut = true;
+    let resume = b.now + REORDER_HORIZON_MS + 1;
+    b.run_until(1000, |b| b.now >= resume);
+    let mut encoder = FrameEncoder::new();
+    for (i, bad) in [f32::NAN, f32::INFINITY].into_iter().enumerate() {
+        let telemetry = Telemetry {
+            time_ms: last.t_ms + 1 + i as u32,
+            pose: Pose {
+                x: bad,
+                y: 0.0,
+                theta: bad,
+            },
+            v_cmd: 0.0,
+            omega_cmd: 0.0,
+            v_meas: 0.0,
+            omega_meas: 0.0,
+            target_index: 0,
+            mission_id: 0,
+            state: MissionState::Empty,
+            steps_right: 0,
+            steps_left: 0,
+        };
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let frame = encoder
+            .encode(&RobotMessage::Telemetry(telemetry), &mut buf)
+            .unwrap();
+        b.core.on_bytes(b.now, frame);
+        let pose = b.core.status().pose.unwrap();
+        assert_eq!(pose.t_ms, telemetry.time_ms, "the frame was taken");
+        assert_eq!((pose.x, pose.y, pose.theta), (last.x, last.y, last.theta));
+    }
 }
