@@ -63,7 +63,7 @@ pub struct AllowedHost {
 
 /// Why an `--allowed-host` value does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("`{0}` is not NAME or NAME:PORT (an IPv6 address in brackets)")]
+#[error("`{0}` is not NAME or NAME:PORT (a port 1 to 65535, an IPv6 address in brackets)")]
 pub struct InvalidHost(String);
 
 impl FromStr for AllowedHost {
@@ -81,10 +81,13 @@ fn split_authority(text: &str) -> Option<(String, Option<u16>)> {
     if authority.as_str() != text || text.contains('@') || authority.host().is_empty() {
         return None;
     }
-    if text.ends_with(':') {
-        return None;
-    }
-    Some((authority.host().to_ascii_lowercase(), authority.port_u16()))
+    // What follows the host is nothing or `:PORT`, PORT 1 to 65535 (`Authority` takes any
+    // digits, and gives no port for one out of range).
+    let port = match &text[authority.host().len()..] {
+        "" => None,
+        rest => Some(rest.strip_prefix(':')?.parse::<u16>().ok().filter(|p| *p > 0)?),
+    };
+    Some((authority.host().to_ascii_lowercase(), port))
 }
 
 /// The `Host` and `Origin` rules of one listener.
@@ -265,6 +268,17 @@ mod tests {
                 .is_err()
         );
         assert!("not a host/".parse::<AllowedHost>().is_err());
+        for out_of_range in ["x:99999", "x:0", "x:", "[::1]:65536"] {
+            let error = out_of_range.parse::<AllowedHost>().unwrap_err().to_string();
+            assert!(error.contains("a port 1 to 65535"), "{out_of_range}: {error}");
+        }
+        assert_eq!(
+            "[::1]:65535".parse::<AllowedHost>(),
+            Ok(AllowedHost {
+                name: "[::1]".into(),
+                port: Some(65535)
+            })
+        );
     }
 
     #[test]

@@ -46,6 +46,9 @@ pub enum ConfigError {
     /// A `--robot` flag is not `NAME=ADDRESS`.
     #[error("--robot `{0}` is not NAME=ADDRESS")]
     RobotFlag(String),
+    /// Two `--robot` flags name the same robot.
+    #[error("--robot `{0}` is given twice: each robot needs a name of its own")]
+    DuplicateRobot(String),
     /// A robot name breaks the naming rule.
     #[error("robot name `{0}` must be 1 to 64 letters, digits, - or _")]
     RobotName(String),
@@ -103,7 +106,7 @@ pub enum ConfigError {
     StartDistance(f32),
     /// An `--allowed-host` (or `allowed_hosts` entry) is not a host name.
     #[error("allowed host {0}")]
-    AllowedHost(#[from] InvalidHost),
+    AllowedHost(InvalidHost),
     /// A connection limit or timeout is out of range.
     #[error("{name} = {value} is outside {min} to {max}")]
     Limit {
@@ -427,10 +430,14 @@ impl Settings {
         env_token: Option<String>,
     ) -> Result<Self, ConfigError> {
         let mut robots: BTreeMap<String, String> = file.robots;
+        let mut flagged = std::collections::BTreeSet::new();
         for item in &flags.robots {
             let (name, address) = item
                 .split_once('=')
                 .ok_or_else(|| ConfigError::RobotFlag(item.clone()))?;
+            if !flagged.insert(name) {
+                return Err(ConfigError::DuplicateRobot(name.to_string()));
+            }
             robots.insert(name.to_string(), address.to_string());
         }
         if robots.is_empty() && cfg!(feature = "emulator") {
@@ -497,7 +504,7 @@ impl Settings {
             .allowed_hosts
             .iter()
             .chain(&flags.allowed_hosts)
-            .map(|host| host.parse())
+            .map(|host| host.parse().map_err(ConfigError::AllowedHost))
             .collect::<Result<Vec<AllowedHost>, _>>()?;
         let max_connections = limit(
             "max_connections",
@@ -663,6 +670,17 @@ mod tests {
                 .contains("NAME=ADDRESS")
         );
         assert!(toml::from_str::<FileConfig>("lisen = 1").is_err());
+        let flags = Overrides {
+            robots: vec!["r1=emulator:".into(), "r1=tcp:127.0.0.1:7000".into()],
+            ..Overrides::default()
+        };
+        let error = Settings::resolve(FileConfig::default(), flags, None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            error,
+            "--robot `r1` is given twice: each robot needs a name of its own"
+        );
         let flags = Overrides {
             allowed_hosts: vec!["robot.lan/x".into()],
             ..Overrides::default()

@@ -23,6 +23,7 @@
 //! - [`mission`]: missions as the daemon keeps them.
 //! - [`session`]: the per-robot session, sans-IO core and async shell.
 //! - [`plan`]: the PRM path planner.
+//! - [`preflight`]: the checks of a start, which `--check-config` runs too.
 //! - [`recording`]: MCAP recordings of runs (Foxglove schemas, raw link bytes).
 //! - [`runs`]: live scoring of runs with the paper's metrics, and run reports.
 //! - [`store`]: the data directory behind its writer thread.
@@ -40,6 +41,7 @@ pub mod ids;
 pub mod live;
 pub mod mission;
 pub mod plan;
+pub mod preflight;
 pub mod recording;
 pub mod runs;
 pub mod server;

@@ -80,8 +80,9 @@ struct Cli {
     /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
-    /// Resolve the settings as a start would, print what would run and exit: 0 if they are
-    /// valid. Opens no database, binds no port and starts no robot.
+    /// Resolve and check the settings as a start would (robot addresses and parameters, replay
+    /// files, certificates, allowed hosts, names), print what would run and exit: 0 if they
+    /// are valid. Opens no database, binds no port and starts no robot.
     #[arg(long)]
     check_config: bool,
 }
@@ -180,7 +181,11 @@ fn resolve_settings(cli: Cli) -> Result<Settings> {
 /// not start.
 fn check_config(cli: Cli) -> std::process::ExitCode {
     let config = cli.config.clone();
-    let settings = match resolve_settings(cli) {
+    let checked = resolve_settings(cli).and_then(|settings| {
+        waylinkd::preflight::check(&settings)?;
+        Ok(settings)
+    });
+    let settings = match checked {
         Ok(settings) => settings,
         Err(error) => {
             eprintln!("error: {error:#}");

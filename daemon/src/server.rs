@@ -38,12 +38,12 @@ pub enum ServerError {
         source: StoreError,
     },
     /// A robot's session could not be set up.
-    #[error("robot `{name}`: {source}")]
+    #[error("robot `{name}`: {cause}")]
     Session {
         /// Robot name.
         name: String,
-        /// Cause.
-        source: SessionError,
+        /// Cause (part of the message, not a separate source, so that it is said once).
+        cause: SessionError,
     },
     /// The MQTT broker settings do not hold (TLS certificates).
     #[error(transparent)]
@@ -70,6 +70,7 @@ impl Daemon {
     /// Opens the store and starts every robot's session (and the live Foxglove server if
     /// `settings` ask for it).
     pub async fn start(settings: &Settings) -> Result<Self, ServerError> {
+        let preflight = crate::preflight::check(settings)?;
         let (dir, limit) = (settings.data_dir.clone(), settings.database_max_bytes);
         let opened = tokio::task::spawn_blocking(move || Store::open(&dir, limit))
             .await
@@ -98,21 +99,17 @@ impl Daemon {
         for (name, address) in &settings.robots {
             let (session, task) =
                 spawn_session(name, address, config, store.clone(), stop_rx.clone()).map_err(
-                    |source| ServerError::Session {
+                    |cause| ServerError::Session {
                         name: name.clone(),
-                        source,
+                        cause,
                     },
                 )?;
             tracing::info!(robot = %name, %address, "robot");
             sessions.push(session);
             tasks.push(task);
         }
-        if let Some(fleet) = &settings.fleet {
-            let broker = crate::fleet::mqtt::Broker::new(
-                fleet.url.clone(),
-                fleet.credentials.clone(),
-                fleet.ca_file.as_deref(),
-            )?;
+        let gateway = Arc::<crate::fleet::mqtt::GatewayAlerts>::default();
+        if let (Some(fleet), Some(broker)) = (&settings.fleet, &preflight.broker) {
             for session in &sessions {
                 let config = crate::fleet::vehicle::VehicleConfig {
                     manufacturer: fleet.manufacturer.clone(),
@@ -122,10 +119,11 @@ impl Daemon {
                     start_distance_mm: settings.start_distance_mm,
                 };
                 tasks.push(crate::fleet::mqtt::spawn_vehicle(
-                    &broker,
+                    broker,
                     config,
                     session.clone(),
                     stop_rx.clone(),
+                    gateway.clone(),
                 ));
             }
             tracing::info!(broker = %fleet.url, manufacturer = %fleet.manufacturer, vehicles = sessions.len(), "VDA 5050 gateway");
@@ -144,12 +142,15 @@ impl Daemon {
             None => None,
         };
         Ok(Self {
-            state: AppState::new(
-                sessions,
-                store,
-                settings.token.clone(),
-                HostRules::new(settings.listen, &settings.allowed_hosts),
-            ),
+            state: AppState {
+                gateway,
+                ..AppState::new(
+                    sessions,
+                    store,
+                    settings.token.clone(),
+                    HostRules::new(settings.listen, &settings.allowed_hosts),
+                )
+            },
             tasks,
             stop: Arc::new(stop),
             #[cfg(feature = "foxglove")]

@@ -11,9 +11,15 @@ mod common;
 /// Runs `waylinkd --check-config ARGS…` without a token in the environment (or with `token`),
 /// failing the test if it does not exit within 20 s (as a daemon that started would not).
 fn check(args: &[&str], token: Option<&str>) -> Output {
+    let mut all = vec!["--check-config"];
+    all.extend(args);
+    waylinkd(&all, token)
+}
+
+/// Runs `waylinkd ARGS…` as [`check`] does.
+fn waylinkd(args: &[&str], token: Option<&str>) -> Output {
     let mut command = Command::new(env!("CARGO_BIN_EXE_waylinkd"));
     command
-        .arg("--check-config")
         .args(args)
         .env_remove("WAYLINK_TOKEN")
         .env("NO_COLOR", "1")
@@ -27,7 +33,7 @@ fn check(args: &[&str], token: Option<&str>) -> Output {
     while child.try_wait().unwrap().is_none() {
         if Instant::now() > deadline {
             let _ = child.kill();
-            panic!("waylinkd --check-config {args:?} did not exit within 20 s");
+            panic!("waylinkd {args:?} did not exit within 20 s");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -178,4 +184,48 @@ fn a_bad_file_fails_with_the_reason_and_the_file() {
         stderr.contains(&format!("cannot read {}", missing.display())),
         "{stderr}"
     );
+}
+
+/// One table of settings a start refuses: `--check-config` must refuse each of them too, with
+/// the same reason, and a real start must exit with it before it serves.
+#[test]
+fn check_config_refuses_what_a_start_refuses() {
+    let dir = common::TempDir::new("check-config-table");
+    let missing = |name: &str| dir.0.join(name).to_str().unwrap().to_string();
+    let (replay, ca) = (missing("missing.mcap"), missing("missing-ca.pem"));
+    let replay_robot = format!("r1=replay:{replay}");
+    let cases: [(&[&str], &str); 9] = [
+        (&["--robot", "r1=emulator:param=k1=NaN"], "k1"),
+        (&["--robot", "r1=emulator:param=d_t=0"], "d_t"),
+        (&["--robot", "r1=emulator:param=v_max=1e9"], "v_max"),
+        (&["--robot", "r1=emulator:param=k9=1"], "unknown parameter `k9`"),
+        (&["--robot", &replay_robot], "recording missing.mcap"),
+        (
+            &["--mqtt", "mqtts://127.0.0.1:8883", "--mqtt-ca", &ca],
+            "cannot read the MQTT CA certificates",
+        ),
+        (
+            &["--robot", "r1=emulator:", "--robot", "r1=tcp:127.0.0.1:7000"],
+            "--robot `r1` is given twice",
+        ),
+        (&["--allowed-host", "x:99999"], "a port 1 to 65535"),
+        (&["--robot", "r1=tcp:127.0.0.1:0"], "expected tcp:HOST:PORT"),
+    ];
+    let data = dir.0.join("data");
+    for (args, reason) in cases {
+        let output = check(args, None);
+        let stderr = text(&output.stderr);
+        assert!(
+            !output.status.success(),
+            "--check-config {args:?} passed:\n{}",
+            text(&output.stdout)
+        );
+        assert!(stderr.contains(reason), "--check-config {args:?}: no `{reason}` in:\n{stderr}");
+        let mut start = vec!["--listen", "127.0.0.1:0", "--data-dir", data.to_str().unwrap()];
+        start.extend(args);
+        let output = waylinkd(&start, None);
+        let stderr = text(&output.stderr);
+        assert!(!output.status.success(), "a start with {args:?} ran");
+        assert!(stderr.contains(reason), "a start with {args:?}: no `{reason}` in:\n{stderr}");
+    }
 }

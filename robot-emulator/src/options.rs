@@ -211,6 +211,10 @@ pub fn apply_params(
         let raw = raw.trim();
         *slot = serde_json::from_str(raw)
             .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+        // Each override on its own, so that the error names it.
+        serde_json::from_value::<RobotParams>(value.clone()).map_err(|e| {
+            OptionsError::ParamValue(format!("{} = {raw}: {e}", name.trim()))
+        })?;
     }
     let params: RobotParams =
         serde_json::from_value(value).map_err(|e| OptionsError::ParamValue(e.to_string()))?;
@@ -323,7 +327,7 @@ mod tests {
             apply_params(RobotParams::default(), &["k1=abc".into()])
                 .unwrap_err()
                 .to_string()
-                .contains("bad parameter value")
+                .contains("bad parameter value: k1 = abc: invalid type")
         );
     }
 }

@@ -49,6 +49,8 @@ pub struct AppState {
     pub telemetry: Arc<ws::Hubs>,
     /// Upload and run outcome counters for `/metrics`.
     pub counters: Arc<metrics::Counters>,
+    /// What the VDA 5050 gateway reports in `/healthz`.
+    pub gateway: Arc<crate::fleet::mqtt::GatewayAlerts>,
 }
 
 impl AppState {
@@ -71,6 +73,7 @@ impl AppState {
             ws_clients: Arc::new(AtomicUsize::new(0)),
             telemetry: Arc::default(),
             counters,
+            gateway: Arc::default(),
         }
     }
 }
@@ -116,10 +119,12 @@ pub fn router(state: AppState) -> Router {
 }
 
 /// `GET /healthz`: 200 while the daemon serves, with `status` `ok`, or `degraded` and the
-/// `reasons` (a history found damaged at start, finished runs not saved yet). Degraded is not
-/// 503: a supervisor restarting the daemon would lose the runs it holds in memory.
+/// `reasons` (a history found damaged at start, finished runs not saved yet, a VDA 5050 vehicle
+/// whose broker connection another client took over). Degraded is not 503: a supervisor
+/// restarting the daemon would lose the runs it holds in memory.
 async fn healthz(State(state): State<AppState>) -> axum::Json<serde_json::Value> {
-    let reasons = state.store.problems();
+    let mut reasons = state.store.problems();
+    reasons.extend(state.gateway.sentences());
     let status = if reasons.is_empty() { "ok" } else { "degraded" };
     axum::Json(
         serde_json::json!({ "status": status, "robots": state.sessions.len(), "reasons": reasons }),

@@ -55,12 +55,6 @@ impl InstantAction {
     /// `resultDescription`). `map_id` is the only map the vehicle knows.
     pub fn parse(action: &Action, map_id: &str) -> Result<Self, String> {
         let parameters = action.action_parameters.as_deref().unwrap_or_default();
-        if parameters.len() > MAX_ACTION_PARAMETERS {
-            return Err(format!(
-                "{} parameters, more than the {MAX_ACTION_PARAMETERS} taken",
-                parameters.len()
-            ));
-        }
         let find = |key: &str| parameters.iter().find(|p| p.key == key).map(|p| &p.value);
         let number = |key: &str| {
             find(key)
@@ -124,8 +118,17 @@ impl InstantAction {
     }
 }
 
-/// Checks the ids and texts of an action, for a `validationError` if they are too long.
-pub fn check_action_lengths(action: &Action) -> Result<(), String> {
+/// Checks an action against the limits of an incoming message (the lengths of its ids and
+/// texts, the number of its parameters), for a `validationError` if it is over one.
+pub fn check_action_limits(action: &Action) -> Result<(), String> {
+    let parameters = action.action_parameters.as_deref().unwrap_or_default();
+    if parameters.len() > MAX_ACTION_PARAMETERS {
+        return Err(format!(
+            "action {} has {} parameters, more than the {MAX_ACTION_PARAMETERS} taken",
+            action.action_id,
+            parameters.len()
+        ));
+    }
     for (what, value) in [
         ("actionId", &action.action_id),
         ("actionType", &action.action_type),

@@ -1,7 +1,16 @@
-//! The gateway's async shell over `rumqttc`: one MQTT client connection per robot (so that each
-//! has its own last will, CONNECTIONBROKEN on its own `connection` topic), a task that polls it
-//! and reconnects with capped exponential backoff, and the robot's [`Vehicle`] fed with broker
+//! The gateway's async shell over `rumqttc`: one MQTT 5 client connection per robot (so that
+//! each has its own last will, CONNECTIONBROKEN on its own `connection` topic), a task that polls
+//! it and reconnects with capped exponential backoff, and the robot's [`Vehicle`] fed with broker
 //! events, the session's status, the session's replies and its timers.
+//!
+//! MQTT 5 because it lets the broker keep the daemon safe from two replays a 3.1.1 client cannot
+//! tell from live traffic: the client's Maximum Packet Size makes the broker drop a message too
+//! large for the daemon (a 3.1.1 client has to drop the connection, and a retained one comes
+//! back on every resubscription), and a `DISCONNECT` with reason Session taken over names a
+//! second client with the same client id (a second daemon serving the same robot). Brokers that
+//! close the taken-over connection without saying why (mosquitto 2.0.11) are caught by
+//! [`Takeovers`]. Retained `order` and `instantActions` messages (sent on subscribing, never
+//! live) are ignored with a warning.
 //!
 //! Nothing here ever waits for the broker on a robot's behalf: publishes go to the client's
 //! bounded queue with `try_publish` (a full queue drops a visualization message; a dropped state
@@ -9,14 +18,15 @@
 //! channel, and requests to the session run as tasks of their own (at most
 //! [`MAX_IN_FLIGHT`] at once).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use rumqttc::{
-    AsyncClient, ConnectReturnCode, Event, EventLoop, LastWill, MqttOptions, Outgoing, Packet, QoS,
-    TlsConfiguration, Transport,
-};
+use rumqttc::v5::mqttbytes::QoS;
+use rumqttc::v5::mqttbytes::v5::{ConnectReturnCode, DisconnectReasonCode, LastWill, Packet};
+use rumqttc::v5::{AsyncClient, ConnectionError, Event, EventLoop, MqttOptions, StateError};
+use rumqttc::{Outgoing, TlsConfiguration, Transport};
 use tokio::sync::{Semaphore, mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
 use tokio::time::Instant;
@@ -45,6 +55,10 @@ const CLIENT_QUEUE: usize = 256;
 const EVENT_QUEUE: usize = 64;
 /// Longest wait at shutdown for OFFLINE to reach the broker.
 const OFFLINE_WAIT: Duration = Duration::from_secs(2);
+/// A connection the broker ends within this time of accepting it is short-lived.
+pub const SHORT_LIVED: Duration = Duration::from_secs(5);
+/// Short-lived connections in a row that tell a takeover loop.
+pub const TAKEOVER_LOOP: u32 = 3;
 
 /// Why the broker settings do not hold.
 #[derive(Debug, thiserror::Error)]
@@ -203,6 +217,27 @@ fn tls_config(ca_file: Option<&Path>) -> Result<Arc<rustls::ClientConfig>, Broke
     Ok(Arc::new(config))
 }
 
+/// What the gateway says in `/healthz`: a sentence for each vehicle whose broker connection has
+/// ended for good (another client took it over), by vehicle.
+#[derive(Debug, Default)]
+pub struct GatewayAlerts(Mutex<BTreeMap<String, String>>);
+
+impl GatewayAlerts {
+    fn raise(&self, vehicle: &str, sentence: String) {
+        if let Ok(mut alerts) = self.0.lock() {
+            alerts.insert(vehicle.to_string(), sentence);
+        }
+    }
+
+    /// The sentences, by vehicle.
+    pub fn sentences(&self) -> Vec<String> {
+        self.0
+            .lock()
+            .map(|alerts| alerts.values().cloned().collect())
+            .unwrap_or_default()
+    }
+}
+
 /// What the polling task tells the vehicle.
 enum BrokerEvent {
     Connected,
@@ -218,26 +253,30 @@ fn qos(qos: Qos) -> QoS {
 }
 
 /// Starts robot `session`'s vehicle on `broker`; it runs until `shutdown` turns true, then
-/// publishes OFFLINE and disconnects.
+/// publishes OFFLINE and disconnects. A connection taken over by another client with the same
+/// client id is not made again, and said in `alerts`.
 pub fn spawn_vehicle(
     broker: &Broker,
     config: VehicleConfig,
     session: SessionHandle,
     shutdown: watch::Receiver<bool>,
+    alerts: Arc<GatewayAlerts>,
 ) -> JoinHandle<()> {
     let mut vehicle = Vehicle::new(config.clone(), unix_time().as_millis() as u64);
     let will = vehicle.connection(0, ConnectionState::Connectionbroken);
     let client_id = format!("{}/{}", config.manufacturer, config.serial_number);
-    let mut options = MqttOptions::new(client_id, broker.url.host.clone(), broker.url.port);
+    let mut options =
+        MqttOptions::new(client_id.clone(), broker.url.host.clone(), broker.url.port);
     options
         .set_keep_alive(KEEP_ALIVE)
-        .set_clean_session(true)
-        .set_max_packet_size(MAX_PACKET_BYTES, MAX_PACKET_BYTES)
+        .set_clean_start(true)
+        .set_max_packet_size(Some(MAX_PACKET_BYTES as u32))
         .set_last_will(LastWill::new(
             will.name,
             will.payload,
             QoS::AtLeastOnce,
             true,
+            None,
         ));
     if let Some((user, password)) = &broker.credentials {
         options.set_credentials(user.clone(), password.clone());
@@ -249,8 +288,11 @@ pub fn spawn_vehicle(
     }
     let (client, eventloop) = AsyncClient::new(options, CLIENT_QUEUE);
     let (events_tx, events) = mpsc::channel(EVENT_QUEUE);
-    let label = format!("{} on {}", config.serial_number, broker.url);
-    let poller = tokio::spawn(poll(eventloop, events_tx, label));
+    let vehicle_id = VehicleId {
+        label: format!("{} on {}", config.serial_number, broker.url),
+        client_id,
+    };
+    let poller = tokio::spawn(poll(eventloop, events_tx, vehicle_id, alerts));
     let shell = Shell {
         vehicle,
         client,
@@ -261,8 +303,64 @@ pub fn spawn_vehicle(
     tokio::spawn(shell.run(events, poller, shutdown))
 }
 
-/// Polls the client connection for ever: reconnects with backoff after every failure.
-async fn poll(mut eventloop: EventLoop, events: mpsc::Sender<BrokerEvent>, label: String) {
+/// Which vehicle a polling task serves, for its logs and alerts.
+struct VehicleId {
+    /// `SERIAL on URL`.
+    label: String,
+    /// The MQTT client id.
+    client_id: String,
+}
+
+/// Whether the broker ended the connection because another client connected with its client id.
+fn taken_over(error: &ConnectionError) -> bool {
+    matches!(
+        error,
+        ConnectionError::MqttState(StateError::ServerDisconnect {
+            reason_code: DisconnectReasonCode::SessionTakenOver,
+            ..
+        })
+    )
+}
+
+/// Tells a takeover loop from the other ways a connection fails: the broker accepted the
+/// connection and ended it within [`SHORT_LIVED`], [`TAKEOVER_LOOP`] times in a row, every
+/// reconnection accepted at once. That is what two clients with one client id do to each other
+/// (each connection takes the other's over); a broker going away refuses the next connection,
+/// and a network failure lets a connection live longer than a few reconnection delays.
+#[derive(Debug, Default)]
+struct Takeovers {
+    connected_at: Option<Instant>,
+    short_lived: u32,
+}
+
+impl Takeovers {
+    /// The broker accepted the connection at `now`.
+    fn on_connected(&mut self, now: Instant) {
+        self.connected_at = Some(now);
+    }
+
+    /// A connection, or an attempt to make one, failed at `now`: true if that makes a
+    /// takeover loop.
+    fn on_failed(&mut self, now: Instant) -> bool {
+        match self.connected_at.take() {
+            Some(at) if now.duration_since(at) < SHORT_LIVED => self.short_lived += 1,
+            _ => self.short_lived = 0,
+        }
+        self.short_lived >= TAKEOVER_LOOP
+    }
+}
+
+/// Polls the client connection: reconnects with backoff after every failure, until another
+/// client with the same client id takes the connection over (the broker says so, or
+/// [`Takeovers`] sees the loop).
+async fn poll(
+    mut eventloop: EventLoop,
+    events: mpsc::Sender<BrokerEvent>,
+    vehicle: VehicleId,
+    alerts: Arc<GatewayAlerts>,
+) {
+    let label = &vehicle.label;
+    let mut takeovers = Takeovers::default();
     let mut backoff = BACKOFF_START;
     let mut connected = false;
     let mut last_error = String::new();
@@ -270,17 +368,41 @@ async fn poll(mut eventloop: EventLoop, events: mpsc::Sender<BrokerEvent>, label
         let event = match eventloop.poll().await {
             Ok(Event::Incoming(Packet::ConnAck(ack))) if ack.code == ConnectReturnCode::Success => {
                 tracing::info!(vehicle = %label, "MQTT connected");
+                takeovers.on_connected(Instant::now());
                 connected = true;
                 backoff = BACKOFF_START;
                 last_error.clear();
                 BrokerEvent::Connected
             }
-            Ok(Event::Incoming(Packet::Publish(publish))) => BrokerEvent::Message {
-                topic: publish.topic,
-                payload: publish.payload.to_vec(),
-            },
+            Ok(Event::Incoming(Packet::Publish(publish))) => {
+                let topic = String::from_utf8_lossy(&publish.topic).into_owned();
+                if publish.retain {
+                    tracing::warn!(
+                        vehicle = %label,
+                        %topic,
+                        bytes = publish.payload.len(),
+                        "retained message ignored: the broker kept it from an earlier master, and driving it again would replay an old command"
+                    );
+                    continue;
+                }
+                BrokerEvent::Message {
+                    topic,
+                    payload: publish.payload.to_vec(),
+                }
+            }
             Ok(Event::Outgoing(Outgoing::Disconnect)) => return,
             Ok(_) => continue,
+            Err(error) if takeovers.on_failed(Instant::now()) || taken_over(&error) => {
+                let sentence = format!(
+                    "VDA 5050 vehicle {label}: another MQTT client connected with the client id {} and took over the connection (the broker said so, or ended it {TAKEOVER_LOOP} times in a row within {} s of accepting it): a second daemon serving the same robot? This vehicle stays off the broker until the daemon is restarted",
+                    vehicle.client_id,
+                    SHORT_LIVED.as_secs()
+                );
+                tracing::error!("{sentence}");
+                alerts.raise(label, sentence);
+                let _ = events.send(BrokerEvent::Disconnected).await;
+                return;
+            }
             Err(error) => {
                 let error = error.to_string();
                 if connected || error != last_error {
@@ -505,6 +627,35 @@ mod tests {
         ] {
             let error = bad.parse::<BrokerUrl>().unwrap_err().to_string();
             assert!(error.contains("mqtt://HOST[:PORT]"), "{bad}: {error}");
+        }
+    }
+
+    #[test]
+    fn only_short_lived_connections_in_a_row_make_a_takeover_loop() {
+        let start = Instant::now();
+        let at = |ms: u64| start + Duration::from_millis(ms);
+        let mut takeovers = Takeovers::default();
+        // A broker restart: the long connection ends, the reconnections are refused.
+        takeovers.on_connected(at(0));
+        assert!(!takeovers.on_failed(at(60_000)));
+        assert!(!takeovers.on_failed(at(60_250)));
+        // Short-lived connections, broken by a refused attempt, then three in a row.
+        for (connected, failed) in [(61_000, 61_200), (61_500, 61_700)] {
+            takeovers.on_connected(at(connected));
+            assert!(!takeovers.on_failed(at(failed)));
+        }
+        assert!(!takeovers.on_failed(at(62_000)));
+        let mut tripped = Vec::new();
+        for i in 0..3 {
+            takeovers.on_connected(at(70_000 + i * 500));
+            tripped.push(takeovers.on_failed(at(70_250 + i * 500)));
+        }
+        assert_eq!(tripped, [false, false, true]);
+        // A connection that lived past SHORT_LIVED starts the count again.
+        let mut takeovers = Takeovers::default();
+        for (connected, lived) in [(0, 100), (200, 300), (400, 5_400), (5_500, 5_600)] {
+            takeovers.on_connected(at(connected));
+            assert!(!takeovers.on_failed(at(lived)), "{connected}");
         }
     }
 

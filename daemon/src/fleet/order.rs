@@ -17,10 +17,10 @@ use waylink_firmware::path::MAX_COORDINATE_MM;
 use super::messages::{self, Edge, EdgeState, ErrorReference, NodeState, Order};
 
 /// Largest message taken on `order` or `instantActions`, bytes; larger ones are refused with
-/// a `validationError`. (The MQTT client drops the connection on packets past
-/// [`MAX_PACKET_BYTES`].)
+/// a `validationError`. (The broker sends none past [`MAX_PACKET_BYTES`].)
 pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
-/// Largest MQTT packet the client reads at all, bytes.
+/// Largest MQTT packet the client reads at all, bytes: its MQTT 5 Maximum Packet Size, past
+/// which the broker drops a message for it.
 pub const MAX_PACKET_BYTES: usize = 1024 * 1024;
 /// Most nodes an order message may have, and an order may hold at once.
 pub const MAX_NODES: usize = 1000;

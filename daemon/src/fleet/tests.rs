@@ -862,3 +862,26 @@ fn a_pause_while_the_start_is_under_way_pauses_the_robot_once_it_runs() {
         SessionRequest::Command(Command::Pause)
     );
 }
+
+#[test]
+fn an_instant_action_over_a_limit_is_a_validation_error_and_not_carried_out() {
+    let mut rig = Rig::new();
+    let parameters: Vec<Value> = (0..17)
+        .map(|i| json!({"key": format!("k{i}"), "value": i}))
+        .collect();
+    rig.instant(json!([
+        {"actionType": "startPause", "actionId": "p17", "blockingType": "HARD",
+         "actionParameters": parameters},
+        {"actionType": "stateRequest", "actionId": "s1", "blockingType": "NONE"}
+    ]));
+    let state = rig.state();
+    assert_eq!(error_types(&state), ["validationError"]);
+    let description = state.errors[0].error_description.clone().unwrap();
+    assert!(
+        description.contains("action p17 has 17 parameters, more than the 16 taken"),
+        "{description}"
+    );
+    assert_eq!(action_status(&state, "p17"), None, "not carried out");
+    assert_eq!(action_status(&state, "s1"), Some(ActionStatus::Finished));
+    assert!(rig.take_requests().is_empty(), "nothing sent to the robot");
+}

@@ -14,7 +14,7 @@ use std::collections::HashMap;
 use waylink_firmware::Point;
 use waylink_protocol::{Command, Pose};
 
-use super::actions::{ActionStates, InstantAction, MAX_INSTANT_ACTIONS, check_action_lengths};
+use super::actions::{ActionStates, InstantAction, MAX_INSTANT_ACTIONS, check_action_limits};
 use super::messages::{
     self, ActionStatus, Connection, ConnectionState, Error, ErrorLevel, ErrorReference, Header,
     InstantActions, NodeState, OperatingMode, Order, State, Topic, Topics, Visualization,
@@ -698,7 +698,7 @@ impl Vehicle {
             );
         }
         for action in &message.actions {
-            if let Err(text) = check_action_lengths(action) {
+            if let Err(text) = check_action_limits(action) {
                 self.refuse(
                     Refusal::new(VALIDATION_ERROR, text)
                         .with("topic", "instantActions")
