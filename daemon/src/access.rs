@@ -85,7 +85,12 @@ fn split_authority(text: &str) -> Option<(String, Option<u16>)> {
     // digits, and gives no port for one out of range).
     let port = match &text[authority.host().len()..] {
         "" => None,
-        rest => Some(rest.strip_prefix(':')?.parse::<u16>().ok().filter(|p| *p > 0)?),
+        rest => Some(
+            rest.strip_prefix(':')?
+                .parse::<u16>()
+                .ok()
+                .filter(|p| *p > 0)?,
+        ),
     };
     Some((authority.host().to_ascii_lowercase(), port))
 }
@@ -270,7 +275,10 @@ mod tests {
         assert!("not a host/".parse::<AllowedHost>().is_err());
         for out_of_range in ["x:99999", "x:0", "x:", "[::1]:65536"] {
             let error = out_of_range.parse::<AllowedHost>().unwrap_err().to_string();
-            assert!(error.contains("a port 1 to 65535"), "{out_of_range}: {error}");
+            assert!(
+                error.contains("a port 1 to 65535"),
+                "{out_of_range}: {error}"
+            );
         }
         assert_eq!(
             "[::1]:65535".parse::<AllowedHost>(),

@@ -198,14 +198,22 @@ fn check_config_refuses_what_a_start_refuses() {
         (&["--robot", "r1=emulator:param=k1=NaN"], "k1"),
         (&["--robot", "r1=emulator:param=d_t=0"], "d_t"),
         (&["--robot", "r1=emulator:param=v_max=1e9"], "v_max"),
-        (&["--robot", "r1=emulator:param=k9=1"], "unknown parameter `k9`"),
+        (
+            &["--robot", "r1=emulator:param=k9=1"],
+            "unknown parameter `k9`",
+        ),
         (&["--robot", &replay_robot], "recording missing.mcap"),
         (
             &["--mqtt", "mqtts://127.0.0.1:8883", "--mqtt-ca", &ca],
             "cannot read the MQTT CA certificates",
         ),
         (
-            &["--robot", "r1=emulator:", "--robot", "r1=tcp:127.0.0.1:7000"],
+            &[
+                "--robot",
+                "r1=emulator:",
+                "--robot",
+                "r1=tcp:127.0.0.1:7000",
+            ],
             "--robot `r1` is given twice",
         ),
         (&["--allowed-host", "x:99999"], "a port 1 to 65535"),
@@ -220,12 +228,23 @@ fn check_config_refuses_what_a_start_refuses() {
             "--check-config {args:?} passed:\n{}",
             text(&output.stdout)
         );
-        assert!(stderr.contains(reason), "--check-config {args:?}: no `{reason}` in:\n{stderr}");
-        let mut start = vec!["--listen", "127.0.0.1:0", "--data-dir", data.to_str().unwrap()];
+        assert!(
+            stderr.contains(reason),
+            "--check-config {args:?}: no `{reason}` in:\n{stderr}"
+        );
+        let mut start = vec![
+            "--listen",
+            "127.0.0.1:0",
+            "--data-dir",
+            data.to_str().unwrap(),
+        ];
         start.extend(args);
         let output = waylinkd(&start, None);
         let stderr = text(&output.stderr);
         assert!(!output.status.success(), "a start with {args:?} ran");
-        assert!(stderr.contains(reason), "a start with {args:?}: no `{reason}` in:\n{stderr}");
+        assert!(
+            stderr.contains(reason),
+            "a start with {args:?}: no `{reason}` in:\n{stderr}"
+        );
     }
 }

@@ -212,9 +212,8 @@ pub fn apply_params(
         *slot = serde_json::from_str(raw)
             .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
         // Each override on its own, so that the error names it.
-        serde_json::from_value::<RobotParams>(value.clone()).map_err(|e| {
-            OptionsError::ParamValue(format!("{} = {raw}: {e}", name.trim()))
-        })?;
+        serde_json::from_value::<RobotParams>(value.clone())
+            .map_err(|e| OptionsError::ParamValue(format!("{} = {raw}: {e}", name.trim())))?;
     }
     let params: RobotParams =
         serde_json::from_value(value).map_err(|e| OptionsError::ParamValue(e.to_string()))?;

@@ -54,7 +54,9 @@ impl Master {
         let master = Self { client, seen };
         wait_until(STEP, "the master to subscribe", || {
             let probe = "uagv/v2/waylink/master/probe";
-            let sent = master.client.try_publish(probe, QoS::AtMostOnce, false, "{}");
+            let sent = master
+                .client
+                .try_publish(probe, QoS::AtMostOnce, false, "{}");
             (sent.is_ok() && master.count(probe) > 0).then_some(())
         });
         master
@@ -176,8 +178,7 @@ fn wait_online(master: &Master, serial: &str, times: usize) {
     wait_until(STEP, &format!("{serial} ONLINE {times} times"), || {
         let connections = master.connections(serial);
         let onlines = connections.iter().filter(|c| *c == "ONLINE").count();
-        (onlines >= times && connections.last().map(String::as_str) == Some("ONLINE"))
-            .then_some(())
+        (onlines >= times && connections.last().map(String::as_str) == Some("ONLINE")).then_some(())
     });
 }
 
@@ -208,7 +209,10 @@ fn a_retained_order_and_instant_action_are_not_driven_again() {
     broker.restart();
     wait_online(&master, "r1", 2);
     let state = master.request_state("r1", "probe-1");
-    assert_eq!(state["orderId"], "", "the retained order was taken: {state}");
+    assert_eq!(
+        state["orderId"], "",
+        "the retained order was taken: {state}"
+    );
     let actions: Vec<&Value> = state["actionStates"].as_array().unwrap().iter().collect();
     assert!(
         actions.iter().all(|a| a["actionId"] != "replayed-pause"),

@@ -265,8 +265,7 @@ pub fn spawn_vehicle(
     let mut vehicle = Vehicle::new(config.clone(), unix_time().as_millis() as u64);
     let will = vehicle.connection(0, ConnectionState::Connectionbroken);
     let client_id = format!("{}/{}", config.manufacturer, config.serial_number);
-    let mut options =
-        MqttOptions::new(client_id.clone(), broker.url.host.clone(), broker.url.port);
+    let mut options = MqttOptions::new(client_id.clone(), broker.url.host.clone(), broker.url.port);
     options
         .set_keep_alive(KEEP_ALIVE)
         .set_clean_start(true)
