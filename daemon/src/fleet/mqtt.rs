@@ -3,14 +3,14 @@
 //! it and reconnects with capped exponential backoff, and the robot's [`Vehicle`] fed with broker
 //! events, the session's status, the session's replies and its timers.
 //!
-//! MQTT 5 because it lets the broker keep the daemon safe from two replays a 3.1.1 client cannot
-//! tell from live traffic: the client's Maximum Packet Size makes the broker drop a message too
+//! MQTT 5 because it lets the broker keep the daemon out of two loops a 3.1.1 client cannot
+//! tell from other failures: the client's Maximum Packet Size makes the broker drop a message too
 //! large for the daemon (a 3.1.1 client has to drop the connection, and a retained one comes
 //! back on every resubscription), and a `DISCONNECT` with reason Session taken over names a
 //! second client with the same client id (a second daemon serving the same robot). Brokers that
 //! close the taken-over connection without saying why (mosquitto 2.0.11) are caught by
-//! [`Takeovers`]. Retained `order` and `instantActions` messages (sent on subscribing, never
-//! live) are ignored with a warning.
+//! `Takeovers`, which tells the loop they make. Retained `order` and `instantActions` messages
+//! (sent on subscribing, never live) are ignored with a warning.
 //!
 //! Nothing here ever waits for the broker on a robot's behalf: publishes go to the client's
 //! bounded queue with `try_publish` (a full queue drops a visualization message; a dropped state
