@@ -500,10 +500,14 @@ impl Shell {
             let offline = self
                 .vehicle
                 .connection(self.now(), ConnectionState::Offline);
-            let sent = self
-                .client
-                .try_publish(offline.name, QoS::AtLeastOnce, true, offline.payload)
-                .and_then(|()| self.client.try_disconnect());
+            let sent =
+                match self
+                    .client
+                    .try_publish(offline.name, QoS::AtLeastOnce, true, offline.payload)
+                {
+                    Ok(()) => self.client.try_disconnect(),
+                    Err(error) => Err(error),
+                };
             if let Err(error) = sent {
                 tracing::warn!(%error, "cannot send OFFLINE");
             }
