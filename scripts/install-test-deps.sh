@@ -13,6 +13,8 @@ need chromium-driver
 # The fleet tests start their own MQTT broker; mosquitto_pub/_sub are for the README's tour.
 need mosquitto
 need mosquitto-clients
+# The TLS broker test makes its certificates with openssl.
+need openssl
 # Node runs the browser app's unit tests (tests/web); npm installs axe-core.
 command -v node >/dev/null || need nodejs
 command -v npm >/dev/null || need npm
@@ -25,11 +27,15 @@ if ((${#packages[@]})); then
 fi
 
 # The accessibility audit of the browser tests injects axe-core (major version 4) into the
-# page. It goes into target/ (ignored by git), with no package.json or lock file written.
-axe=target/test-deps
-if [ ! -f "$axe/node_modules/axe-core/axe.min.js" ]; then
-  mkdir -p "$axe"
-  npm install --no-save --no-package-lock --no-audit --no-fund --prefix "$axe" axe-core@4
+# page; the third-party master test (tests/tests/vda5050_lib.rs) runs vda-5050-lib's
+# MasterController. They go into target/ (ignored by git), with no package.json or lock file
+# written. They are installed together: an install with --no-save may remove what an earlier one
+# left.
+deps=target/test-deps
+if [ ! -f "$deps/node_modules/axe-core/axe.min.js" ] ||
+  [ ! -f "$deps/node_modules/vda-5050-lib/package.json" ]; then
+  mkdir -p "$deps"
+  npm install --no-save --no-package-lock --no-audit --no-fund --prefix "$deps" axe-core@4 vda-5050-lib@1.4.0
 fi
 
 command -v cargo-nextest >/dev/null || cargo install --locked cargo-nextest

@@ -9,6 +9,7 @@ use serde::Deserialize;
 
 use crate::access::{AllowedHost, InvalidHost};
 use crate::address::Address;
+use crate::fleet::messages::Version;
 use crate::fleet::mqtt::{BrokerError, BrokerUrl};
 
 /// Default HTTP listen address.
@@ -86,6 +87,9 @@ pub enum ConfigError {
         /// The value given.
         value: String,
     },
+    /// The VDA 5050 version asked for is not one Waylink speaks.
+    #[error("--vda5050-version or [vda5050] version: {0}")]
+    Vda5050Version(String),
     /// A serial number is given for a robot that is not configured.
     #[error("[vda5050.serial_numbers] names robot `{0}`, which is not configured")]
     UnknownSerialRobot(String),
@@ -188,6 +192,8 @@ pub struct Vda5050File {
     pub map_id: Option<String>,
     /// Rate of `visualization` messages, Hz.
     pub visualization_hz: Option<f64>,
+    /// The protocol version published, `2.0.0` or `2.1.0`.
+    pub version: Option<String>,
     /// Serial numbers by robot name (default: the robot's name).
     #[serde(default)]
     pub serial_numbers: BTreeMap<String, String>,
@@ -208,6 +214,8 @@ pub struct FleetSettings {
     pub map_id: String,
     /// Rate of `visualization` messages, Hz.
     pub visualization_hz: f64,
+    /// The protocol version published.
+    pub version: Version,
     /// Serial number of every robot, by robot name.
     pub serial_numbers: BTreeMap<String, String>,
 }
@@ -306,6 +314,8 @@ pub struct Overrides {
     pub vda5050_map_id: Option<String>,
     /// `--vda5050-visualization-hz`.
     pub vda5050_visualization_hz: Option<f64>,
+    /// `--vda5050-version`.
+    pub vda5050_version: Option<String>,
 }
 
 fn limit(name: &'static str, value: u64, min: u64, max: u64) -> Result<u64, ConfigError> {
@@ -379,6 +389,10 @@ fn resolve_fleet(
     if !(0.1..=50.0).contains(&visualization_hz) {
         return Err(ConfigError::VisualizationRate(visualization_hz));
     }
+    let version = match flags.vda5050_version.clone().or(vda.version) {
+        Some(text) => text.parse().map_err(ConfigError::Vda5050Version)?,
+        None => Version::default(),
+    };
     if let Some(unknown) = vda
         .serial_numbers
         .keys()
@@ -407,6 +421,7 @@ fn resolve_fleet(
         manufacturer,
         map_id,
         visualization_hz,
+        version,
         serial_numbers,
     }))
 }
@@ -690,7 +705,7 @@ mod tests {
         let file: FileConfig = toml::from_str(concat!(
             "[robots]\nr1 = \"emulator:\"\nr2 = \"emulator:\"\n",
             "[mqtt]\nurl = \"mqtt://broker.lan\"\nusername = \"lab1\"\npassword = \"from-file\"\n",
-            "[vda5050]\nmanufacturer = \"acme\"\nvisualization_hz = 2\n",
+            "[vda5050]\nmanufacturer = \"acme\"\nvisualization_hz = 2\nversion = \"2.1.0\"\n",
             "[vda5050.serial_numbers]\nr2 = \"SN-0002\"\n",
         ))
         .unwrap();
@@ -698,9 +713,11 @@ mod tests {
             mqtt: Some("mqtts://broker.lan:8884".into()),
             mqtt_password: Some("from-env".into()),
             vda5050_map_id: Some("hall.2".into()),
+            vda5050_version: Some("2.0.0".into()),
             ..Overrides::default()
         };
         let fleet = Settings::resolve(file, flags, None).unwrap().fleet.unwrap();
+        assert_eq!(fleet.version, Version::V2_0);
         assert_eq!(fleet.url.to_string(), "mqtts://broker.lan:8884");
         assert_eq!(fleet.credentials, Some(("lab1".into(), "from-env".into())));
         assert_eq!(fleet.manufacturer, "acme");
@@ -738,6 +755,11 @@ mod tests {
         );
         let error = resolve("[vda5050]\nvisualization_hz = 100\n", mqtt("mqtt://x"));
         assert!(error.contains("0.1 Hz to 50 Hz"), "{error}");
+        let error = resolve("[vda5050]\nversion = \"2.1\"\n", mqtt("mqtt://x"));
+        assert_eq!(
+            error,
+            "--vda5050-version or [vda5050] version: `2.1` is not a VDA 5050 version Waylink speaks (2.0.0 or 2.1.0)"
+        );
         let error = resolve("[mqtt]\npassword = \"p\"\n", mqtt("mqtt://x"));
         assert!(error.contains("needs a user name"), "{error}");
         assert!(toml::from_str::<FileConfig>("[mqtt]\npasword = \"p\"\n").is_err());

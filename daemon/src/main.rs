@@ -76,6 +76,9 @@ struct Cli {
     /// VDA 5050 visualization messages per second, 0.1 to 50 [default: 10].
     #[arg(long, value_name = "HZ")]
     vda5050_visualization_hz: Option<f64>,
+    /// VDA 5050 protocol version of every message published, 2.0.0 or 2.1.0 [default: 2.1.0].
+    #[arg(long, value_name = "VERSION")]
+    vda5050_version: Option<String>,
     /// Log to standard error as text (coloured only on a terminal) or as one JSON object a
     /// line, for journald and log shippers. RUST_LOG filters the events (info when unset).
     #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
@@ -167,6 +170,7 @@ fn resolve_settings(cli: Cli) -> Result<Settings> {
         vda5050_manufacturer: cli.vda5050_manufacturer,
         vda5050_map_id: cli.vda5050_map_id,
         vda5050_visualization_hz: cli.vda5050_visualization_hz,
+        vda5050_version: cli.vda5050_version,
     };
     let settings =
         Settings::resolve(file, flags, std::env::var(TOKEN_ENV).ok()).map_err(anyhow::Error::from);
@@ -217,8 +221,8 @@ fn check_config(cli: Cli) -> std::process::ExitCode {
             };
             println!("mqtt: {} ({login})", fleet.url);
             println!(
-                "vda5050: manufacturer {}, map {}, visualization {} Hz",
-                fleet.manufacturer, fleet.map_id, fleet.visualization_hz
+                "vda5050: version {}, manufacturer {}, map {}, visualization {} Hz",
+                fleet.version, fleet.manufacturer, fleet.map_id, fleet.visualization_hz
             );
         }
         None => println!("mqtt: off"),

@@ -233,10 +233,10 @@ impl Recorder {
         &self.path
     }
 
-    /// True if a message of `kind` and `size` bytes at `now_ns` is within the limits (taken
-    /// from its bucket if so); counts it as dropped if not (and says so on `/events` the
+    /// True if a message of `kind` and `size` bytes at `now_ns` is within the limits (`units`
+    /// taken from its bucket if so: 1 a message or pose, the link bytes of raw bytes); counts it as dropped if not (and says so on `/events` the
     /// first time of its kind, or when the total size is reached).
-    fn admit(&mut self, kind: Kind, now_ns: u64, size: u64) -> bool {
+    fn admit(&mut self, kind: Kind, now_ns: u64, size: u64, units: f64) -> bool {
         if self.dropped.truncated.is_some() {
             self.dropped.truncated = self.dropped.truncated.map(|n| n + 1);
             return false;
@@ -254,16 +254,12 @@ impl Recorder {
         let within = match kind {
             Kind::Pose => budget
                 .poses
-                .take(now_ns, f64::from(limits.poses_per_s), 1.0),
-            Kind::Rx => budget
-                .rx
-                .take(now_ns, limits.raw_bytes_per_s as f64, size as f64),
-            Kind::Tx => budget
-                .tx
-                .take(now_ns, limits.raw_bytes_per_s as f64, size as f64),
+                .take(now_ns, f64::from(limits.poses_per_s), units),
+            Kind::Rx => budget.rx.take(now_ns, limits.raw_bytes_per_s as f64, units),
+            Kind::Tx => budget.tx.take(now_ns, limits.raw_bytes_per_s as f64, units),
             Kind::Message => budget
                 .messages
-                .take(now_ns, f64::from(limits.messages_per_s), 1.0),
+                .take(now_ns, f64::from(limits.messages_per_s), units),
         };
         if !within {
             match kind {
@@ -367,7 +363,7 @@ impl Recorder {
             .iter()
             .map(|(_, m)| m.len() as u64 + MESSAGE_OVERHEAD)
             .sum();
-        if !self.admit(Kind::Pose, now_ns, size) {
+        if !self.admit(Kind::Pose, now_ns, size, 1.0) {
             return;
         }
         for (topic, message) in messages {
@@ -406,22 +402,32 @@ impl Recorder {
 
     fn limited_json(&mut self, topic: &str, now_ns: u64, value: &Value) {
         let text = value.to_string();
-        if self.admit(Kind::Message, now_ns, text.len() as u64 + MESSAGE_OVERHEAD) {
+        if self.admit(
+            Kind::Message,
+            now_ns,
+            text.len() as u64 + MESSAGE_OVERHEAD,
+            1.0,
+        ) {
             self.write(topic, now_ns, text.as_bytes());
         }
     }
 
     /// Records bytes received from the robot, within the limits.
     pub fn rx(&mut self, now_ns: u64, bytes: &[u8]) {
-        if self.admit(Kind::Rx, now_ns, bytes.len() as u64) {
-            self.write(topics::RX, now_ns, bytes);
-        }
+        self.raw(Kind::Rx, topics::RX, now_ns, bytes);
     }
 
     /// Records a frame sent to the robot, within the limits.
     pub fn tx(&mut self, now_ns: u64, bytes: &[u8]) {
-        if self.admit(Kind::Tx, now_ns, bytes.len() as u64) {
-            self.write(topics::TX, now_ns, bytes);
+        self.raw(Kind::Tx, topics::TX, now_ns, bytes);
+    }
+
+    /// Records link bytes on `topic`, the rate counting the bytes, the total the message.
+    fn raw(&mut self, kind: Kind, topic: &str, now_ns: u64, bytes: &[u8]) {
+        let message = topics::raw_message(now_ns, bytes);
+        let size = message.len() as u64 + MESSAGE_OVERHEAD;
+        if self.admit(kind, now_ns, size, bytes.len() as f64) {
+            self.write(topic, now_ns, &message);
         }
     }
 
@@ -477,9 +483,12 @@ pub fn read_replay(path: &Path) -> Result<Replay, RecordingError> {
         let Ok(message) = message else { break };
         match message.channel.topic.as_str() {
             topics::MISSION => replay.mission = serde_json::from_slice(&message.data).ok(),
-            topics::RX => replay
-                .rx
-                .push((message.log_time, message.data.into_owned())),
+            topics::RX => {
+                let encoding = &message.channel.message_encoding;
+                if let Some(bytes) = topics::raw_bytes(encoding, &message.data) {
+                    replay.rx.push((message.log_time, bytes));
+                }
+            }
             _ => {}
         }
     }

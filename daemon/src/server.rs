@@ -120,6 +120,7 @@ impl Daemon {
                     map_id: fleet.map_id.clone(),
                     visualization_ms: (1000.0 / fleet.visualization_hz).round() as u64,
                     start_distance_mm: settings.start_distance_mm,
+                    version: fleet.version,
                 };
                 tasks.push(crate::fleet::mqtt::spawn_vehicle(
                     &broker,

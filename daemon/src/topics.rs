@@ -6,6 +6,8 @@
 //! `base_link`; the live server carries every robot, so it puts `/{robot}` in front of each topic
 //! and names the frame `{robot}/base_link`. The messages are the same.
 
+use base64::Engine;
+use base64::engine::general_purpose::STANDARD as BASE64;
 use serde_json::{Value, json};
 
 use crate::session::status::PoseView;
@@ -30,9 +32,9 @@ pub const METRICS: &str = "/metrics";
 pub const EVENTS: &str = "/events";
 /// JSON: link statistics, every second.
 pub const LINK: &str = "/link_stats";
-/// Raw bytes received from the robot (schema-less, encoding `waylink-bytes`).
+/// `waylink.RawBytes`: bytes received from the robot, as they came.
 pub const RX: &str = "/raw/rx";
-/// Raw frames sent to the robot.
+/// `waylink.RawBytes`: a frame sent to the robot.
 pub const TX: &str = "/raw/tx";
 
 /// The frame every pose is given in.
@@ -45,7 +47,7 @@ pub struct Channel {
     pub topic: &'static str,
     /// Foxglove schema name, for the channels that have one.
     pub schema: Option<&'static str>,
-    /// Message encoding: `json`, or `waylink-bytes` for raw link bytes.
+    /// Message encoding: `json`.
     pub encoding: &'static str,
 }
 
@@ -64,6 +66,11 @@ const fn channel(
 const POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
 const POSES_IN_FRAME: &str = "foxglove.PosesInFrame";
 const FRAME_TRANSFORM: &str = "foxglove.FrameTransform";
+/// Link bytes in JSON: `{"timestamp": …, "data": BASE64}`, the way Foxglove's JSON schemas
+/// carry a `bytes` field.
+const RAW_BYTES: &str = "waylink.RawBytes";
+/// The message encoding of raw link bytes in recordings made before they were JSON.
+pub const LEGACY_RAW_ENCODING: &str = "waylink-bytes";
 
 /// The channels published live.
 pub const LIVE: [Channel; 7] = [
@@ -86,8 +93,8 @@ pub const RECORDED: [Channel; 10] = [
     LIVE[5],
     LIVE[6],
     channel(MISSION, None, "json"),
-    channel(RX, None, "waylink-bytes"),
-    channel(TX, None, "waylink-bytes"),
+    channel(RX, Some(RAW_BYTES), "json"),
+    channel(TX, Some(RAW_BYTES), "json"),
 ];
 
 const TIME: &str =
@@ -95,7 +102,7 @@ const TIME: &str =
 const VECTOR: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
 const QUATERNION: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
 
-/// The JSON Schema of a Foxglove schema this module uses, by name (`None` for other names).
+/// The JSON Schema of a schema this module uses, by name (`None` for other names).
 pub fn json_schema(name: &str) -> Option<String> {
     let pose = format!(
         r#"{{"type":"object","properties":{{"position":{VECTOR},"orientation":{QUATERNION}}}}}"#
@@ -108,11 +115,29 @@ pub fn json_schema(name: &str) -> Option<String> {
         FRAME_TRANSFORM => format!(
             r#""parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{VECTOR},"rotation":{QUATERNION}"#
         ),
+        RAW_BYTES => r#""data":{"type":"string","contentEncoding":"base64"}"#.to_string(),
         _ => return None,
     };
     Some(format!(
         r#"{{"title":"{name}","type":"object","properties":{{"timestamp":{TIME},{properties}}}}}"#
     ))
+}
+
+/// The `waylink.RawBytes` message of `bytes` at `ns` (Unix ns).
+pub fn raw_message(ns: u64, bytes: &[u8]) -> Vec<u8> {
+    json!({ "timestamp": stamp(ns), "data": BASE64.encode(bytes) })
+        .to_string()
+        .into_bytes()
+}
+
+/// The bytes of a `waylink.RawBytes` message, or of a message in [`LEGACY_RAW_ENCODING`]
+/// (the bytes themselves); `None` if it is neither.
+pub fn raw_bytes(encoding: &str, message: &[u8]) -> Option<Vec<u8>> {
+    if encoding == LEGACY_RAW_ENCODING {
+        return Some(message.to_vec());
+    }
+    let value: Value = serde_json::from_slice(message).ok()?;
+    BASE64.decode(value["data"].as_str()?).ok()
 }
 
 /// A Foxglove timestamp from Unix ns.
@@ -170,6 +195,20 @@ mod tests {
             }
         }
         assert_eq!(json_schema("foxglove.Nothing"), None);
+    }
+
+    #[test]
+    fn raw_bytes_are_base64_in_json_and_read_back_in_either_encoding() {
+        let bytes = [0u8, 0xff, 0x10, b'w'];
+        let message = raw_message(1_500_000_000, &bytes);
+        let value: Value = serde_json::from_slice(&message).unwrap();
+        assert_eq!(value["data"], "AP8Qdw==");
+        assert_eq!(value["timestamp"], json!({"sec": 1, "nsec": 500_000_000}));
+        assert_eq!(raw_bytes("json", &message).unwrap(), bytes);
+        assert_eq!(raw_bytes(LEGACY_RAW_ENCODING, &bytes).unwrap(), bytes);
+        assert_eq!(raw_bytes("json", b"{}"), None);
+        let schema: Value = serde_json::from_str(&json_schema(RAW_BYTES).unwrap()).unwrap();
+        assert_eq!(schema["properties"]["data"]["contentEncoding"], "base64");
     }
 
     #[test]

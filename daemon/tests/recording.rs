@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode};
+use base64::Engine;
 use common::*;
 use http_body_util::BodyExt;
 use serde_json::{Value, json};
@@ -357,7 +358,21 @@ async fn a_telemetry_flood_is_decimated_and_the_report_says_so() {
         let message = message.unwrap();
         *counts.entry(message.channel.topic.clone()).or_default() += 1;
         match message.channel.topic.as_str() {
-            "/raw/rx" => rx_bytes += message.data.len(),
+            "/raw/rx" => {
+                assert_eq!(message.channel.message_encoding, "json");
+                let schema = message.channel.schema.as_ref().expect("a schema");
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str()),
+                    ("waylink.RawBytes", "jsonschema")
+                );
+                // Plain JSON and base64: any MCAP tool decodes them.
+                let raw: Value = serde_json::from_slice(&message.data).unwrap();
+                let data = raw["data"].as_str().unwrap();
+                rx_bytes += base64::engine::general_purpose::STANDARD
+                    .decode(data)
+                    .unwrap()
+                    .len();
+            }
             "/events" => notes.push(serde_json::from_slice::<Value>(&message.data).unwrap()),
             _ => {}
         }

@@ -8,11 +8,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::sync::watch;
+use waylink_firmware::FirmwareConfig;
 use waylink_firmware::Point as RobotPoint;
-use waylink_firmware::{FirmwareConfig, LinkTx};
 use waylink_host::paths;
 use waylink_protocol::*;
-use waylink_robot::link::{EmulatedFirmware, LinkConfig, advance, boot, spawn_robot};
+use waylink_robot::link::{EmulatedFirmware, Frames, LinkConfig, advance, boot, spawn_robot};
 use waylinkd::address::Address;
 use waylinkd::ids::{Hex, MissionId, RandomIds};
 use waylinkd::mission::StoredMission;
@@ -22,20 +22,6 @@ use waylinkd::session::effect::{Effect, Persist, RecordEntry};
 use waylinkd::session::status::{LinkState, MissionStateView, SessionEvent};
 use waylinkd::session::task::spawn_session;
 use waylinkd::store::Store;
-
-/// Every frame the robot hands over.
-#[derive(Default)]
-struct Frames(Vec<Vec<u8>>);
-
-impl LinkTx for Frames {
-    fn ready(&mut self) -> bool {
-        true
-    }
-
-    fn send(&mut self, frame: &[u8]) {
-        self.0.push(frame.to_vec());
-    }
-}
 
 struct Bench {
     core: SessionCore,

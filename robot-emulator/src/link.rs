@@ -43,6 +43,21 @@ pub fn advance(firmware: &mut EmulatedFirmware, now: Millis, robot_ms: f64, carr
     firmware.poll(now);
 }
 
+/// A transmit side that is always ready and keeps every frame the robot hands over: the
+/// in-memory link of tests that carry frames between a robot and a session themselves.
+#[derive(Debug, Default)]
+pub struct Frames(pub Vec<Vec<u8>>);
+
+impl LinkTx for Frames {
+    fn ready(&mut self) -> bool {
+        true
+    }
+
+    fn send(&mut self, frame: &[u8]) {
+        self.0.push(frame.to_vec());
+    }
+}
+
 /// The downlink as the firmware's transmit side: ready when the paced wire is free.
 struct Downlink<'a> {
     link: &'a mut SimLink,

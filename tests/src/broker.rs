@@ -36,6 +36,8 @@ pub struct Broker {
     binary: PathBuf,
     dir: TempDir,
     port: u16,
+    /// The port of its TLS listener, if it has one.
+    tls_port: Option<u16>,
     process: Option<Process>,
     starts: u32,
 }
@@ -51,10 +53,9 @@ impl Broker {
     /// limited to its ACL; `None` when mosquitto is not installed.
     pub fn start_with_users(tag: &str, users: &[User]) -> Option<Self> {
         let Some(binary) = mosquitto_binary() else {
-            let message =
-                "mosquitto is missing (run scripts/install-test-deps.sh): MQTT tests NOT RUN";
-            assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
-            eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+            crate::missing(
+                "mosquitto is missing (run scripts/install-test-deps.sh): MQTT tests NOT RUN",
+            );
             return None;
         };
         let dir = TempDir::new(&format!("mqtt-{tag}"));
@@ -64,11 +65,51 @@ impl Broker {
             binary,
             dir,
             port,
+            tls_port: None,
             process: None,
             starts: 0,
         };
         broker.launch();
         Some(broker)
+    }
+
+    /// Starts an anonymous broker with a TLS listener too, its certificate (for `localhost` and
+    /// 127.0.0.1) signed by a CA made for it with `openssl` ([`Self::ca_file`]); `None` when
+    /// mosquitto or openssl is missing.
+    pub fn start_tls(tag: &str) -> Option<Self> {
+        if Command::new("openssl").arg("version").output().is_err() {
+            crate::missing(
+                "openssl is missing (run scripts/install-test-deps.sh): TLS tests NOT RUN",
+            );
+            return None;
+        }
+        let mut broker = Self::start(tag)?;
+        broker.stop();
+        make_certificates(&broker.dir.0);
+        let tls_port = free_port();
+        let dir = broker.dir.0.display().to_string();
+        let listener = format!(
+            "listener {tls_port} 127.0.0.1\ncertfile {dir}/server.pem\nkeyfile {dir}/server.key\n"
+        );
+        let config = broker.dir.0.join("mosquitto.conf");
+        let text = std::fs::read_to_string(&config).unwrap();
+        std::fs::write(&config, text + &listener).unwrap();
+        broker.tls_port = Some(tls_port);
+        broker.launch();
+        Some(broker)
+    }
+
+    /// `mqtts://localhost:PORT` of the TLS listener.
+    pub fn tls_url(&self) -> String {
+        format!(
+            "mqtts://localhost:{}",
+            self.tls_port.expect("a TLS listener")
+        )
+    }
+
+    /// The PEM file of the CA that signed the TLS listener's certificate.
+    pub fn ca_file(&self) -> PathBuf {
+        self.dir.0.join("ca.pem")
     }
 
     /// `mqtt://127.0.0.1:PORT`.
@@ -141,6 +182,87 @@ impl Drop for Broker {
             process.kill();
         }
     }
+}
+
+/// Runs `openssl ARGS` in `dir`.
+fn openssl(dir: &Path, args: &[&str]) {
+    let output = Command::new("openssl")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("openssl");
+    assert!(
+        output.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// A CA (`ca.pem`) and a server certificate it signed for `localhost` and 127.0.0.1
+/// (`server.pem`, `server.key`), P-256, valid for two days.
+fn make_certificates(dir: &Path) {
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:P-256",
+        "-nodes",
+    ];
+    let mut ca = vec!["req", "-x509"];
+    ca.extend(ec);
+    ca.extend([
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=Waylink test CA",
+    ]);
+    ca.extend([
+        "-addext",
+        "basicConstraints=critical,CA:TRUE",
+        "-addext",
+        "keyUsage=critical,keyCertSign",
+    ]);
+    openssl(dir, &ca);
+    let mut request = vec!["req"];
+    request.extend(ec);
+    request.extend([
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+        "-subj",
+        "/CN=localhost",
+    ]);
+    openssl(dir, &request);
+    std::fs::write(
+        dir.join("server.ext"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    openssl(
+        dir,
+        &[
+            "x509",
+            "-req",
+            "-in",
+            "server.csr",
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            "server.pem",
+            "-days",
+            "2",
+            "-extfile",
+            "server.ext",
+        ],
+    );
 }
 
 fn write_config(dir: &Path, port: u16, users: &[User]) {

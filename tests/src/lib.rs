@@ -133,6 +133,18 @@ impl Drop for Process {
     }
 }
 
+/// Says loudly that something a test needs is missing, so it does not run; fails in CI
+/// (`CI=true`).
+pub fn missing(message: &str) {
+    assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
+    eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
+}
+
+/// The workspace's `target/`, where scripts/install-test-deps.sh puts `test-deps/`.
+pub fn repo_target() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../target")
+}
+
 /// Polls `condition` every 20 ms until it holds, panicking with `what` after `timeout`.
 pub fn wait_until<T>(timeout: Duration, what: &str, mut condition: impl FnMut() -> Option<T>) -> T {
     let deadline = Instant::now() + timeout;
@@ -199,15 +211,18 @@ pub struct DaemonOptions<'a> {
     pub log_level: &'a str,
     /// How long it may take to answer `/healthz`.
     pub ready_within: Duration,
+    /// More arguments.
+    pub args: &'a [&'a str],
 }
 
 impl Default for DaemonOptions<'_> {
-    /// No broker, `info` logs, 30 s to be ready.
+    /// No broker, `info` logs, 30 s to be ready, no more arguments.
     fn default() -> Self {
         Self {
             mqtt: None,
             log_level: "info",
             ready_within: Duration::from_secs(30),
+            args: &[],
         }
     }
 }
@@ -234,6 +249,7 @@ impl Daemon {
         for robot in robots {
             command.args(["--robot", robot]);
         }
+        command.args(options.args);
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)

@@ -1,10 +1,30 @@
-//! Checks VDA 5050 2.1.0 messages against the test schemas in `tests/vda5050/`, written from
-//! the specification's field tables (required fields, types, ranges, enumerations; unknown
-//! fields refused).
+//! Checks VDA 5050 messages against the test schemas in `tests/vda5050/`: the 2.1.0 one written
+//! from the specification's field tables (required fields, types, ranges, enumerations; unknown
+//! fields refused), and the 2.0.0 one, that schema with what 2.0.0 does otherwise applied as a
+//! JSON Patch (RFC 6902: `add`, `remove`, `replace`).
 
 use std::sync::OnceLock;
 
 use serde_json::Value;
+
+/// The protocol versions the schemas check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Version {
+    /// 2.0.0: `messages.schema.json` with `2.0.patch.json` applied.
+    V2_0,
+    /// 2.1.0: `messages.schema.json`.
+    V2_1,
+}
+
+impl Version {
+    /// As the header's `version` and the daemon's `--vda5050-version` write it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Version::V2_0 => "2.0.0",
+            Version::V2_1 => "2.1.0",
+        }
+    }
+}
 
 /// The six VDA 5050 message kinds, one per topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,28 +73,75 @@ impl Kind {
     }
 }
 
-fn validators() -> &'static [jsonschema::Validator; 6] {
-    static VALIDATORS: OnceLock<[jsonschema::Validator; 6]> = OnceLock::new();
-    VALIDATORS.get_or_init(|| {
-        let text = include_str!("../vda5050/messages.schema.json");
-        let definitions: Value = serde_json::from_str(text).expect("the schema file is JSON");
-        Kind::ALL.map(|kind| {
-            let mut schema = definitions.clone();
-            schema["$ref"] = Value::String(format!("#/$defs/{}", kind.name()));
-            jsonschema::options()
-                .with_draft(jsonschema::Draft::Draft202012)
-                .should_validate_formats(true)
-                .build(&schema)
-                .unwrap_or_else(|e| panic!("the {} schema does not compile: {e}", kind.name()))
-        })
+/// Applies the JSON Patch `patch` (`add`, `remove`, `replace`; `-` appends to an array).
+fn apply_patch(document: &mut Value, patch: &Value) {
+    for operation in patch.as_array().expect("a patch is an array") {
+        let op = operation["op"].as_str().expect("an op");
+        let path = operation["path"].as_str().expect("a path");
+        let (parent, key) = path.rsplit_once('/').expect("a path below the root");
+        let key = key.replace("~1", "/").replace("~0", "~");
+        let target = document
+            .pointer_mut(parent)
+            .unwrap_or_else(|| panic!("the patch's path {parent} is not in the schema"));
+        let value = || operation["value"].clone();
+        match (op, target) {
+            ("remove", Value::Object(map)) => {
+                map.remove(&key)
+                    .unwrap_or_else(|| panic!("the patch removes {path}, which is not there"));
+            }
+            ("add" | "replace", Value::Object(map)) => {
+                let old = map.insert(key, value());
+                assert!(
+                    op == "add" || old.is_some(),
+                    "the patch replaces {path}, which is not there"
+                );
+            }
+            ("add", Value::Array(items)) if key == "-" => items.push(value()),
+            (op, _) => panic!("the patch's `{op}` at {path} is not supported"),
+        }
+    }
+}
+
+/// The definitions of `version`'s schema.
+fn definitions(version: Version) -> Value {
+    let mut definitions: Value =
+        serde_json::from_str(include_str!("../vda5050/messages.schema.json"))
+            .expect("the schema file is JSON");
+    if version == Version::V2_0 {
+        let patch: Value = serde_json::from_str(include_str!("../vda5050/2.0.patch.json"))
+            .expect("the patch file is JSON");
+        apply_patch(&mut definitions, &patch);
+    }
+    definitions
+}
+
+fn compile(version: Version) -> [jsonschema::Validator; 6] {
+    let definitions = definitions(version);
+    Kind::ALL.map(|kind| {
+        let mut schema = definitions.clone();
+        schema["$ref"] = Value::String(format!("#/$defs/{}", kind.name()));
+        jsonschema::options()
+            .with_draft(jsonschema::Draft::Draft202012)
+            .should_validate_formats(true)
+            .build(&schema)
+            .unwrap_or_else(|e| panic!("the {} schema does not compile: {e}", kind.name()))
     })
 }
 
-/// Checks `message` against the schema of `kind`; the error lists every violation with the
-/// JSON path where it is.
-pub fn validate(kind: Kind, message: &Value) -> Result<(), String> {
+fn validators(version: Version) -> &'static [jsonschema::Validator; 6] {
+    static V2_0: OnceLock<[jsonschema::Validator; 6]> = OnceLock::new();
+    static V2_1: OnceLock<[jsonschema::Validator; 6]> = OnceLock::new();
+    match version {
+        Version::V2_0 => V2_0.get_or_init(|| compile(version)),
+        Version::V2_1 => V2_1.get_or_init(|| compile(version)),
+    }
+}
+
+/// Checks `message` against `version`'s schema of `kind`; the error lists every violation with
+/// the JSON path where it is.
+pub fn validate_in(version: Version, kind: Kind, message: &Value) -> Result<(), String> {
     let index = Kind::ALL.iter().position(|k| *k == kind).expect("a kind");
-    let errors: Vec<String> = validators()[index]
+    let errors: Vec<String> = validators(version)[index]
         .iter_errors(message)
         .map(|error| format!("at `{}`: {error}", error.instance_path()))
         .collect();
@@ -82,19 +149,26 @@ pub fn validate(kind: Kind, message: &Value) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!(
-            "{} message does not conform to VDA 5050 2.1.0: {}",
+            "{} message does not conform to VDA 5050 {}: {}",
             kind.name(),
+            version.as_str(),
             errors.join("; ")
         ))
     }
 }
 
-/// Checks a message captured on `topic`: its kind from the topic, its payload as JSON.
-pub fn validate_published(topic: &str, payload: &[u8]) -> Result<(), String> {
+/// Checks `message` against the 2.1.0 schema of `kind`.
+pub fn validate(kind: Kind, message: &Value) -> Result<(), String> {
+    validate_in(Version::V2_1, kind, message)
+}
+
+/// Checks a message captured on `topic` against `version`'s schemas: its kind from the topic,
+/// its payload as JSON.
+pub fn validate_published(version: Version, topic: &str, payload: &[u8]) -> Result<(), String> {
     let kind = Kind::of_topic(topic).ok_or_else(|| format!("`{topic}` is not a VDA 5050 topic"))?;
     let message: Value = serde_json::from_slice(payload)
         .map_err(|e| format!("the payload on `{topic}` is not JSON: {e}"))?;
-    validate(kind, &message).map_err(|e| format!("{topic}: {e}"))
+    validate_in(version, kind, &message).map_err(|e| format!("{topic}: {e}"))
 }
 
 #[cfg(test)]
@@ -268,18 +342,56 @@ mod tests {
     #[test]
     fn a_captured_message_is_checked_by_its_topic() {
         let payload = with_header(0, json!({"connectionState": "ONLINE"})).to_string();
-        validate_published("uagv/v2/waylink/epuck-1/connection", payload.as_bytes()).unwrap();
-        let error = validate_published("uagv/v2/waylink/epuck-1/state", payload.as_bytes())
-            .expect_err("a connection message is not a state");
+        validate_published(
+            Version::V2_1,
+            "uagv/v2/waylink/epuck-1/connection",
+            payload.as_bytes(),
+        )
+        .unwrap();
+        let error = validate_published(
+            Version::V2_1,
+            "uagv/v2/waylink/epuck-1/state",
+            payload.as_bytes(),
+        )
+        .expect_err("a connection message is not a state");
         assert!(
             error.starts_with("uagv/v2/waylink/epuck-1/state"),
             "{error}"
         );
-        assert!(validate_published("uagv/v2/waylink/epuck-1/status", b"{}").is_err());
         assert!(
-            validate_published("uagv/v2/waylink/epuck-1/state", b"{")
+            validate_published(Version::V2_1, "uagv/v2/waylink/epuck-1/status", b"{}").is_err()
+        );
+        assert!(
+            validate_published(Version::V2_1, "uagv/v2/waylink/epuck-1/state", b"{")
                 .unwrap_err()
                 .contains("not JSON")
         );
+    }
+
+    #[test]
+    fn the_2_0_schema_takes_2_0_headers_and_refuses_what_2_1_added() {
+        let mut connection = with_header(0, json!({"connectionState": "ONLINE"}));
+        assert!(validate_in(Version::V2_0, Kind::Connection, &connection).is_err());
+        connection["version"] = json!("2.0.0");
+        validate_in(Version::V2_0, Kind::Connection, &connection).unwrap();
+        assert!(validate(Kind::Connection, &connection).is_err());
+        let mut state = state();
+        state["version"] = json!("2.0.0");
+        validate_in(Version::V2_0, Kind::State, &state).unwrap();
+        state["errors"] =
+            json!([{"errorType": "orderError", "errorLevel": "WARNING", "errorHint": "x"}]);
+        let error = validate_in(Version::V2_0, Kind::State, &state).unwrap_err();
+        assert!(error.contains("errorHint"), "{error}");
+        state["errors"] = json!([]);
+        state["nodeStates"] = json!([{"nodeId": "n1", "sequenceId": 2, "released": true,
+            "nodePosition": {"x": 1.0, "y": 2.0, "mapId": "arena"}}]);
+        let error = validate_in(Version::V2_0, Kind::State, &state).unwrap_err();
+        assert!(error.contains("theta"), "{error}");
+        let mut sheet = factsheet();
+        sheet["version"] = json!("2.0.0");
+        validate_in(Version::V2_0, Kind::Factsheet, &sheet).unwrap();
+        sheet["vehicleConfig"] = json!({"versions": []});
+        let error = validate_in(Version::V2_0, Kind::Factsheet, &sheet).unwrap_err();
+        assert!(error.contains("vehicleConfig"), "{error}");
     }
 }

@@ -1,9 +1,11 @@
 //! The test broker itself: it starts on its own loopback port, keeps retained messages across
-//! a restart (which the fleet tests rely on), and enforces users and their topic ACLs.
+//! a restart (which the fleet tests rely on), and enforces users and their topic ACLs; and a
+//! daemon reaching it over TLS (`mqtts://`), its certificate checked against a private CA.
 
 use std::process::Command;
 
 use waylink_e2e::broker::{Broker, User};
+use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
 
 /// `mosquitto_pub` of one retained message; whether the broker accepted the connection.
 fn publish(broker: &Broker, user: Option<(&str, &str)>, topic: &str, message: &str) -> bool {
@@ -115,4 +117,31 @@ fn users_are_held_to_their_topics() {
         .as_deref(),
         Some("drive")
     );
+}
+
+#[test]
+fn a_daemon_connects_over_tls_and_verifies_the_broker_with_its_ca() {
+    let Some(broker) = Broker::start_tls("tls") else {
+        return;
+    };
+    bin("waylinkd");
+    let dir = TempDir::new("tls");
+    let ca = broker.ca_file().display().to_string();
+    let url = broker.tls_url();
+    let options = DaemonOptions {
+        mqtt: Some(&url),
+        args: &["--mqtt-ca", &ca],
+        ..DaemonOptions::default()
+    };
+    let _daemon = Daemon::start_with(&dir.0, &["r1=emulator:".to_string()], options);
+    // Read on the plain listener: the daemon's ONLINE came in over TLS.
+    let online = wait_until(
+        std::time::Duration::from_secs(20),
+        "ONLINE over TLS",
+        || {
+            retained(&broker, None, "uagv/v2/waylink/r1/connection")
+                .filter(|m| m.contains("\"ONLINE\""))
+        },
+    );
+    assert!(online.contains("\"serialNumber\":\"r1\""), "{online}");
 }

@@ -42,16 +42,6 @@ const VIEWPORTS: [(u32, u32); 3] = [(390, 844), (1280, 800), (1920, 1080)];
 /// How long a message must stay, s.
 const MESSAGE_KEPT_S: u64 = 3;
 
-fn repo_target() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../target")
-}
-
-/// Says loudly that something the test needs is missing; fails in CI.
-fn missing(message: &str) {
-    assert!(std::env::var("CI").as_deref() != Ok("true"), "{message}");
-    eprintln!("\n!!!!!!!!!! {message} !!!!!!!!!!\n");
-}
-
 fn browser_available() -> bool {
     let found = Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists();
     if !found {

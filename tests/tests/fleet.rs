@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 use serde_json::{Value, json};
 use waylink_e2e::broker::Broker;
-use waylink_e2e::vda5050::validate_published;
+use waylink_e2e::vda5050::{Version, validate_published};
 use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
 
 /// Robot time per wall time of the emulated robots.
@@ -26,20 +26,38 @@ const STEP: Duration = Duration::from_secs(20);
 #[derive(Default)]
 struct Seen {
     states: HashMap<String, Value>,
+    /// Every state, in order.
+    history: Vec<Value>,
     connections: HashMap<String, Vec<String>>,
     messages: usize,
     violations: Vec<String>,
     connects: usize,
 }
 
-/// A fleet master: one MQTT connection to the broker, subscribed to every vehicle's topics.
+impl Seen {
+    /// Fails unless every message captured conformed to `version`'s schemas.
+    fn assert_conform(&self, version: Version) {
+        assert!(
+            self.violations.is_empty(),
+            "{} of {} messages break the {} schemas, first: {}",
+            self.violations.len(),
+            self.messages,
+            version.as_str(),
+            self.violations[0]
+        );
+    }
+}
+
+/// A fleet master: one MQTT connection to the broker, subscribed to every vehicle's topics,
+/// speaking `version`.
 struct Master {
     client: Client,
     seen: Arc<Mutex<Seen>>,
+    version: Version,
 }
 
 impl Master {
-    fn connect(port: u16) -> Self {
+    fn connect(port: u16, version: Version) -> Self {
         let mut options = MqttOptions::new("fleet-master", "127.0.0.1", port);
         options
             .set_keep_alive(Duration::from_secs(5))
@@ -58,7 +76,8 @@ impl Master {
                     Ok(Event::Incoming(Packet::Publish(publish))) => {
                         let mut seen = record.lock().unwrap();
                         seen.messages += 1;
-                        if let Err(violation) = validate_published(&publish.topic, &publish.payload)
+                        if let Err(violation) =
+                            validate_published(version, &publish.topic, &publish.payload)
                         {
                             seen.violations.push(violation);
                         }
@@ -69,6 +88,7 @@ impl Master {
                         let serial = parts[3].to_string();
                         match parts[4] {
                             "state" => {
+                                seen.history.push(message.clone());
                                 seen.states.insert(serial, message);
                             }
                             "connection" => {
@@ -87,12 +107,16 @@ impl Master {
                 }
             }
         });
-        Self { client, seen }
+        Self {
+            client,
+            seen,
+            version,
+        }
     }
 
     fn send(&self, serial: &str, topic: &str, mut message: Value) {
         let header = json!({
-            "headerId": 1, "timestamp": "2026-12-15T10:00:00.00Z", "version": "2.1.0",
+            "headerId": 1, "timestamp": "2026-12-15T10:00:00.00Z", "version": self.version.as_str(),
             "manufacturer": "waylink", "serialNumber": serial
         });
         message
@@ -134,8 +158,14 @@ impl Master {
         self.send(serial, "order", order);
     }
 
+    /// Sends one instant action; a 2.0 master names the array `instantActions`, as the drafts
+    /// before 2.0.0 (and masters built on them) do.
     fn instant(&self, serial: &str, action_type: &str, action_id: &str) {
-        let actions = json!({"actions": [
+        let field = match self.version {
+            Version::V2_0 => "instantActions",
+            Version::V2_1 => "actions",
+        };
+        let actions = json!({field: [
             {"actionType": action_type, "actionId": action_id, "blockingType": "HARD"}
         ]});
         self.send(serial, "instantActions", actions);
@@ -199,7 +229,7 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     // build of its own when this test runs alone).
     bin("waylinkd");
     let started = Instant::now();
-    let master = Master::connect(broker.port());
+    let master = Master::connect(broker.port(), Version::V2_1);
     wait_until(STEP, "the master to connect", || {
         (master.connects() >= 1).then_some(())
     });
@@ -321,13 +351,7 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
     }
 
     let seen = master.seen.lock().unwrap();
-    assert!(
-        seen.violations.is_empty(),
-        "{} of {} messages break the schemas, first: {}",
-        seen.violations.len(),
-        seen.messages,
-        seen.violations[0]
-    );
+    seen.assert_conform(Version::V2_1);
     assert!(seen.messages > 100, "{} messages", seen.messages);
     eprintln!(
         "fleet test: {} messages checked in {:.1} s",
@@ -335,6 +359,108 @@ fn a_fleet_of_two_daemons_takes_orders_cancels_survives_a_kill_and_a_broker_rest
         started.elapsed().as_secs_f64()
     );
     drop(daemon_a);
+}
+
+/// How far along `path` (m) the point nearest to `p` lies, m.
+fn along(path: &[(f64, f64)], p: (f64, f64)) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    let mut start = 0.0;
+    for leg in path.windows(2) {
+        let ((ax, ay), (bx, by)) = (leg[0], leg[1]);
+        let length = (bx - ax).hypot(by - ay);
+        let t =
+            (((p.0 - ax) * (bx - ax) + (p.1 - ay) * (by - ay)) / (length * length)).clamp(0.0, 1.0);
+        let distance = (ax + t * (bx - ax) - p.0).hypot(ay + t * (by - ay) - p.1);
+        if distance < best.0 {
+            best = (distance, start + t * length);
+        }
+        start += length;
+    }
+    best.1
+}
+
+/// Three orders in a row on one robot, each beginning at the node the one before ended on, from
+/// a master that speaks 2.0 (and names the instant actions' array `instantActions`): no state
+/// reports a node traversed while the robot is still farther from it along the path than the
+/// node's allowed deviation (the previous mission's last target is no progress of the next),
+/// and every message follows the 2.0.0 schemas.
+#[test]
+fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() {
+    let Some(broker) = Broker::start("fleet-row") else {
+        return;
+    };
+    bin("waylinkd");
+    let master = Master::connect(broker.port(), Version::V2_0);
+    wait_until(STEP, "the master to connect", || {
+        (master.connects() >= 1).then_some(())
+    });
+    let dir = TempDir::new("fleet-row");
+    // Telemetry at 5 Hz: the previous mission's last telemetry is the latest for up to 200 ms
+    // after the next one starts.
+    let robots = ["r1=emulator:speed=5,telemetry_hz=5".to_string()];
+    let options = DaemonOptions {
+        mqtt: Some(&broker.url()),
+        ready_within: STEP,
+        args: &["--vda5050-version", "2.0.0"],
+        ..DaemonOptions::default()
+    };
+    let daemon = Daemon::start_with(&dir.0, &robots, options);
+    master.wait_connection("r1", "ONLINE");
+    master.wait_state("r1", "its position", |s| {
+        s["agvPosition"]["positionInitialized"] == true
+    });
+    let path = [
+        HOME,
+        (0.5, 0.2),
+        (0.5, 0.4),
+        (0.2, 0.4),
+        (0.2, 0.6),
+        (0.5, 0.6),
+        (0.5, 0.8),
+    ];
+    let deviation = 0.05;
+    for (index, nodes) in path.windows(3).step_by(2).enumerate() {
+        let order_id = format!("row-{index}");
+        master.order("r1", &order_id, nodes);
+        master.wait_state(
+            "r1",
+            &format!("{order_id} finished"),
+            finished(&order_id, "n2"),
+        );
+        let action_id = format!("state-{index}");
+        master.instant("r1", "stateRequest", &action_id);
+        master.wait_state("r1", "the stateRequest finished", |s| {
+            s["actionStates"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|a| a["actionId"] == action_id.as_str() && a["actionStatus"] == "FINISHED")
+        });
+    }
+    let seen = master.seen.lock().unwrap();
+    for state in seen.history.iter().filter(|s| s["serialNumber"] == "r1") {
+        let Some(index) = state["orderId"]
+            .as_str()
+            .and_then(|o| o.strip_prefix("row-"))
+        else {
+            continue;
+        };
+        let node: usize = state["lastNodeId"].as_str().unwrap()[1..].parse().unwrap();
+        let node_at = path[2 * index.parse::<usize>().unwrap() + node];
+        let position = &state["agvPosition"];
+        let robot = (
+            position["x"].as_f64().unwrap(),
+            position["y"].as_f64().unwrap(),
+        );
+        let ahead = along(&path, node_at) - along(&path, robot);
+        assert!(
+            ahead <= deviation + 1e-3,
+            "{} of row-{index} reported traversed {ahead:.3} m ahead of the robot: {state}",
+            state["lastNodeId"]
+        );
+    }
+    seen.assert_conform(Version::V2_0);
+    drop(daemon);
 }
 
 /// A short tag that makes an action id unique.

@@ -1,4 +1,4 @@
-//! The VDA 5050 2.1.0 messages, as serde types named after the specification's objects and
+//! The VDA 5050 2.1.0 messages (and what 2.0.0 leaves out of them), as serde types named after the specification's objects and
 //! fields (camelCase on the wire, enumerations in upper case). Incoming messages (`order`,
 //! `instantActions`) ignore fields the specification does not define; every optional field
 //! the specification does define is read, so that an order using one Waylink cannot honour
@@ -7,8 +7,49 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-/// The protocol version every message carries.
-pub const VERSION: &str = "2.1.0";
+/// The protocol version a vehicle speaks: every message it publishes carries it and follows
+/// its schemas.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Version {
+    /// 2.0.0: no `errorHint`, no `vehicleConfig` in the factsheet, and a node position in the
+    /// state with a `theta` (so the state leaves node positions out; they are optional).
+    V2_0,
+    /// 2.1.0.
+    #[default]
+    V2_1,
+}
+
+impl Version {
+    /// Every version, oldest first.
+    pub const ALL: [Version; 2] = [Version::V2_0, Version::V2_1];
+
+    /// As the header's `version` writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Version::V2_0 => "2.0.0",
+            Version::V2_1 => "2.1.0",
+        }
+    }
+}
+
+impl std::fmt::Display for Version {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Version {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        Version::ALL
+            .into_iter()
+            .find(|v| v.as_str() == text)
+            .ok_or_else(|| {
+                format!("`{text}` is not a VDA 5050 version Waylink speaks (2.0.0 or 2.1.0)")
+            })
+    }
+}
 /// The interface name, the first level of every topic.
 pub const INTERFACE: &str = "uagv";
 /// The major version level of every topic.
@@ -22,7 +63,7 @@ pub struct Header {
     pub header_id: u32,
     /// ISO 8601, UTC.
     pub timestamp: String,
-    /// Protocol version, `2.1.0`.
+    /// Protocol version, `2.1.0` or `2.0.0`.
     pub version: String,
     /// The vehicle's manufacturer.
     pub manufacturer: String,
@@ -198,7 +239,9 @@ pub struct InstantActions {
     /// Header.
     #[serde(flatten)]
     pub header: Header,
-    /// The actions.
+    /// The actions: `actions` in the published 2.0.0 and 2.1.0 schemas, `instantActions` in the
+    /// drafts before 2.0.0, which some masters still send (docs/FLEET.md).
+    #[serde(alias = "instantActions")]
     pub actions: Vec<Action>,
 }
 
@@ -346,6 +389,33 @@ pub enum ActionStatus {
     Finished,
     /// Could not be done.
     Failed,
+}
+
+impl State {
+    /// The state as `version` defines it: 2.0.0 has no `errorHint`, and its schema requires a
+    /// `theta` in a node state's position, which nodes without an orientation lack, so the
+    /// (optional) positions are left out.
+    pub fn in_version(mut self, version: Version) -> Self {
+        if version == Version::V2_0 {
+            for error in &mut self.errors {
+                error.error_hint = None;
+            }
+            for node in &mut self.node_states {
+                node.node_position = None;
+            }
+        }
+        self
+    }
+}
+
+impl Factsheet {
+    /// The factsheet as `version` defines it: 2.0.0 has no `vehicleConfig`.
+    pub fn in_version(mut self, version: Version) -> Self {
+        if version == Version::V2_0 {
+            self.vehicle_config = None;
+        }
+        self
+    }
 }
 
 impl ActionStatus {

@@ -24,7 +24,9 @@ use tokio::time::Instant;
 use super::messages::{ConnectionState, Topic};
 use super::order::MAX_PACKET_BYTES;
 use super::state::RobotView;
-use super::vehicle::{Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig};
+use super::vehicle::{
+    Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig, connection_message,
+};
 use crate::clock::{sleep_until_or_never, unix_time};
 use crate::session::outcome::describe;
 use crate::session::task::{Request, SessionHandle};
@@ -195,7 +197,11 @@ fn tls_config(ca_file: Option<&Path>) -> Result<Arc<rustls::ClientConfig>, Broke
             }
         }
     }
-    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    // ring, the one TLS back-end of the tree (rumqttc's certificate checks use it too; no C
+    // build needing CMake). rustls deprecates it for lacking post-quantum key exchange, which
+    // docs/FLEET.md states.
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
     let config = rustls::ClientConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()?
         .with_root_certificates(roots)
@@ -225,20 +231,29 @@ pub fn spawn_vehicle(
     session: SessionHandle,
     shutdown: watch::Receiver<bool>,
 ) -> JoinHandle<()> {
-    let mut vehicle = Vehicle::new(config.clone(), unix_time().as_millis() as u64);
-    let will = vehicle.connection(0, ConnectionState::Connectionbroken);
+    let epoch_unix_ms = unix_time().as_millis() as u64;
+    let start = Instant::now();
+    let vehicle = Vehicle::new(config.clone(), epoch_unix_ms);
+    // The will of broker connection `c`, made at the time it is made.
+    let will_config = config.clone();
+    let will = move |connection: u32| {
+        let now = start.elapsed().as_millis() as u64;
+        let will = connection_message(
+            &will_config,
+            epoch_unix_ms,
+            now,
+            connection,
+            ConnectionState::Connectionbroken,
+        );
+        LastWill::new(will.name, will.payload, QoS::AtLeastOnce, true)
+    };
     let client_id = format!("{}/{}", config.manufacturer, config.serial_number);
     let mut options = MqttOptions::new(client_id, broker.url.host.clone(), broker.url.port);
     options
         .set_keep_alive(KEEP_ALIVE)
         .set_clean_session(true)
         .set_max_packet_size(MAX_PACKET_BYTES, MAX_PACKET_BYTES)
-        .set_last_will(LastWill::new(
-            will.name,
-            will.payload,
-            QoS::AtLeastOnce,
-            true,
-        ));
+        .set_last_will(will(0));
     if let Some((user, password)) = &broker.credentials {
         options.set_credentials(user.clone(), password.clone());
     }
@@ -250,20 +265,27 @@ pub fn spawn_vehicle(
     let (client, eventloop) = AsyncClient::new(options, CLIENT_QUEUE);
     let (events_tx, events) = mpsc::channel(EVENT_QUEUE);
     let label = format!("{} on {}", config.serial_number, broker.url);
-    let poller = tokio::spawn(poll(eventloop, events_tx, label));
+    let poller = tokio::spawn(poll(eventloop, events_tx, label, will));
     let shell = Shell {
         vehicle,
         client,
         session,
-        start: Instant::now(),
+        start,
         in_flight: Arc::new(Semaphore::new(MAX_IN_FLIGHT)),
     };
     tokio::spawn(shell.run(events, poller, shutdown))
 }
 
-/// Polls the client connection for ever: reconnects with backoff after every failure.
-async fn poll(mut eventloop: EventLoop, events: mpsc::Sender<BrokerEvent>, label: String) {
+/// Polls the client connection for ever: reconnects with backoff after every failure, each
+/// connection with its own will (`will` of the number of connections made before).
+async fn poll(
+    mut eventloop: EventLoop,
+    events: mpsc::Sender<BrokerEvent>,
+    label: String,
+    will: impl Fn(u32) -> LastWill,
+) {
     let mut backoff = BACKOFF_START;
+    let mut connections = 0u32;
     let mut connected = false;
     let mut last_error = String::new();
     loop {
@@ -271,6 +293,7 @@ async fn poll(mut eventloop: EventLoop, events: mpsc::Sender<BrokerEvent>, label
             Ok(Event::Incoming(Packet::ConnAck(ack))) if ack.code == ConnectReturnCode::Success => {
                 tracing::info!(vehicle = %label, "MQTT connected");
                 connected = true;
+                connections = connections.wrapping_add(1);
                 backoff = BACKOFF_START;
                 last_error.clear();
                 BrokerEvent::Connected
@@ -293,6 +316,7 @@ async fn poll(mut eventloop: EventLoop, events: mpsc::Sender<BrokerEvent>, label
                 }
                 tokio::time::sleep(backoff).await;
                 backoff = (backoff * 2).min(BACKOFF_CAP);
+                eventloop.mqtt_options.set_last_will(will(connections));
                 continue;
             }
         };

@@ -141,6 +141,7 @@ pub fn check_header(
     header: &messages::Header,
     manufacturer: &str,
     serial_number: &str,
+    speaks: messages::Version,
 ) -> Result<(), Refusal> {
     if header.manufacturer != manufacturer || header.serial_number != serial_number {
         return Err(Refusal::new(
@@ -156,9 +157,8 @@ pub fn check_header(
         return Err(Refusal::new(
             VALIDATION_ERROR,
             format!(
-                "protocol version {} is not 2.x (this vehicle speaks {})",
-                header.version,
-                messages::VERSION
+                "protocol version {} is not 2.x (this vehicle speaks {speaks})",
+                header.version
             ),
         )
         .with("headerId", header.header_id.to_string()));

@@ -385,7 +385,7 @@ mod tests {
         let header = Header {
             header_id: 0,
             timestamp: timestamp(0),
-            version: VERSION.into(),
+            version: Version::V2_1.as_str().into(),
             manufacturer: "waylink".into(),
             serial_number: "emu".into(),
         };

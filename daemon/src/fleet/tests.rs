@@ -1,16 +1,24 @@
 //! The vehicle state machine against messages shaped like the specification's examples, with
 //! an injected clock and a scripted robot status.
 
-use serde_json::{Value, json};
-use waylink_firmware::Point;
-use waylink_protocol::{Command, Pose};
+use std::collections::HashMap;
 
-use super::messages::{ActionStatus, Connection, ConnectionState, Factsheet, State, Topic};
+use serde_json::{Value, json};
+use waylink_firmware::{FirmwareConfig, Point};
+use waylink_protocol::{Command, Pose};
+use waylink_robot::link::{EmulatedFirmware, Frames, advance, boot};
+
+use super::messages::{
+    ActionStatus, Connection, ConnectionState, Factsheet, State, Topic, Version,
+};
 use super::order::tests::{order_from, order_json, set};
 use super::state::RobotView;
-use super::vehicle::{Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig};
-use crate::ids::MissionId;
-use crate::session::outcome::Ending;
+use super::vehicle::{
+    Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig, connection_message,
+};
+use crate::ids::{MissionId, RandomIds};
+use crate::session::core::{SessionConfig, SessionCore};
+use crate::session::outcome::{Ending, describe};
 use crate::session::status::{LinkState, MissionStateView, UploadState};
 
 /// 2026-01-01T00:00:00Z.
@@ -31,6 +39,7 @@ fn config() -> VehicleConfig {
         map_id: "arena".into(),
         visualization_ms: 100,
         start_distance_mm: None,
+        version: Version::V2_1,
     }
 }
 
@@ -383,6 +392,21 @@ fn refusals_name_the_spec_error_and_change_nothing() {
     assert!(describe(5).contains("addressed to waylink/emu2"));
     assert!(rig.take_requests().is_empty());
     assert_eq!(state.order_id, "");
+    // Every refusal of an order names the topic, a first node too far as well.
+    let mut far = three_nodes();
+    set(&mut far, "/nodes/0/nodePosition/x", json!(1.0));
+    rig.order(far);
+    let state = rig.state();
+    assert_eq!(error_types(&state).last().unwrap(), "noRouteError");
+    for error in &state.errors {
+        assert!(
+            error
+                .error_references
+                .iter()
+                .any(|r| r.reference_key == "topic" && r.reference_value == "order"),
+            "{error:?}"
+        );
+    }
 }
 
 #[test]
@@ -817,8 +841,8 @@ fn nothing_is_published_without_the_broker_and_a_reconnect_publishes_what_matter
 
 #[test]
 fn the_last_will_is_connection_broken_retained_on_the_vehicles_topic() {
-    let mut vehicle = Vehicle::new(config(), EPOCH);
-    let will = vehicle.connection(0, ConnectionState::Connectionbroken);
+    let vehicle = Vehicle::new(config(), EPOCH);
+    let will = connection_message(&config(), EPOCH, 0, 0, ConnectionState::Connectionbroken);
     assert_eq!(will.name, "uagv/v2/waylink/emu1/connection");
     assert!(will.retain);
     assert_eq!(will.qos, Qos::AtLeastOnce);
@@ -826,7 +850,7 @@ fn the_last_will_is_connection_broken_retained_on_the_vehicles_topic() {
     assert_eq!(
         will,
         json!({
-            "headerId": 0, "timestamp": "2026-01-01T00:00:00.000Z", "version": "2.1.0",
+            "headerId": 1, "timestamp": "2026-01-01T00:00:00.000Z", "version": "2.1.0",
             "manufacturer": "waylink", "serialNumber": "emu1",
             "connectionState": "CONNECTIONBROKEN"
         })
@@ -861,4 +885,312 @@ fn a_pause_while_the_start_is_under_way_pauses_the_robot_once_it_runs() {
         rig.only_request().1,
         SessionRequest::Command(Command::Pause)
     );
+}
+
+#[test]
+fn instant_actions_are_taken_under_the_draft_name_of_their_array_too() {
+    let mut rig = Rig::new();
+    let header = json!({
+        "headerId": 3, "timestamp": "2026-01-01T12:00:01.00Z", "version": "2.0.0",
+        "manufacturer": "waylink", "serialNumber": "emu1"
+    });
+    let action = json!([{"actionType": "stateRequest", "actionId": "s1", "blockingType": "NONE"}]);
+    let mut draft = header.clone();
+    draft["instantActions"] = action.clone();
+    rig.send("instantActions", &draft);
+    assert_eq!(
+        action_status(&rig.state(), "s1"),
+        Some(ActionStatus::Finished)
+    );
+    let mut both = draft;
+    both["actions"] = action;
+    rig.send("instantActions", &both);
+    let state = rig.state();
+    let error = state.errors.last().unwrap();
+    assert_eq!(error.error_type, "validationError");
+    assert!(
+        error
+            .error_description
+            .as_ref()
+            .unwrap()
+            .contains("duplicate field"),
+        "{error:?}"
+    );
+}
+
+#[test]
+fn in_2_0_every_message_carries_2_0_0_and_leaves_out_what_2_1_added() {
+    let mut vehicle = Vehicle::new(
+        VehicleConfig {
+            version: Version::V2_0,
+            ..config()
+        },
+        EPOCH,
+    );
+    vehicle.on_connected(0);
+    vehicle.on_status(0, standing_robot());
+    let order = json!({"headerId": 1, "timestamp": "2026-01-01T12:00:01.00Z", "version": "2.0.0",
+        "manufacturer": "waylink", "serialNumber": "emu1", "orderId": "x"});
+    vehicle.on_message(
+        10,
+        "uagv/v2/waylink/emu1/order",
+        order.to_string().as_bytes(),
+    );
+    vehicle.on_message(
+        20,
+        "uagv/v2/waylink/emu1/order",
+        three_nodes().to_string().as_bytes(),
+    );
+    vehicle.on_tick(100);
+    let publishes: Vec<Publish> = vehicle
+        .take_outputs()
+        .into_iter()
+        .filter_map(|o| match o {
+            Output::Publish(p) => Some(p),
+            Output::Session { .. } => None,
+        })
+        .collect();
+    let mut topics: Vec<Topic> = publishes.iter().map(|p| p.topic).collect();
+    topics.sort_by_key(|t| t.name());
+    topics.dedup();
+    assert_eq!(topics.len(), 4, "{topics:?}");
+    for publish in &publishes {
+        let message: Value = serde_json::from_slice(&publish.payload).unwrap();
+        assert_eq!(message["version"], "2.0.0", "{message}");
+        assert!(message.get("vehicleConfig").is_none(), "{message}");
+    }
+    // The lost link's error has a hint in 2.1.0.
+    vehicle.on_status(200, RobotView::unknown());
+    let state = vehicle.state();
+    assert_eq!(error_types(&state), ["robotLinkLost"]);
+    assert!(
+        state.errors.iter().all(|e| e.error_hint.is_none()),
+        "{:?}",
+        state.errors
+    );
+    assert_eq!(node_ids(&state), ["n2", "n3"]);
+    assert!(state.node_states.iter().all(|n| n.node_position.is_none()));
+}
+
+/// The header id of a connection message.
+fn header_id(publish: &Publish) -> u64 {
+    let message: Value = serde_json::from_slice(&publish.payload).unwrap();
+    message["headerId"].as_u64().unwrap()
+}
+
+#[test]
+fn each_will_follows_the_online_of_its_connection_and_is_followed_by_what_comes_next() {
+    let mut vehicle = Vehicle::new(config(), EPOCH);
+    let will = |connection, now| {
+        connection_message(
+            &config(),
+            EPOCH,
+            now,
+            connection,
+            ConnectionState::Connectionbroken,
+        )
+    };
+    let mut ids = vec![header_id(&will(0, 0))];
+    vehicle.on_connected(5);
+    let online = vehicle.take_outputs().into_iter().find_map(|o| match o {
+        Output::Publish(p) if p.topic == Topic::Connection => Some(p),
+        _ => None,
+    });
+    ids.insert(0, header_id(&online.unwrap()));
+    // The broker went away; the next connection, made 60 s later, has a will of its own.
+    vehicle.on_disconnected();
+    let second = will(1, 60_000);
+    let message: Value = serde_json::from_slice(&second.payload).unwrap();
+    assert_eq!(message["timestamp"], "2026-01-01T00:01:00.000Z");
+    vehicle.on_connected(60_010);
+    let online = vehicle.connection(60_010, ConnectionState::Online);
+    ids.extend([header_id(&online), header_id(&second)]);
+    ids.push(header_id(
+        &vehicle.connection(70_000, ConnectionState::Offline),
+    ));
+    assert_eq!(ids, [0, 1, 2, 3, 4], "ONLINE, will, ONLINE, will, OFFLINE");
+}
+
+/// A vehicle over a real session core and the real firmware, millisecond by millisecond: the
+/// vehicle's session requests carried out on the core, the robot's true pose at hand.
+struct Driven {
+    vehicle: Vehicle,
+    core: SessionCore,
+    robot: Box<EmulatedFirmware>,
+    carry: f64,
+    now: u64,
+    /// Command id on the core → the vehicle's token.
+    commands: Vec<(u16, u64)>,
+    /// The states published, with the time (the index into `poses`).
+    states: Vec<(usize, State)>,
+    /// Every pose the robot held, mm.
+    poses: Vec<(f64, f64)>,
+}
+
+impl Driven {
+    /// The paper's robot at (200, 200) mm sending `telemetry_hz` telemetry frames a second.
+    fn new(telemetry_hz: u16) -> Self {
+        let firmware = FirmwareConfig {
+            telemetry_hz,
+            ..FirmwareConfig::default()
+        };
+        let mut core = SessionCore::new(
+            "emu1",
+            "test",
+            SessionConfig::default(),
+            EPOCH,
+            Box::new(RandomIds::seeded(1)),
+        );
+        core.on_connected(0);
+        let mut vehicle = Vehicle::new(config(), EPOCH);
+        vehicle.on_connected(0);
+        Self {
+            vehicle,
+            core,
+            robot: boot(firmware, 1).unwrap(),
+            carry: 0.0,
+            now: 0,
+            commands: Vec::new(),
+            states: Vec::new(),
+            poses: Vec::new(),
+        }
+    }
+
+    fn step(&mut self) {
+        let now = self.now;
+        let out = self.core.take_output();
+        self.robot.receive(now, &out);
+        advance(&mut self.robot, now, 1.0, &mut self.carry);
+        let pose = self.robot.pose();
+        self.poses.push((pose.x, pose.y));
+        let mut frames = Frames::default();
+        self.robot.transmit(&mut frames);
+        for frame in frames.0 {
+            self.core.on_bytes(now, &frame);
+        }
+        self.core.poll(now);
+        self.core.take_effects();
+        for (id, command, outcome) in self.core.take_outcomes() {
+            if let Some(at) = self.commands.iter().position(|(c, _)| *c == id) {
+                let (_, token) = self.commands.remove(at);
+                let reply = SessionReply::Commanded(Ok(describe(&command, outcome)));
+                self.vehicle.on_reply(now, token, reply);
+            }
+        }
+        self.vehicle
+            .on_status(now, RobotView::of(&self.core.status()));
+        self.vehicle.on_tick(now);
+        self.collect();
+        self.now += 1;
+    }
+
+    fn collect(&mut self) {
+        let now = self.now;
+        for output in self.vehicle.take_outputs() {
+            match output {
+                Output::Publish(p) if p.topic == Topic::State => {
+                    let state = serde_json::from_slice(&p.payload).unwrap();
+                    self.states.push((self.poses.len() - 1, state));
+                }
+                Output::Publish(_) => {}
+                Output::Session { token, request } => match request {
+                    SessionRequest::Upload(points) => {
+                        let result = self.core.upload(now, &points).map_err(|e| e.to_string());
+                        self.vehicle
+                            .on_reply(now, token, SessionReply::Uploaded(result));
+                    }
+                    SessionRequest::Command(command) => match self.core.command(now, command) {
+                        Ok(id) => self.commands.push((id, token)),
+                        Err(refusal) => {
+                            let reply = SessionReply::Commanded(Err(refusal.to_string()));
+                            self.vehicle.on_reply(now, token, reply);
+                        }
+                    },
+                },
+            }
+        }
+    }
+
+    fn run_until(&mut self, limit_ms: u64, mut done: impl FnMut(&Self) -> bool) {
+        let deadline = self.now + limit_ms;
+        while !done(self) {
+            assert!(
+                self.now < deadline,
+                "not within {limit_ms} ms: {:#?}",
+                self.states.last()
+            );
+            self.step();
+        }
+    }
+
+    fn order(&mut self, message: &Value) {
+        let payload = serde_json::to_vec(message).unwrap();
+        self.vehicle
+            .on_message(self.now, "uagv/v2/waylink/emu1/order", &payload);
+        self.collect();
+    }
+
+    fn finished(&self, order_id: &str) -> bool {
+        self.states
+            .last()
+            .is_some_and(|(_, s)| s.order_id == order_id && s.node_states.is_empty() && !s.driving)
+    }
+}
+
+/// Two orders in a row, the second beginning where the first ended: each node is reported
+/// traversed only once the robot has come within the node's deviation of it (the first
+/// mission's last target is no progress of the second's).
+#[test]
+fn a_next_order_progresses_only_with_the_robot_on_its_own_mission() {
+    let mut rig = Driven::new(5);
+    rig.run_until(2_000, |r| r.core.status().pose.is_some());
+    let first = order_json(
+        "o-1",
+        0,
+        &[
+            ("n1", 0.2, 0.2, true),
+            ("n2", 0.4, 0.2, true),
+            ("n3", 0.4, 0.4, true),
+        ],
+    );
+    let second = order_json(
+        "o-2",
+        0,
+        &[
+            ("n3", 0.4, 0.4, true),
+            ("n4", 0.2, 0.4, true),
+            ("n5", 0.3, 0.3, true),
+        ],
+    );
+    let nodes: HashMap<&str, (f64, f64)> = [
+        ("n1", (200.0, 200.0)),
+        ("n2", (400.0, 200.0)),
+        ("n3", (400.0, 400.0)),
+        ("n4", (200.0, 400.0)),
+        ("n5", (300.0, 300.0)),
+    ]
+    .into();
+    rig.order(&first);
+    rig.run_until(60_000, |r| r.finished("o-1"));
+    let second_at = rig.poses.len();
+    rig.order(&second);
+    rig.run_until(60_000, |r| r.finished("o-2"));
+    // The orders' allowedDeviationXY, 0.05 m, is above the robot's d_T.
+    let deviation_mm = 50.0;
+    for (at, state) in rig.states.iter().filter(|(_, s)| !s.order_id.is_empty()) {
+        let (x, y) = nodes[state.last_node_id.as_str()];
+        let since = if state.order_id == "o-2" {
+            second_at
+        } else {
+            0
+        };
+        let reached = rig.poses[since.min(*at)..=*at]
+            .iter()
+            .any(|(px, py)| (px - x).hypot(py - y) <= deviation_mm);
+        assert!(
+            reached,
+            "{} of {} reported traversed at {at} ms before the robot came within {deviation_mm} mm of it",
+            state.last_node_id, state.order_id
+        );
+    }
 }

@@ -17,7 +17,7 @@ use waylink_protocol::{Command, Pose};
 use super::actions::{ActionStates, InstantAction, MAX_INSTANT_ACTIONS, check_action_lengths};
 use super::messages::{
     self, ActionStatus, Connection, ConnectionState, Error, ErrorLevel, ErrorReference, Header,
-    InstantActions, NodeState, OperatingMode, Order, State, Topic, Topics, Visualization,
+    InstantActions, NodeState, OperatingMode, Order, State, Topic, Topics, Version, Visualization,
 };
 use super::order::{
     ActiveOrder, Capabilities, NO_ROUTE_ERROR, ORDER_ERROR, ORDER_UPDATE_ERROR, Refusal, Segment,
@@ -44,6 +44,8 @@ pub struct VehicleConfig {
     /// Farthest the robot may stand from an order's first node, mm, when the node allows no
     /// larger deviation; `None`: the robot's d_T.
     pub start_distance_mm: Option<f32>,
+    /// The protocol version of what it publishes.
+    pub version: Version,
 }
 
 /// MQTT quality of service.
@@ -179,12 +181,12 @@ impl Relevant {
     }
 }
 
-/// Counters of the `headerId` of each topic published.
+/// Counters of the `headerId` of each topic published but `connection`, whose ids follow the
+/// broker connections ([`connection_header_id`]).
 #[derive(Debug, Default)]
 struct HeaderIds {
     state: u32,
     visualization: u32,
-    connection: u32,
     factsheet: u32,
 }
 
@@ -193,12 +195,54 @@ impl HeaderIds {
         let counter = match topic {
             Topic::State => &mut self.state,
             Topic::Visualization => &mut self.visualization,
-            Topic::Connection => &mut self.connection,
             _ => &mut self.factsheet,
         };
         let id = *counter;
         *counter = counter.wrapping_add(1);
         id
+    }
+}
+
+/// The `headerId` of a `connection` message in `state` during broker connection `connection`
+/// (counted from 0): ONLINE 2c, the will (CONNECTIONBROKEN, fixed when the connection is made)
+/// 2c + 1, OFFLINE 2c + 2. The will so follows the ONLINE it stands for, and an OFFLINE or the
+/// next connection's ONLINE follows the will, whether the broker published it or not (a headerId
+/// counts messages sent, "not necessarily received").
+fn connection_header_id(connection: u32, state: ConnectionState) -> u32 {
+    let offset = match state {
+        ConnectionState::Online => 0,
+        ConnectionState::Connectionbroken => 1,
+        ConnectionState::Offline => 2,
+    };
+    connection.wrapping_mul(2).wrapping_add(offset)
+}
+
+/// The `connection` message in `state` of broker connection `connection` at `now` (the
+/// shell's milliseconds; `epoch_unix_ms` the wall clock at 0), as published or set as the will.
+pub fn connection_message(
+    config: &VehicleConfig,
+    epoch_unix_ms: u64,
+    now: u64,
+    connection: u32,
+    state: ConnectionState,
+) -> Publish {
+    let message = Connection {
+        header: Header {
+            header_id: connection_header_id(connection, state),
+            timestamp: messages::timestamp(epoch_unix_ms + now),
+            version: config.version.as_str().into(),
+            manufacturer: config.manufacturer.clone(),
+            serial_number: config.serial_number.clone(),
+        },
+        connection_state: state,
+    };
+    let topics = Topics::new(&config.manufacturer, &config.serial_number);
+    Publish {
+        topic: Topic::Connection,
+        name: topics.of(Topic::Connection),
+        qos: Qos::AtLeastOnce,
+        retain: true,
+        payload: serde_json::to_vec(&message).unwrap_or_default(),
     }
 }
 
@@ -223,6 +267,8 @@ pub struct Vehicle {
     pending: HashMap<u64, Pending>,
     next_token: u64,
     header_ids: HeaderIds,
+    /// Broker connections made so far.
+    connections: u32,
     state_due: bool,
     factsheet_due: bool,
     next_state_at: u64,
@@ -252,6 +298,7 @@ impl Vehicle {
             pending: HashMap::new(),
             next_token: 1,
             header_ids: HeaderIds::default(),
+            connections: 0,
             state_due: false,
             factsheet_due: false,
             next_state_at: 0,
@@ -277,7 +324,7 @@ impl Vehicle {
         Header {
             header_id: self.header_ids.next(topic),
             timestamp: messages::timestamp(self.epoch_unix_ms + self.now),
-            version: messages::VERSION.into(),
+            version: self.config.version.as_str().into(),
             manufacturer: self.config.manufacturer.clone(),
             serial_number: self.config.serial_number.clone(),
         }
@@ -301,20 +348,11 @@ impl Vehicle {
         }
     }
 
-    /// The `connection` message in `state` at `now`, as published or set as the last will.
+    /// The `connection` message in `state` of the current broker connection at `now`.
     pub fn connection(&mut self, now: u64, state: ConnectionState) -> Publish {
         self.now = now;
-        let message = Connection {
-            header: self.header(Topic::Connection),
-            connection_state: state,
-        };
-        Publish {
-            topic: Topic::Connection,
-            name: self.topics.of(Topic::Connection),
-            qos: Qos::AtLeastOnce,
-            retain: true,
-            payload: serde_json::to_vec(&message).unwrap_or_default(),
-        }
+        let connection = self.connections.saturating_sub(1);
+        connection_message(&self.config, self.epoch_unix_ms, now, connection, state)
     }
 
     /// The broker accepted the connection at `now`: ONLINE, the factsheet and the state are
@@ -322,6 +360,7 @@ impl Vehicle {
     pub fn on_connected(&mut self, now: u64) {
         self.now = now;
         self.broker = true;
+        self.connections = self.connections.wrapping_add(1);
         let online = self.connection(now, ConnectionState::Online);
         self.outputs.push(Output::Publish(online));
         self.factsheet_due = true;
@@ -430,7 +469,8 @@ impl Vehicle {
                 &self.view.params,
                 self.view.capacity,
                 self.config.visualization_ms as f64 / 1000.0,
-            );
+            )
+            .in_version(self.config.version);
             self.publish(Topic::Factsheet, &sheet);
         }
         if self.broker && self.state_due {
@@ -483,6 +523,7 @@ impl Vehicle {
             information: Some(state::information(&self.view)),
             safety_state: state::safety(),
         }
+        .in_version(self.config.version)
     }
 
     fn push_error(&mut self, error: Error) {
@@ -533,6 +574,7 @@ impl Vehicle {
             &order.header,
             &self.config.manufacturer,
             &self.config.serial_number,
+            self.config.version,
         )
         .and_then(|()| check_order(&order, &self.capabilities()));
         let checked = match checked {
@@ -540,7 +582,8 @@ impl Vehicle {
             Err(refusal) => return self.refuse(refusal.with("topic", "order")),
         };
         let refs = |r: Refusal| {
-            r.with("orderId", order.order_id.clone())
+            r.with("topic", "order")
+                .with("orderId", order.order_id.clone())
                 .with("orderUpdateId", order.order_update_id.to_string())
         };
         if let Some(current) = self
@@ -571,7 +614,7 @@ impl Vehicle {
                 Ok(()) => {
                     tracing::info!(robot = %self.config.serial_number, order = %order.order_id, update = order.order_update_id, "order update accepted")
                 }
-                Err(refusal) => self.refuse(refusal),
+                Err(refusal) => self.refuse(refusal.with("topic", "order")),
             }
             return;
         }
@@ -683,6 +726,7 @@ impl Vehicle {
             &message.header,
             &self.config.manufacturer,
             &self.config.serial_number,
+            self.config.version,
         ) {
             return self.refuse(refusal.with("topic", "instantActions"));
         }

@@ -1,6 +1,6 @@
 //! The status projection: what a session shows the API, computed from the core's state.
 
-use waylink_protocol::MissionState;
+use waylink_protocol::{MissionState, MissionSummary, Telemetry};
 
 use super::core::SessionCore;
 use super::status::{MissionStateView, MissionView, PoseView, RobotStatus};
@@ -17,6 +17,15 @@ fn mission_state_view(state: Option<MissionState>) -> MissionStateView {
         Some(MissionState::Stalled) => MissionStateView::Stalled,
         Some(_) => MissionStateView::Aborted,
     }
+}
+
+/// True if telemetry `t` reports the progress of a run of the held mission: the mission the
+/// robot holds, running or paused. The latest telemetry can be older than the run (the robot
+/// sends it at its own rate), and a target read off the previous mission's last telemetry is
+/// no progress of the new one.
+fn of_run(t: &Telemetry, held: Option<MissionSummary>) -> bool {
+    held.is_some_and(|s| s.mission_id == t.mission_id)
+        && matches!(t.state, MissionState::Running | MissionState::Paused)
 }
 
 impl SessionCore {
@@ -69,7 +78,10 @@ impl SessionCore {
                 mission_id: held.map(|s| MissionId::new(s.mission_id)),
                 count: summary.map_or(0, |s| s.count),
                 crc: held.map(|s| Hex(s.crc)),
-                target: self.telemetry.filter(|_| running).map(|t| t.target_index),
+                target: self
+                    .telemetry
+                    .filter(|t| running && of_run(t, held))
+                    .map(|t| t.target_index),
                 upload: self.uploads.view().cloned(),
             },
             run_id: self.runs.active().map(|r| r.id().clone()),
