@@ -135,6 +135,8 @@ async function main() {
   for (const agv of [agv1, agv2]) {
     await until(`${agv.serialNumber} ONLINE`, () =>
       connections.get(agv.serialNumber) === ConnectionState.Online ? true : undefined);
+    // The state is not retained: a master that subscribes after the vehicle connected asks.
+    await within("stateRequest", instant(controller, agv, "stateRequest"));
     await until(`${agv.serialNumber} positioned`, () => {
       const state = states.get(agv.serialNumber);
       return state && state.agvPosition && state.agvPosition.positionInitialized ? true : undefined;

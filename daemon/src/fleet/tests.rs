@@ -552,7 +552,11 @@ fn cancel_order_stops_at_once_and_finishes_when_the_robot_has_stopped() {
     assert_eq!(request, SessionRequest::Command(Command::Stop));
     let state = rig.state();
     assert_eq!(action_status(&state, "c1"), Some(ActionStatus::Running));
-    assert!(state.node_states.is_empty());
+    assert_eq!(
+        node_ids(&state),
+        ["n2", "n3"],
+        "the order stays until the robot stands"
+    );
     assert_eq!(
         state.order_id, "order-1",
         "orderId and orderUpdateId are kept"
@@ -568,7 +572,9 @@ fn cancel_order_stops_at_once_and_finishes_when_the_robot_has_stopped() {
     rig.status(|v| v.mission_state = MissionStateView::Aborted);
     let state = rig.state();
     assert_eq!(action_status(&state, "c1"), Some(ActionStatus::Finished));
+    assert!(state.node_states.is_empty());
     assert!(state.errors.iter().all(|e| e.error_type != "robotStopped"));
+    assert!(rig.take_requests().is_empty(), "nothing more is driven");
     // An update of the cancelled order is refused; a new order is taken.
     rig.order(order_from(
         "order-1",

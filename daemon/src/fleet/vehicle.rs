@@ -630,7 +630,7 @@ impl Vehicle {
 
     /// Whether a new order can begin: nothing else running, the robot there and able.
     fn can_begin(&self, order: &super::order::CheckedOrder) -> Result<(), Refusal> {
-        if let Some(current) = self.order.as_ref().filter(|o| o.is_open()) {
+        if let Some(current) = self.order.as_ref().filter(|o| o.is_open() && !o.cancelled) {
             return Err(Refusal::new(
                 ORDER_ERROR,
                 format!(
@@ -816,7 +816,9 @@ impl Vehicle {
                     return;
                 };
                 tracing::info!(robot = %self.config.serial_number, order = %order.order_id, "order cancelled");
-                order.abandon();
+                // What is left of the order is dropped once the robot stands (the stop's
+                // answer): the specification deletes the order after the vehicle has stopped,
+                // and a master takes empty nodeStates for the order's end.
                 order.cancelled = true;
                 self.phase = Phase::Idle;
                 self.hold_after_start = false;
@@ -878,6 +880,11 @@ impl Vehicle {
             }
             Pending::Hold => {}
             Pending::Action { action_id, kind } => {
+                if kind == ActionKind::Cancel
+                    && let Some(order) = self.order.as_mut()
+                {
+                    order.abandon();
+                }
                 let ended = match (&kind, result) {
                     (_, Ok((Ending::Done, _))) => Ok(()),
                     // A stop or a pause the robot refuses leaves it standing: what was asked.
@@ -1006,6 +1013,7 @@ impl Vehicle {
                     return;
                 };
                 if order.base_len == 0
+                    || order.cancelled
                     || !view.connected()
                     || matches!(
                         view.mission_state,
