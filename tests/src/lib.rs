@@ -155,6 +155,11 @@ impl Drop for Process {
     }
 }
 
+/// The workspace's `target/`, where scripts/install-test-deps.sh puts `test-deps/`.
+pub fn repo_target() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../target")
+}
+
 /// Polls `condition` every 20 ms until it holds, panicking with `what` after `timeout`.
 pub fn wait_until<T>(timeout: Duration, what: &str, mut condition: impl FnMut() -> Option<T>) -> T {
     let deadline = Instant::now() + timeout;
@@ -221,15 +226,18 @@ pub struct DaemonOptions<'a> {
     pub log_level: &'a str,
     /// How long it may take to answer `/healthz`.
     pub ready_within: Duration,
+    /// More arguments.
+    pub args: &'a [&'a str],
 }
 
 impl Default for DaemonOptions<'_> {
-    /// No broker, `info` logs, 30 s to be ready.
+    /// No broker, `info` logs, 30 s to be ready, no more arguments.
     fn default() -> Self {
         Self {
             mqtt: None,
             log_level: "info",
             ready_within: Duration::from_secs(30),
+            args: &[],
         }
     }
 }
@@ -256,6 +264,7 @@ impl Daemon {
         for robot in robots {
             command.args(["--robot", robot]);
         }
+        command.args(options.args);
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)

@@ -34,7 +34,9 @@ use tokio::time::Instant;
 use super::messages::{ConnectionState, Topic};
 use super::order::MAX_PACKET_BYTES;
 use super::state::RobotView;
-use super::vehicle::{Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig};
+use super::vehicle::{
+    Output, Publish, Qos, SessionReply, SessionRequest, Vehicle, VehicleConfig, connection_message,
+};
 use crate::clock::{sleep_until_or_never, unix_time};
 use crate::session::outcome::describe;
 use crate::session::task::{Request, SessionHandle};
@@ -209,7 +211,11 @@ fn tls_config(ca_file: Option<&Path>) -> Result<Arc<rustls::ClientConfig>, Broke
             }
         }
     }
-    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    // ring, the one TLS back-end of the tree (rumqttc's certificate checks use it too; no C
+    // build needing CMake). rustls deprecates it for lacking post-quantum key exchange, which
+    // docs/FLEET.md states.
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
     let config = rustls::ClientConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()?
         .with_root_certificates(roots)
@@ -262,21 +268,29 @@ pub fn spawn_vehicle(
     shutdown: watch::Receiver<bool>,
     alerts: Arc<GatewayAlerts>,
 ) -> JoinHandle<()> {
-    let mut vehicle = Vehicle::new(config.clone(), unix_time().as_millis() as u64);
-    let will = vehicle.connection(0, ConnectionState::Connectionbroken);
+    let epoch_unix_ms = unix_time().as_millis() as u64;
+    let start = Instant::now();
+    let vehicle = Vehicle::new(config.clone(), epoch_unix_ms);
+    // The will of broker connection `c`, made at the time it is made.
+    let will_config = config.clone();
+    let will = move |connection: u32| {
+        let now = start.elapsed().as_millis() as u64;
+        let will = connection_message(
+            &will_config,
+            epoch_unix_ms,
+            now,
+            connection,
+            ConnectionState::Connectionbroken,
+        );
+        LastWill::new(will.name, will.payload, QoS::AtLeastOnce, true, None)
+    };
     let client_id = format!("{}/{}", config.manufacturer, config.serial_number);
     let mut options = MqttOptions::new(client_id.clone(), broker.url.host.clone(), broker.url.port);
     options
         .set_keep_alive(KEEP_ALIVE)
         .set_clean_start(true)
         .set_max_packet_size(Some(MAX_PACKET_BYTES as u32))
-        .set_last_will(LastWill::new(
-            will.name,
-            will.payload,
-            QoS::AtLeastOnce,
-            true,
-            None,
-        ));
+        .set_last_will(will(0));
     if let Some((user, password)) = &broker.credentials {
         options.set_credentials(user.clone(), password.clone());
     }
@@ -291,12 +305,12 @@ pub fn spawn_vehicle(
         label: format!("{} on {}", config.serial_number, broker.url),
         client_id,
     };
-    let poller = tokio::spawn(poll(eventloop, events_tx, vehicle_id, alerts));
+    let poller = tokio::spawn(poll(eventloop, events_tx, vehicle_id, alerts, will));
     let shell = Shell {
         vehicle,
         client,
         session,
-        start: Instant::now(),
+        start,
         in_flight: Arc::new(Semaphore::new(MAX_IN_FLIGHT)),
     };
     tokio::spawn(shell.run(events, poller, shutdown))
@@ -349,18 +363,21 @@ impl Takeovers {
     }
 }
 
-/// Polls the client connection: reconnects with backoff after every failure, until another
-/// client with the same client id takes the connection over (the broker says so, or
-/// [`Takeovers`] sees the loop).
+/// Polls the client connection: reconnects with backoff after every failure, each connection
+/// with its own will (`will` of the number of connections made before), until another client
+/// with the same client id takes the connection over (the broker says so, or [`Takeovers`]
+/// sees the loop).
 async fn poll(
     mut eventloop: EventLoop,
     events: mpsc::Sender<BrokerEvent>,
     vehicle: VehicleId,
     alerts: Arc<GatewayAlerts>,
+    will: impl Fn(u32) -> LastWill,
 ) {
     let label = &vehicle.label;
     let mut takeovers = Takeovers::default();
     let mut backoff = BACKOFF_START;
+    let mut connections = 0u32;
     let mut connected = false;
     let mut last_error = String::new();
     loop {
@@ -369,6 +386,7 @@ async fn poll(
                 tracing::info!(vehicle = %label, "MQTT connected");
                 takeovers.on_connected(Instant::now());
                 connected = true;
+                connections = connections.wrapping_add(1);
                 backoff = BACKOFF_START;
                 last_error.clear();
                 BrokerEvent::Connected
@@ -414,6 +432,7 @@ async fn poll(
                 }
                 tokio::time::sleep(backoff).await;
                 backoff = (backoff * 2).min(BACKOFF_CAP);
+                eventloop.options.set_last_will(will(connections));
                 continue;
             }
         };
