@@ -881,6 +881,7 @@ fn reordered_frames_make_exactly_one_run_per_start_over_many_seeds() {
             assert_eq!(b.core.status().mission.state, MissionStateView::Completed);
         }
     }
+}
 
 #[test]
 fn a_robot_still_driving_the_mission_of_a_run_ended_at_shutdown_is_stopped_not_taken_up() {

@@ -933,8 +933,7 @@ impl LiveRig {
         Self {
             vehicle,
             core,
-            robot: boot(waylink_firmware::FirmwareConfig::default(), 1)
-                .unwrap(),
+            robot: boot(waylink_firmware::FirmwareConfig::default(), 1).unwrap(),
             up: SimLink::new(model.clone(), seed * 2),
             down: SimLink::new(model, seed * 2 + 1),
             ticks: 0.0,
@@ -1049,6 +1048,7 @@ fn over_a_reordering_link_no_order_the_robot_completed_is_reported_failed() {
             assert_eq!(rig.robot.state(), waylink_protocol::MissionState::Completed);
         }
     }
+}
 
 #[test]
 fn an_instant_action_over_a_limit_is_a_validation_error_and_not_carried_out() {
