@@ -59,6 +59,7 @@ fn start_daemon(dir: &Path, broker: &str, index: usize, robots: usize) -> Daemon
         mqtt: Some(broker),
         log_level: "warn",
         ready_within: Duration::from_secs(60),
+        ..DaemonOptions::default()
     };
     Daemon::start_with(dir, &robots, options)
 }
