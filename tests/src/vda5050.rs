@@ -389,6 +389,13 @@ mod tests {
         assert!(error.contains("theta"), "{error}");
         let mut sheet = factsheet();
         sheet["version"] = json!("2.0.0");
+        // An action's blocking types came with 2.1.
+        let error = validate_in(Version::V2_0, Kind::Factsheet, &sheet).unwrap_err();
+        assert!(error.contains("blockingTypes"), "{error}");
+        sheet["protocolFeatures"]["agvActions"][0]
+            .as_object_mut()
+            .unwrap()
+            .remove("blockingTypes");
         validate_in(Version::V2_0, Kind::Factsheet, &sheet).unwrap();
         sheet["vehicleConfig"] = json!({"versions": []});
         let error = validate_in(Version::V2_0, Kind::Factsheet, &sheet).unwrap_err();
