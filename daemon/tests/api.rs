@@ -603,6 +603,39 @@ async fn oversized_plans_are_refused_with_the_limit_named() {
 }
 
 #[tokio::test]
+async fn a_plan_over_the_cpu_budget_is_refused_with_the_estimate() {
+    let d = TestDaemon::start(&[("emu", "emulator:")], None).await;
+    let polygon = |i: u32| {
+        let (cx, cy) = (
+            5_000.0 + f64::from(i % 16) * 5_600.0,
+            5_000.0 + f64::from(i / 16) * 5_600.0,
+        );
+        let points: Vec<_> = (0..64)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::TAU / 64.0;
+                json!({"x": cx + 300.0 * a.cos(), "y": cy + 300.0 * a.sin()})
+            })
+            .collect();
+        json!({"polygon": {"points": points}})
+    };
+    let request = json!({"arena": {"width": 100_000, "height": 100_000},
+        "start": {"x": 1000, "y": 1000}, "goal": {"x": 99_000, "y": 99_000}, "samples": 5000,
+        "spacing": 1000, "obstacles": (0..256).map(polygon).collect::<Vec<_>>()});
+    let (code, answer) = d.post_json("/api/plan", &request).await;
+    assert_eq!(code, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(answer["detail"]["kind"], "too_costly");
+    assert_eq!(answer["detail"]["limit"], waylinkd::plan::MAX_WORK);
+    assert!(answer["detail"]["estimate"].as_u64().unwrap() > waylinkd::plan::MAX_WORK);
+    assert!(
+        answer["error"]
+            .as_str()
+            .unwrap()
+            .contains("limit of 100000000"),
+        "{answer}"
+    );
+}
+
+#[tokio::test]
 async fn a_run_can_be_deleted_and_uploads_and_link_events_are_recorded() {
     let d = TestDaemon::emulated().await;
     d.connected("emu").await;

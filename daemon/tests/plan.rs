@@ -2,10 +2,15 @@
 //! are respected, impossible requests fail with the right error, and the simulated robot
 //! drives a planned path to the goal without its disc touching an obstacle.
 
+use std::time::Duration;
 use waylink_firmware::Point;
 use waylink_robot::sim::{SimConfig, simulate};
 use waylinkd::plan::geometry::Obstacle;
-use waylinkd::plan::{Arena, PlanError, PlanRequest, paper_example, plan};
+
+use waylinkd::plan::{
+    Arena, DEFAULT_MAX_WAYPOINTS, MAX_WORK, PLAN_TIME, PlanError, PlanRequest, Stop, paper_example,
+    plan, plan_within,
+};
 
 /// Clearance of point `p` from an obstacle, by sampling its outline densely (independent of
 /// the planner's exact segment geometry). Negative inside.
@@ -285,4 +290,86 @@ fn oversized_requests_are_refused_with_the_limit_named() {
             .contains("at most 64 points"),
         "polygons are bounded"
     );
+}
+
+/// The largest request every per-field limit admits: 5000 samples and 256 convex 64-gons
+/// over a 100 m arena (about 807 KB of JSON; it cost 47 s of CPU before the budget).
+fn heaviest_request() -> PlanRequest {
+    let mut request = paper_example();
+    request.arena = Arena {
+        width: 100_000.0,
+        height: 100_000.0,
+    };
+    request.samples = 5_000;
+    request.obstacles = (0..256)
+        .map(|i| {
+            let (cx, cy) = (
+                5_000.0 + f64::from(i % 16) * 5_600.0,
+                5_000.0 + f64::from(i / 16) * 5_600.0,
+            );
+            Obstacle::Polygon {
+                points: (0..64)
+                    .map(|k| {
+                        let a = f64::from(k) * std::f64::consts::TAU / 64.0;
+                        Point {
+                            x: cx + 300.0 * a.cos(),
+                            y: cy + 300.0 * a.sin(),
+                        }
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    request
+}
+
+#[test]
+fn a_request_over_the_cpu_budget_is_refused_before_planning() {
+    let error = plan(&heaviest_request()).unwrap_err();
+    let PlanError::TooCostly { estimate, limit } = error else {
+        panic!("{error}");
+    };
+    assert_eq!(limit, MAX_WORK);
+    assert!(estimate > 10 * MAX_WORK, "{estimate}");
+    let message = error.to_string();
+    assert!(
+        message.contains(&format!("limit of {MAX_WORK}")),
+        "{message}"
+    );
+    assert!(message.contains(&estimate.to_string()), "{message}");
+}
+
+#[test]
+fn a_request_within_the_budget_is_planned() {
+    let mut request = heaviest_request();
+    request.samples = 500;
+    request.obstacles.truncate(8);
+    assert!(plan(&request).is_ok());
+}
+
+#[test]
+fn a_cancelled_plan_stops() {
+    let stop = Stop::after(PLAN_TIME);
+    drop(stop.cancel_on_drop());
+    assert_eq!(
+        plan_within(&paper_example(), DEFAULT_MAX_WAYPOINTS, &stop),
+        Err(PlanError::Cancelled)
+    );
+    let stop = Stop::after(PLAN_TIME);
+    stop.cancel();
+    assert_eq!(
+        plan_within(&paper_example(), DEFAULT_MAX_WAYPOINTS, &stop),
+        Err(PlanError::Cancelled)
+    );
+}
+
+#[test]
+fn a_plan_past_its_deadline_stops() {
+    let error = plan_within(
+        &paper_example(),
+        DEFAULT_MAX_WAYPOINTS,
+        &Stop::after(Duration::ZERO),
+    )
+    .unwrap_err();
+    assert!(matches!(error, PlanError::TimedOut { .. }), "{error}");
 }

@@ -10,11 +10,15 @@ use serde_json::{Value, json};
 use super::AppState;
 use super::error::ApiError;
 use super::robots::{body, json_body, session};
-use crate::plan::{Plan, PlanError, PlanRequest, plan};
+use crate::plan::{
+    DEFAULT_MAX_WAYPOINTS, PLAN_TIME, Plan, PlanError, PlanRequest, Stop, plan_within,
+};
 
 /// Plans a path whose answer holds at most [`crate::plan::DEFAULT_MAX_WAYPOINTS`] (the emulated
 /// robot's default capacity); 422 with the reason when there is none. A request naming a robot
-/// (`"robot": "emu"`) without a `start` starts at that robot's position.
+/// (`"robot": "emu"`) without a `start` starts at that robot's position. The plan runs on a
+/// blocking thread within [`PLAN_TIME`], and is cancelled when this handler is dropped (its
+/// client went away).
 pub async fn post(
     State(state): State<AppState>,
     headers: HeaderMap,
@@ -44,15 +48,22 @@ pub async fn post(
     }
     let request: PlanRequest = serde_json::from_value(request)
         .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("malformed JSON: {e}")))?;
-    let planned = tokio::task::spawn_blocking(move || plan(&request))
-        .await
-        .map_err(|e| {
-            ApiError::new(
-                StatusCode::INTERNAL_SERVER_ERROR,
-                format!("planner failed: {e}"),
-            )
-        })?;
+    let stop = Stop::after(PLAN_TIME);
+    let _cancel = stop.cancel_on_drop();
+    let planned =
+        tokio::task::spawn_blocking(move || plan_within(&request, DEFAULT_MAX_WAYPOINTS, &stop))
+            .await
+            .map_err(|e| {
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    format!("planner failed: {e}"),
+                )
+            })?;
     planned.map(Json).map_err(|error| {
+        let status = match error {
+            PlanError::TimedOut { .. } | PlanError::Cancelled => StatusCode::SERVICE_UNAVAILABLE,
+            _ => StatusCode::UNPROCESSABLE_ENTITY,
+        };
         let detail = match error {
             PlanError::Invalid(_) => serde_json::json!({ "kind": "invalid" }),
             PlanError::Blocked { .. } => serde_json::json!({ "kind": "blocked" }),
@@ -68,7 +79,17 @@ pub async fn post(
                 "limit": limit,
                 "min_spacing": min_spacing,
             }),
+            PlanError::TooCostly { estimate, limit } => serde_json::json!({
+                "kind": "too_costly",
+                "estimate": estimate,
+                "limit": limit,
+            }),
+            PlanError::TimedOut { seconds } => serde_json::json!({
+                "kind": "timed_out",
+                "seconds": seconds,
+            }),
+            PlanError::Cancelled => serde_json::json!({ "kind": "cancelled" }),
         };
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error.to_string()).with_detail(detail)
+        ApiError::new(status, error.to_string()).with_detail(detail)
     })
 }

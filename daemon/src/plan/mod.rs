@@ -4,6 +4,7 @@
 //! waypoints so the controller tracks corners well. Deterministic for a given seed.
 //! `POST /api/plan` and `waylinkd plan REQUEST.json` take the same [`PlanRequest`].
 
+pub mod budget;
 pub mod geometry;
 
 use std::cmp::Ordering;
@@ -14,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use waylink_firmware::Point;
 
+pub use budget::{MAX_WORK, PLAN_TIME, Stop};
 use geometry::{Obstacle, distance};
 
 /// The arena: x in [0, width], y in [0, height], mm.
@@ -134,6 +136,27 @@ pub enum PlanError {
         /// The smallest spacing that fits the limit, mm.
         min_spacing: f64,
     },
+    /// The request would cost more than the planner's CPU budget.
+    #[error(
+        "the plan would cost about {estimate} work units (segment-edge tests), more than the limit of {limit}: lower `samples` or the number of obstacle edges (a circle counts 1, a rect 4, a polygon its points)"
+    )]
+    TooCostly {
+        /// The estimate, work units ([`budget::work`]).
+        estimate: u64,
+        /// [`MAX_WORK`].
+        limit: u64,
+    },
+    /// The plan ran past its deadline.
+    #[error(
+        "the plan ran past its limit of {seconds} s and was stopped: lower `samples` or the number of obstacles"
+    )]
+    TimedOut {
+        /// The time it had, s.
+        seconds: f64,
+    },
+    /// The plan was cancelled (its client went away).
+    #[error("the plan was cancelled")]
+    Cancelled,
 }
 
 /// Largest arena side, mm (100 m).
@@ -254,15 +277,29 @@ fn check(request: &PlanRequest) -> Result<(), PlanError> {
     Ok(())
 }
 
-/// Plans a path for `request` whose answer holds at most [`DEFAULT_MAX_WAYPOINTS`].
+/// Plans a path for `request` whose answer holds at most [`DEFAULT_MAX_WAYPOINTS`], within
+/// [`PLAN_TIME`].
 pub fn plan(request: &PlanRequest) -> Result<Plan, PlanError> {
-    plan_within(request, DEFAULT_MAX_WAYPOINTS)
+    plan_within(request, DEFAULT_MAX_WAYPOINTS, &Stop::after(PLAN_TIME))
 }
 
 /// Plans a path for `request` whose answer holds at most `max_waypoints` (the capacity of
-/// the robot that will drive it).
-pub fn plan_within(request: &PlanRequest, max_waypoints: usize) -> Result<Plan, PlanError> {
+/// the robot that will drive it), ending with [`PlanError::TimedOut`] or
+/// [`PlanError::Cancelled`] when `stop` says so. A request whose [`budget::work`] is over
+/// [`MAX_WORK`] is refused before any planning.
+pub fn plan_within(
+    request: &PlanRequest,
+    max_waypoints: usize,
+    stop: &Stop,
+) -> Result<Plan, PlanError> {
     check(request)?;
+    let estimate = budget::work(request);
+    if estimate > MAX_WORK {
+        return Err(PlanError::TooCostly {
+            estimate,
+            limit: MAX_WORK,
+        });
+    }
     let world = World {
         request,
         clearance: request.robot_radius + request.margin,
@@ -299,6 +336,7 @@ pub fn plan_within(request: &PlanRequest, max_waypoints: usize) -> Result<Plan, 
     let mut attempts = 0;
     while nodes.len() < request.samples + 2 && attempts < request.samples * 20 {
         attempts += 1;
+        stop.check()?;
         if arena.width <= 2.0 * c || arena.height <= 2.0 * c {
             break;
         }
@@ -314,6 +352,7 @@ pub fn plan_within(request: &PlanRequest, max_waypoints: usize) -> Result<Plan, 
     let mut adjacency: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nodes.len()];
     let mut edges = 0;
     for i in 0..nodes.len() {
+        stop.check()?;
         let mut near: Vec<(f64, usize)> = (0..nodes.len())
             .filter(|&j| j != i)
             .map(|j| (distance(nodes[i], nodes[j]), j))
@@ -340,7 +379,7 @@ pub fn plan_within(request: &PlanRequest, max_waypoints: usize) -> Result<Plan, 
         width: 2.0 * world.clearance,
     })?;
     let points: Vec<Point> = route.iter().map(|&i| nodes[i]).collect();
-    let short = shortcut(&world, &points);
+    let short = shortcut(&world, &points, stop)?;
     let needed = spaced_len(&short, request.spacing);
     if needed > max_waypoints {
         let length: f64 = short.windows(2).map(|w| distance(w[0], w[1])).sum();
@@ -397,18 +436,22 @@ fn astar(
 }
 
 /// Greedy shortcutting: from each kept point, jump to the farthest later point in view.
-fn shortcut(world: &World<'_>, points: &[Point]) -> Vec<Point> {
+fn shortcut(world: &World<'_>, points: &[Point], stop: &Stop) -> Result<Vec<Point>, PlanError> {
     let mut out = vec![points[0]];
     let mut i = 0;
     while i < points.len() - 1 {
-        let j = (i + 1..points.len())
-            .rev()
-            .find(|&j| world.free(points[i], points[j]))
-            .unwrap_or(i + 1);
-        out.push(points[j]);
-        i = j;
+        let mut next = i + 1;
+        for j in (i + 2..points.len()).rev() {
+            stop.check()?;
+            if world.free(points[i], points[j]) {
+                next = j;
+                break;
+            }
+        }
+        out.push(points[next]);
+        i = next;
     }
-    out
+    Ok(out)
 }
 
 /// Steps of `spacing` at most that cover the segment `a`–`b` (at least one).
