@@ -23,8 +23,12 @@ use crate::config::Settings;
 
 /// Longest wait at shutdown for open HTTP connections to finish their requests.
 const DRAIN: Duration = Duration::from_secs(5);
-/// Refused connections being answered at once; past this they are closed without an answer.
+/// Refused connections being answered at once and given time to read their answer; past this
+/// the answer is written without waiting and the connection closed.
 const REFUSING: usize = 32;
+/// Reads of 1 KiB a refusal written without waiting makes of what the client already sent,
+/// so that closing does not reset the connection (bounded: a refusal never waits).
+const REFUSE_DRAIN: usize = 64;
 /// Time a refused connection has to take its `503`.
 const REFUSE_TIME: Duration = Duration::from_secs(1);
 /// Pause after a failed accept (out of file descriptors), so the loop does not spin.
@@ -121,11 +125,10 @@ pub async fn serve(
 }
 
 /// Answers a connection past the limit with `503` and closes it, in a task of its own (at
-/// most [`REFUSING`] at once, each for at most [`REFUSE_TIME`]).
+/// most [`REFUSING`] at once, each for at most [`REFUSE_TIME`]); past that, at once: the
+/// answer is written without waiting (a new socket's send buffer takes it whole), what the
+/// client already sent is read, and the connection is closed.
 fn refuse(mut stream: TcpStream, limit: usize, refusing: &Arc<Semaphore>) {
-    let Ok(permit) = refusing.clone().try_acquire_owned() else {
-        return;
-    };
     let body = serde_json::json!({
         "error": format!("too many connections: {limit} at most; try again later")
     })
@@ -134,6 +137,17 @@ fn refuse(mut stream: TcpStream, limit: usize, refusing: &Arc<Semaphore>) {
         "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nretry-after: 1\r\nconnection: close\r\n\r\n{body}",
         body.len()
     );
+    let Ok(permit) = refusing.clone().try_acquire_owned() else {
+        if stream.try_write(answer.as_bytes()).is_ok() {
+            let mut sink = [0u8; 1024];
+            for _ in 0..REFUSE_DRAIN {
+                if !matches!(stream.try_read(&mut sink), Ok(n) if n > 0) {
+                    break;
+                }
+            }
+        }
+        return;
+    };
     tokio::spawn(async move {
         let _permit = permit;
         let answered = async {

@@ -123,6 +123,41 @@ async fn past_the_limit_new_connections_get_503_and_the_open_ones_keep_working()
     server.shutdown().await;
 }
 
+/// Connections refused at once, more than the 32 refusals that are given time to read.
+const FLOOD: usize = 96;
+
+#[tokio::test]
+async fn every_connection_past_the_limit_gets_its_503_when_many_come_at_once() {
+    let server = start(|s| {
+        s.max_connections = 1;
+        s.header_timeout_ms = 30_000;
+    })
+    .await;
+    let addr = server.addr;
+    let mut first = TcpStream::connect(addr).await.unwrap();
+    assert_eq!(get(&mut first, addr, "/healthz").await.0, 200);
+    // Every refused connection is opened before any reads its answer, so that the first
+    // refusals still hold their place in the refusal pool when the later ones come.
+    let mut refused = Vec::new();
+    for _ in 0..FLOOD {
+        refused.push(TcpStream::connect(addr).await.unwrap());
+    }
+    for (i, stream) in refused.iter_mut().enumerate() {
+        let mut answer = Vec::new();
+        let _ = timeout(Duration::from_secs(5), stream.read_to_end(&mut answer))
+            .await
+            .expect("closed within 5 s");
+        let answer = String::from_utf8_lossy(&answer);
+        assert!(
+            answer.starts_with("HTTP/1.1 503")
+                && answer.contains("too many connections: 1 at most"),
+            "connection {i} of {FLOOD}: {answer:?}"
+        );
+    }
+    assert_eq!(get(&mut first, addr, "/healthz").await.0, 200);
+    server.shutdown().await;
+}
+
 #[tokio::test]
 async fn idle_half_open_and_stalled_connections_are_closed_after_the_timeouts() {
     let server = start(|s| {
