@@ -76,6 +76,15 @@ impl Master {
                     Ok(Event::Incoming(Packet::Publish(publish))) => {
                         let mut seen = record.lock().unwrap();
                         seen.messages += 1;
+                        // In 2.0 this master names its instant actions' array as 2.0's drafts
+                        // (and masters written to them) did, which the daemon accepts and the
+                        // published 2.0.0 schema does not: only what the daemon sends is held
+                        // to the schemas then.
+                        let drafted =
+                            version == Version::V2_0 && publish.topic.ends_with("/instantActions");
+                        if drafted {
+                            continue;
+                        }
                         if let Err(violation) =
                             validate_published(version, &publish.topic, &publish.payload)
                         {
@@ -445,6 +454,13 @@ fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() 
         else {
             continue;
         };
+        // Once the robot has completed the order's mission, its own word is the progress; the
+        // pose beside it can be a telemetry period (200 ms at 5 Hz) old.
+        let finished =
+            state["nodeStates"].as_array().is_some_and(Vec::is_empty) && state["driving"] == false;
+        if finished {
+            continue;
+        }
         let node: usize = state["lastNodeId"].as_str().unwrap()[1..].parse().unwrap();
         let node_at = path[2 * index.parse::<usize>().unwrap() + node];
         let position = &state["agvPosition"];

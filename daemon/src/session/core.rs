@@ -208,6 +208,9 @@ pub struct SessionCore {
     /// The robot's last run (id, mission) if it ended with the daemon's shutdown: a robot
     /// found still driving that mission is stopped, not taken up as a new run.
     left_at_shutdown: Option<(String, MissionId)>,
+    /// The daemon shuts down: the run in progress has ended, and no run begins any more (a
+    /// frame still on its way that shows the mission running makes none).
+    shutting_down: bool,
 }
 
 impl SessionCore {
@@ -254,6 +257,7 @@ impl SessionCore {
             out: Decisions::new(name, epoch_unix_ms),
             outcomes: Vec::new(),
             left_at_shutdown: None,
+            shutting_down: false,
         }
     }
 
@@ -565,7 +569,7 @@ impl SessionCore {
     }
 
     fn start_run(&mut self, id: MissionId) {
-        if self.runs.is_running(id) {
+        if self.runs.is_running(id) || self.shutting_down {
             return;
         }
         if let Some((run, mission)) = self.left_at_shutdown.take()
@@ -1055,6 +1059,7 @@ impl SessionCore {
     /// there was nothing to stop; or why no stop could be sent.
     pub fn shut_down(&mut self, now: Millis) -> Result<Option<u16>, Refusal> {
         self.set_now(now);
+        self.shutting_down = true;
         let driving = self.runs.active().is_some()
             || matches!(
                 self.summary.map(|s| s.state),
