@@ -123,7 +123,8 @@ impl Bench {
                     ..
                 }))
             );
-            if !self.cut && !(self.drop_acks && ack) {
+            let dropped = self.cut || (self.drop_acks && ack);
+            if !dropped {
                 self.core.on_bytes(now, &frame);
             }
         }
