@@ -19,7 +19,7 @@ pub const PLAN_TIME: Duration = Duration::from_secs(10);
 
 /// The work units a request costs at most, before any rejected sample or shortcut: each
 /// node (samples, start and goal) is tested once when sampled and against its
-/// [`NEIGHBOURS`] nearest nodes, each test visiting every obstacle edge and the walls; and
+/// 12 nearest nodes (the roadmap's neighbours), each test visiting every obstacle edge and the walls; and
 /// each node measures its distance to every other node.
 pub fn work(request: &PlanRequest) -> u64 {
     let nodes = request.samples as u64 + 2;

@@ -182,7 +182,8 @@ fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
 
 impl Database {
     /// Opens (creating if needed) [`DATABASE_FILE`] in the data directory `root`, checks that
-    /// it is a Waylink run history ([`check_history`]), migrates it and checks its integrity.
+    /// it is a Waylink run history (its application id, schema version and tables), migrates it
+    /// and checks its integrity.
     /// Refuses a file that exists but is empty (SQLite would take it for a new database),
     /// with or without a write-ahead log beside it. `max_bytes` caps the database's size: a
     /// write past it fails as on a full disk.
