@@ -134,6 +134,9 @@ pub const DEFAULT_MAX_CONNECTIONS: usize = 512;
 pub const DEFAULT_HEADER_TIMEOUT_MS: u64 = 10_000;
 /// Default `idle_timeout_ms`: a connection that moves no byte for this long is closed.
 pub const DEFAULT_IDLE_TIMEOUT_MS: u64 = 60_000;
+/// Default `body_timeout_ms`: time for a request body to arrive whole, from its head (1 MiB,
+/// the largest body, at 35 KiB/s).
+pub const DEFAULT_BODY_TIMEOUT_MS: u64 = 30_000;
 
 /// The configuration file.
 #[derive(Debug, Default, Deserialize)]
@@ -162,6 +165,8 @@ pub struct FileConfig {
     pub header_timeout_ms: Option<u64>,
     /// Time a connection may move no byte, ms.
     pub idle_timeout_ms: Option<u64>,
+    /// Time a request body has to arrive whole, from its head, ms.
+    pub body_timeout_ms: Option<u64>,
     /// Robots by name: address strings.
     #[serde(default)]
     pub robots: BTreeMap<String, String>,
@@ -264,6 +269,9 @@ pub struct Settings {
     pub header_timeout_ms: u64,
     /// Time a connection (a WebSocket too) may move no byte before it is closed, ms.
     pub idle_timeout_ms: u64,
+    /// Time a request body has to arrive whole, counted from its head, ms; past it the
+    /// request is answered `408` and the connection closed.
+    pub body_timeout_ms: u64,
     /// Robots: name and address.
     pub robots: Vec<(String, Address)>,
     /// The VDA 5050 gateway, with `--mqtt`.
@@ -539,6 +547,12 @@ impl Settings {
             10,
             3_600_000,
         )?;
+        let body_timeout_ms = limit(
+            "body_timeout_ms",
+            file.body_timeout_ms.unwrap_or(DEFAULT_BODY_TIMEOUT_MS),
+            10,
+            600_000,
+        )?;
         Ok(Self {
             listen,
             data_dir: flags
@@ -554,6 +568,7 @@ impl Settings {
             max_connections,
             header_timeout_ms,
             idle_timeout_ms,
+            body_timeout_ms,
             robots,
             fleet,
         })

@@ -1,8 +1,9 @@
 //! The HTTP connection loop that serves the router (HTTP/1.1, WebSocket upgrades included):
 //! at most `max_connections` at once, each with a header-read timeout (which also bounds the
-//! keep-alive wait between requests) and an idle timeout (no byte read or written, a stalled
-//! body or a client that stops reading its answer). Past the limit a new connection gets `503`
-//! and is closed; the connections already open are not touched.
+//! keep-alive wait between requests), a body deadline ([`crate::body_deadline`]: a body that
+//! trickles in) and an idle timeout (no byte read or written, a stalled body or a client that
+//! stops reading its answer). Past the limit a new connection gets `503` and is closed; the
+//! connections already open are not touched.
 
 use std::future::Future;
 use std::io;
@@ -11,7 +12,7 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
 
-use axum::Router;
+use axum::{Router, middleware};
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
@@ -43,6 +44,8 @@ pub struct Limits {
     pub header_timeout: Duration,
     /// Time a connection may move no byte.
     pub idle_timeout: Duration,
+    /// Time a request body has to arrive whole, from its head.
+    pub body_timeout: Duration,
 }
 
 impl Limits {
@@ -52,6 +55,7 @@ impl Limits {
             max_connections: settings.max_connections,
             header_timeout: Duration::from_millis(settings.header_timeout_ms),
             idle_timeout: Duration::from_millis(settings.idle_timeout_ms),
+            body_timeout: Duration::from_millis(settings.body_timeout_ms),
         }
     }
 }
@@ -64,6 +68,10 @@ pub async fn serve(
     limits: Limits,
     shutdown: impl Future<Output = ()>,
 ) {
+    let body_timeout = limits.body_timeout;
+    let router = router.layer(middleware::from_fn(move |request, next| {
+        crate::body_deadline::within(body_timeout, request, next)
+    }));
     let slots = Arc::new(Semaphore::new(limits.max_connections));
     let refusing = Arc::new(Semaphore::new(REFUSING));
     let (stop, stopped) = watch::channel(false);

@@ -191,3 +191,105 @@ async fn idle_half_open_and_stalled_connections_are_closed_after_the_timeouts() 
     assert!(closed(&mut stalled).await >= Duration::from_millis(300));
     server.shutdown().await;
 }
+
+/// Writes the head `head`, then a byte of its body every 100 ms until the server closes the
+/// connection (or 10 s have passed); the task ends when the connection does.
+fn trickle(stream: TcpStream, head: String) -> (tokio::net::tcp::OwnedReadHalf, JoinHandle<()>) {
+    let (read, mut write) = stream.into_split();
+    let task = tokio::spawn(async move {
+        if write.write_all(head.as_bytes()).await.is_err() {
+            return;
+        }
+        for _ in 0..100 {
+            if write.write_all(b" ").await.is_err() {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+    (read, task)
+}
+
+/// Reads an answer's status line from `read` and then everything up to the close, within 5 s.
+async fn status_then_close(read: &mut tokio::net::tcp::OwnedReadHalf) -> (u16, String) {
+    let mut all = Vec::new();
+    timeout(Duration::from_secs(5), read.read_to_end(&mut all))
+        .await
+        .expect("answered and closed within 5 s")
+        .unwrap();
+    let text = String::from_utf8_lossy(&all).into_owned();
+    let status = text.get(9..12).and_then(|s| s.parse().ok()).unwrap_or(0);
+    (status, text)
+}
+
+#[tokio::test]
+async fn a_body_that_trickles_in_is_answered_408_at_its_deadline() {
+    let server = start(|s| {
+        s.header_timeout_ms = 30_000;
+        s.idle_timeout_ms = 400;
+        s.body_timeout_ms = 600;
+    })
+    .await;
+    let addr = server.addr;
+    // A byte every 100 ms: the idle timer never fires, the body's deadline does.
+    let stream = TcpStream::connect(addr).await.unwrap();
+    let head = format!(
+        "PUT /api/robots/emu/mission HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 100000\r\n\r\n"
+    );
+    let begun = Instant::now();
+    let (mut read, writer) = trickle(stream, head);
+    let (status, text) = status_then_close(&mut read).await;
+    assert_eq!(status, 408, "{text}");
+    assert!(text.contains("body_timeout_ms"), "{text}");
+    assert!(
+        begun.elapsed() >= Duration::from_millis(500),
+        "{:?}",
+        begun.elapsed()
+    );
+    writer.abort();
+    // Nothing was stored or sent: the robot still has no mission.
+    let mut fresh = TcpStream::connect(addr).await.unwrap();
+    let (code, body) = get(&mut fresh, addr, "/api/robots/emu").await;
+    assert_eq!(code, 200);
+    let robot: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert!(robot["mission"]["upload"].is_null(), "{robot}");
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn routes_that_never_read_a_body_do_not_wait_for_one_that_trickles_in() {
+    let dir = TempDir::new("connections");
+    let mut settings = settings(&[("emu", "emulator:")], &dir.0, Some("secret"));
+    settings.header_timeout_ms = 30_000;
+    settings.idle_timeout_ms = 400;
+    settings.body_timeout_ms = 5_000;
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = oneshot::channel::<()>();
+    let task = tokio::spawn(server::run(listener, settings, async move {
+        let _ = stopped.await;
+    }));
+    let server = Server {
+        addr,
+        stop,
+        task,
+        _dir: dir,
+    };
+    // A static page and an API route refused for its token: both answer without reading the
+    // body, and the connection closes at once rather than at the body's deadline.
+    for (path, expected) in [("/", 200), ("/api/robots", 401)] {
+        let stream = TcpStream::connect(addr).await.unwrap();
+        let head = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 100000\r\n\r\n");
+        let begun = Instant::now();
+        let (mut read, writer) = trickle(stream, head);
+        let (status, text) = status_then_close(&mut read).await;
+        assert_eq!(status, expected, "{path}: {}", &text[..text.len().min(300)]);
+        assert!(
+            begun.elapsed() < Duration::from_secs(3),
+            "{path}: closed after {:?}",
+            begun.elapsed()
+        );
+        writer.abort();
+    }
+    server.shutdown().await;
+}

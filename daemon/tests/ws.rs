@@ -1,7 +1,8 @@
 //! The telemetry WebSocket over real loopback TCP: hello, poses at the telemetry rate,
 //! per-client decimation with missed counts, events, the origin check, a client that never
 //! reads not holding back the others, a slow client told what it missed, CBOR with the
-//! fields of JSON, the shared pose bytes, pings, and the robot's fan-out restarting.
+//! fields of JSON, the shared pose bytes, pings both ways (a client that answers none is
+//! disconnected), and the robot's fan-out restarting.
 
 mod common;
 
@@ -454,4 +455,47 @@ async fn an_unknown_format_is_refused_with_the_formats() {
             other => panic!("format={format}: {:?}", other.map(|_| "upgraded")),
         }
     }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_client_that_answers_no_ping_is_disconnected_and_one_that_reads_stays() {
+    use waylinkd::api::ws::{PING_PERIOD, SILENCE_LIMIT};
+    let d = TestDaemon::start(&[("emu", "emulator:telemetry_hz=50")], None).await;
+    d.connected("emu").await;
+    let addr = serve(&d).await;
+    let begun = tokio::time::Instant::now();
+    // Never read: its pings are never answered.
+    let _deaf = connect(addr, "").await;
+    // Reads everything; reading answers the pings.
+    let mut reader = connect(addr, "").await;
+    let pings = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counted = pings.clone();
+    let reading = tokio::spawn(async move {
+        while let Some(Ok(message)) = reader.next().await {
+            if matches!(message, Message::Ping(_)) {
+                counted.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    });
+    let clients = || d.state.ws_clients.load(Ordering::Relaxed);
+    while clients() == 2 {
+        assert!(
+            begun.elapsed() < SILENCE_LIMIT + 2 * PING_PERIOD,
+            "the deaf client is still connected after {:?}",
+            begun.elapsed()
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(
+        begun.elapsed() >= SILENCE_LIMIT,
+        "disconnected after only {:?}",
+        begun.elapsed()
+    );
+    // The reader stays for several silence limits more.
+    tokio::time::sleep(3 * SILENCE_LIMIT).await;
+    assert_eq!(clients(), 1, "the reading client was disconnected");
+    assert!(!reading.is_finished());
+    let pinged = pings.load(Ordering::Relaxed);
+    assert!(pinged >= 10, "the reader saw {pinged} pings");
+    reading.abort();
 }

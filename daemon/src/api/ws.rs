@@ -11,6 +11,11 @@
 //! once per sample and shared ([`format`]). A client whose socket cannot take a pose at once
 //! is served by its own task until it has caught up: the newest pose, with the number
 //! missed, and the events due, with one flush.
+//!
+//! The daemon pings every client every [`PING_PERIOD`]; a client that has sent nothing (no
+//! pong) for [`SILENCE_LIMIT`] is disconnected. Without it a client that never reads would
+//! hold its connection, and megabytes of kernel buffers, for as long as the TCP windows
+//! take to fill at the telemetry rate (minutes) plus the idle timeout.
 
 mod format;
 mod hub;
@@ -53,6 +58,13 @@ const BATCH_LIMIT: usize = 64;
 
 /// Period of the status summary.
 const STATS_PERIOD: Duration = Duration::from_secs(1);
+
+/// Period of the daemon's pings.
+pub const PING_PERIOD: Duration = Duration::from_secs(5);
+
+/// Longest a client may send nothing, not even the pong of a ping, before it is
+/// disconnected: four pings unanswered.
+pub const SILENCE_LIMIT: Duration = Duration::from_secs(20);
 
 /// Query of the telemetry route.
 #[derive(Debug, Deserialize)]
@@ -131,11 +143,15 @@ async fn stream(
     let _membership = hubs.join(&session, slot.clone());
     let mut stats = tokio::time::interval(STATS_PERIOD);
     stats.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut ping = tokio::time::interval_at(Instant::now() + PING_PERIOD, PING_PERIOD);
+    ping.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut batch = VecDeque::new();
     loop {
         tokio::select! {
             biased;
             _ = std::future::poll_fn(|cx| slot.poll_socket(cx)) => return,
+            () = silent(&slot) => return,
+            _ = ping.tick() => batch.push_back(Message::Ping(Default::default())),
             event = events.recv() => match event {
                 Ok(event) => batch.push_back(format.message(&*event)),
                 Err(RecvError::Lagged(missed)) => batch.push_back(lagged(format, missed)),
@@ -152,12 +168,30 @@ async fn stream(
                 Err(TryRecvError::Closed) => return,
             }
         }
-        if std::future::poll_fn(|cx| slot.poll_send(cx, &mut batch))
-            .await
-            .is_err()
-        {
+        tokio::select! {
+            sent = std::future::poll_fn(|cx| slot.poll_send(cx, &mut batch)) => {
+                if sent.is_err() {
+                    return;
+                }
+            }
+            // A client that reads nothing never lets the write complete.
+            () = silent(&slot) => return,
+        }
+    }
+}
+
+/// Resolves once the client of `slot` has sent nothing for [`SILENCE_LIMIT`].
+async fn silent(slot: &Slot) {
+    loop {
+        let limit = slot.heard() + SILENCE_LIMIT;
+        if Instant::now() >= limit {
+            tracing::debug!(
+                limit_s = SILENCE_LIMIT.as_secs(),
+                "telemetry client answered no ping: disconnected"
+            );
             return;
         }
+        tokio::time::sleep_until(limit).await;
     }
 }
 

@@ -53,6 +53,11 @@ pub const KEEP_ALIVE: Duration = Duration::from_secs(15);
 pub const MAX_IN_FLIGHT: usize = 16;
 /// Messages the MQTT client queues for the broker, per robot.
 const CLIENT_QUEUE: usize = 256;
+/// QoS 1 publishes a vehicle has unacknowledged by the broker at once. The MQTT client keeps
+/// a table of this many publishes per connection, sized by the broker's Receive Maximum
+/// unless capped (mosquitto offers 65 535: 13 MiB a robot); a vehicle publishes a few
+/// messages a second, so a small window never holds it back.
+const OUTGOING_IN_FLIGHT: u16 = 64;
 /// Broker events queued for a vehicle before the polling task waits.
 const EVENT_QUEUE: usize = 64;
 /// Longest wait at shutdown for OFFLINE to reach the broker.
@@ -290,6 +295,7 @@ pub fn spawn_vehicle(
         .set_keep_alive(KEEP_ALIVE)
         .set_clean_start(true)
         .set_max_packet_size(Some(MAX_PACKET_BYTES as u32))
+        .set_outgoing_inflight_upper_limit(OUTGOING_IN_FLIGHT)
         .set_last_will(will(0));
     if let Some((user, password)) = &broker.credentials {
         options.set_credentials(user.clone(), password.clone());

@@ -262,7 +262,12 @@ async fn watch(addr: String, robot: &str, pause: Duration, until: Instant) -> u6
     let mut read = 0;
     while tokio::time::Instant::now() < until {
         let mut socket = telemetry(&addr, robot, "").await;
-        while let Ok(Some(Ok(_))) = tokio::time::timeout_at(until, socket.next()).await {
+        // The deadline is checked before each read: a timeout whose message is ready returns
+        // it however late, and the slow reader always has one waiting.
+        while tokio::time::Instant::now() < until {
+            let Ok(Some(Ok(_))) = tokio::time::timeout_at(until, socket.next()).await else {
+                break;
+            };
             read += 1;
             tokio::time::sleep(pause).await;
         }

@@ -162,6 +162,8 @@ struct SlotState {
     ended: bool,
     /// The client task's waker: the socket wakes it when a write the hub left can go on.
     waker: Waker,
+    /// When the client last sent anything (a pong counts).
+    heard: Instant,
 }
 
 /// The client closed the connection or its socket failed.
@@ -195,6 +197,7 @@ impl Slot {
                 flushing: false,
                 ended: false,
                 waker: Waker::noop().clone(),
+                heard: Instant::now(),
             }),
         }
     }
@@ -209,6 +212,11 @@ impl Slot {
         state.finish(cx);
         state.catch_up(cx);
         state.status()
+    }
+
+    /// When the client last sent a message (control frames count: pongs, pings).
+    pub fn heard(&self) -> Instant {
+        lock(&self.state).heard
     }
 
     /// For the client's task: writes `batch` and the newest pose if this client lacks it,
@@ -326,8 +334,8 @@ impl SlotState {
         self.apply(outcome);
     }
 
-    /// Reads what the client sent until nothing is left; a close or an error ends the
-    /// connection.
+    /// Reads what the client sent until nothing is left, noting when; a close or an error
+    /// ends the connection.
     fn read(&mut self, cx: &mut Context<'_>) {
         while !self.ended {
             match self.socket.poll_next_unpin(cx) {
@@ -335,7 +343,7 @@ impl SlotState {
                 Poll::Ready(Some(Ok(Message::Close(_))) | Some(Err(_)) | None) => {
                     self.apply(Wrote::Failed);
                 }
-                Poll::Ready(Some(Ok(_))) => {}
+                Poll::Ready(Some(Ok(_))) => self.heard = Instant::now(),
             }
         }
     }
