@@ -328,3 +328,47 @@ fn running_as_root() -> bool {
         })
         .unwrap_or(false)
 }
+
+/// What a [`listen`]ing client hears from the broker.
+pub enum Heard<'a> {
+    /// The broker accepted a (re)connection; the subscription has been asked for again.
+    Connected,
+    /// A message on a subscribed topic.
+    Message(&'a rumqttc::Publish),
+}
+
+/// A client named `name` of the broker on loopback `port` (packets up to `max_packet` bytes
+/// both ways, `queue` requests queued), which subscribes to `filter` at `qos` after every
+/// (re)connection (its sessions are clean) and hands what it hears to `heard`, on a thread of
+/// its own. While the broker is away (restarting) it tries again every 100 ms.
+pub fn listen(
+    name: &str,
+    port: u16,
+    max_packet: usize,
+    queue: usize,
+    filter: &str,
+    qos: rumqttc::QoS,
+    mut heard: impl FnMut(Heard<'_>) + Send + 'static,
+) -> rumqttc::Client {
+    use rumqttc::{Event, Packet};
+    let mut options = rumqttc::MqttOptions::new(name, "127.0.0.1", port);
+    options
+        .set_keep_alive(Duration::from_secs(5))
+        .set_max_packet_size(max_packet, max_packet);
+    let (client, mut connection) = rumqttc::Client::new(options, queue);
+    let (subscriber, filter) = (client.clone(), filter.to_string());
+    std::thread::spawn(move || {
+        for event in connection.iter() {
+            match event {
+                Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                    let _ = subscriber.try_subscribe(filter.clone(), qos);
+                    heard(Heard::Connected);
+                }
+                Ok(Event::Incoming(Packet::Publish(publish))) => heard(Heard::Message(&publish)),
+                Ok(_) => {}
+                Err(_) => std::thread::sleep(Duration::from_millis(100)),
+            }
+        }
+    });
+    client
+}

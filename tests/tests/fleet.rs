@@ -10,9 +10,9 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::{Client, QoS};
 use serde_json::{Value, json};
-use waylink_e2e::broker::Broker;
+use waylink_e2e::broker::{Broker, Heard, listen};
 use waylink_e2e::vda5050::{Version, validate_published};
 use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
 
@@ -58,64 +58,57 @@ struct Master {
 
 impl Master {
     fn connect(port: u16, version: Version) -> Self {
-        let mut options = MqttOptions::new("fleet-master", "127.0.0.1", port);
-        options
-            .set_keep_alive(Duration::from_secs(5))
-            .set_max_packet_size(1 << 20, 1 << 20);
-        let (client, mut connection) = Client::new(options, 256);
         let seen = Arc::new(Mutex::new(Seen::default()));
-        let (subscriber, record) = (client.clone(), seen.clone());
-        std::thread::spawn(move || {
-            for event in connection.iter() {
-                match event {
-                    Ok(Event::Incoming(Packet::ConnAck(_))) => {
-                        // A clean session: subscribe again after every (re)connection.
-                        let _ = subscriber.try_subscribe("uagv/v2/waylink/+/+", QoS::AtLeastOnce);
-                        record.lock().unwrap().connects += 1;
+        let record = seen.clone();
+        let client = listen(
+            "fleet-master",
+            port,
+            1 << 20,
+            256,
+            "uagv/v2/waylink/+/+",
+            QoS::AtLeastOnce,
+            move |heard| {
+                let mut seen = record.lock().unwrap();
+                let publish = match heard {
+                    Heard::Connected => {
+                        seen.connects += 1;
+                        return;
                     }
-                    Ok(Event::Incoming(Packet::Publish(publish))) => {
-                        let mut seen = record.lock().unwrap();
-                        seen.messages += 1;
-                        // In 2.0 this master names its instant actions' array as 2.0's drafts
-                        // (and masters written to them) did, which the daemon accepts and the
-                        // published 2.0.0 schema does not: only what the daemon sends is held
-                        // to the schemas then.
-                        let drafted =
-                            version == Version::V2_0 && publish.topic.ends_with("/instantActions");
-                        if drafted {
-                            continue;
-                        }
-                        if let Err(violation) =
-                            validate_published(version, &publish.topic, &publish.payload)
-                        {
-                            seen.violations.push(violation);
-                        }
-                        let parts: Vec<&str> = publish.topic.split('/').collect();
-                        let Ok(message) = serde_json::from_slice::<Value>(&publish.payload) else {
-                            continue;
-                        };
-                        let serial = parts[3].to_string();
-                        match parts[4] {
-                            "state" => {
-                                seen.history.push(message.clone());
-                                seen.states.insert(serial, message);
-                            }
-                            "connection" => {
-                                let state = message["connectionState"].as_str().unwrap_or("");
-                                seen.connections
-                                    .entry(serial)
-                                    .or_default()
-                                    .push(state.to_string());
-                            }
-                            _ => {}
-                        }
-                    }
-                    Ok(_) => {}
-                    // The broker is away (restarting): try again shortly.
-                    Err(_) => std::thread::sleep(Duration::from_millis(100)),
+                    Heard::Message(publish) => publish,
+                };
+                seen.messages += 1;
+                // In 2.0 this master names its instant actions' array as 2.0's drafts (and
+                // masters written to them) did, which the daemon accepts and the published
+                // 2.0.0 schema does not: only what the daemon sends is held to the schemas
+                // then.
+                if version == Version::V2_0 && publish.topic.ends_with("/instantActions") {
+                    return;
                 }
-            }
-        });
+                if let Err(violation) = validate_published(version, &publish.topic, &publish.payload)
+                {
+                    seen.violations.push(violation);
+                }
+                let parts: Vec<&str> = publish.topic.split('/').collect();
+                let Ok(message) = serde_json::from_slice::<Value>(&publish.payload) else {
+                    return;
+                };
+                let serial = parts[3].to_string();
+                match parts[4] {
+                    "state" => {
+                        seen.history.push(message.clone());
+                        seen.states.insert(serial, message);
+                    }
+                    "connection" => {
+                        let state = message["connectionState"].as_str().unwrap_or("");
+                        seen.connections
+                            .entry(serial)
+                            .or_default()
+                            .push(state.to_string());
+                    }
+                    _ => {}
+                }
+            },
+        );
         Self {
             client,
             seen,

@@ -8,9 +8,9 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::{Client, QoS};
 use serde_json::{Value, json};
-use waylink_e2e::broker::Broker;
+use waylink_e2e::broker::{Broker, Heard, listen};
 use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
 
 /// Longest wait for any one step.
@@ -27,30 +27,23 @@ struct Master {
 
 impl Master {
     fn connect(port: u16) -> Self {
-        let mut options = MqttOptions::new("inputs-master", "127.0.0.1", port);
-        options
-            .set_keep_alive(Duration::from_secs(5))
-            .set_max_packet_size(4 << 20, 4 << 20);
-        let (client, mut connection) = Client::new(options, 64);
         let seen = Arc::new(Mutex::new(Seen::new()));
-        let (subscriber, record) = (client.clone(), seen.clone());
-        std::thread::spawn(move || {
-            for event in connection.iter() {
-                match event {
-                    Ok(Event::Incoming(Packet::ConnAck(_))) => {
-                        let _ = subscriber.try_subscribe("uagv/v2/waylink/+/+", QoS::AtLeastOnce);
-                    }
-                    Ok(Event::Incoming(Packet::Publish(publish))) => {
-                        let message = serde_json::from_slice(&publish.payload).unwrap_or_default();
-                        let mut seen = record.lock().unwrap();
-                        seen.push((publish.topic, message, publish.retain));
-                    }
-                    Ok(_) => {}
-                    // The broker is away (restarting): try again shortly.
-                    Err(_) => std::thread::sleep(Duration::from_millis(100)),
+        let record = seen.clone();
+        let client = listen(
+            "inputs-master",
+            port,
+            4 << 20,
+            64,
+            "uagv/v2/waylink/+/+",
+            QoS::AtLeastOnce,
+            move |heard| {
+                if let Heard::Message(publish) = heard {
+                    let message = serde_json::from_slice(&publish.payload).unwrap_or_default();
+                    let topic = publish.topic.clone();
+                    record.lock().unwrap().push((topic, message, publish.retain));
                 }
-            }
-        });
+            },
+        );
         let master = Self { client, seen };
         wait_until(STEP, "the master to subscribe", || {
             let probe = "uagv/v2/waylink/master/probe";

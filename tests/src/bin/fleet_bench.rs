@@ -16,9 +16,9 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::QoS;
 use serde_json::{Value, json};
-use waylink_e2e::broker::Broker;
+use waylink_e2e::broker::{Broker, Heard, listen};
 use waylink_e2e::{Daemon, DaemonOptions, TempDir, memory_mib, wait_until};
 
 #[derive(Default)]
@@ -100,53 +100,47 @@ fn main() {
         std::process::exit(1);
     };
     let counts = Arc::new(Mutex::new(Counts::default()));
-    let mut options = MqttOptions::new("bench-master", "127.0.0.1", broker.port());
-    options
-        .set_keep_alive(Duration::from_secs(15))
-        .set_max_packet_size(1 << 20, 1 << 20);
-    let (client, mut connection) = Client::new(options, 1024);
-    let (subscriber, record) = (client.clone(), counts.clone());
-    std::thread::spawn(move || {
-        for event in connection.iter() {
-            match event {
-                Ok(Event::Incoming(Packet::ConnAck(_))) => {
-                    let _ = subscriber.try_subscribe("uagv/v2/waylink/+/+", QoS::AtMostOnce);
+    let record = counts.clone();
+    let client = listen(
+        "bench-master",
+        broker.port(),
+        1 << 20,
+        1024,
+        "uagv/v2/waylink/+/+",
+        QoS::AtMostOnce,
+        move |heard| {
+            let Heard::Message(publish) = heard else {
+                return;
+            };
+            let parts: Vec<&str> = publish.topic.split('/').collect();
+            let serial = parts[3].to_string();
+            let mut counts = record.lock().unwrap();
+            match parts[4] {
+                "visualization" => *counts.visualization.entry(serial).or_default() += 1,
+                "connection" => {
+                    let online = publish.payload.windows(6).any(|w| w == b"ONLINE");
+                    counts.online.insert(serial, online);
                 }
-                Ok(Event::Incoming(Packet::Publish(publish))) => {
-                    let parts: Vec<&str> = publish.topic.split('/').collect();
-                    let serial = parts[3].to_string();
-                    let mut counts = record.lock().unwrap();
-                    match parts[4] {
-                        "visualization" => *counts.visualization.entry(serial).or_default() += 1,
-                        "connection" => {
-                            let online = publish.payload.windows(6).any(|w| w == b"ONLINE");
-                            counts.online.insert(serial, online);
-                        }
-                        "state" => {
-                            *counts.state.entry(serial.clone()).or_default() += 1;
-                            let Ok(state) = serde_json::from_slice::<Value>(&publish.payload)
-                            else {
-                                continue;
-                            };
-                            if state["agvPosition"]["positionInitialized"] == true {
-                                counts.positioned.insert(serial.clone(), true);
-                            }
-                            if state["driving"] == true
-                                && state["orderId"] == format!("{serial}-bench").as_str()
-                                && !counts.driving.contains_key(&serial)
-                                && let Some(sent) = counts.sent.get(&serial).copied()
-                            {
-                                counts.driving.insert(serial, sent.elapsed());
-                            }
-                        }
-                        _ => {}
+                "state" => {
+                    *counts.state.entry(serial.clone()).or_default() += 1;
+                    let Ok(state) = serde_json::from_slice::<Value>(&publish.payload) else {
+                        return;
+                    };
+                    if state["agvPosition"]["positionInitialized"] == true {
+                        counts.positioned.insert(serial.clone(), true);
+                    }
+                    if state["driving"] == true
+                        && state["orderId"] == format!("{serial}-bench").as_str()
+                        && !counts.driving.contains_key(&serial)
+                        && let Some(sent) = counts.sent.get(&serial).copied()
+                    {
+                        counts.driving.insert(serial, sent.elapsed());
                     }
                 }
-                Ok(_) => {}
-                Err(_) => std::thread::sleep(Duration::from_millis(100)),
+                _ => {}
             }
-        }
-    });
+        },
+    );
     let dirs: Vec<TempDir> = (0..daemons)
         .map(|i| TempDir::new(&format!("fleet-bench-{i}")))
         .collect();

@@ -23,9 +23,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng, rngs::StdRng};
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::QoS;
 use serde_json::{Value, json};
-use waylink_e2e::broker::Broker;
+use waylink_e2e::broker::{Broker, Heard, listen};
 use waylink_e2e::*;
 
 /// How often the daemon's memory is sampled.
@@ -147,31 +147,24 @@ fn drive_over_http(daemon: &Daemon, robot: &str, seed: u64, until: Instant, tall
 /// A VDA 5050 master on the broker at `port`: sends `serial` two-node orders from where it
 /// stands to alternating points, each after the last one ended, until `until`.
 fn drive_over_mqtt(port: u16, serial: &str, until: Instant, tally: &Mutex<Tally>) {
-    let mut options = MqttOptions::new("soak-master", "127.0.0.1", port);
-    options
-        .set_keep_alive(Duration::from_secs(5))
-        .set_max_packet_size(1 << 20, 1 << 20);
-    let (client, mut connection) = Client::new(options, 64);
     let latest: Arc<Mutex<Option<Value>>> = Arc::default();
-    let (subscriber, record) = (client.clone(), latest.clone());
+    let record = latest.clone();
     let topic = format!("uagv/v2/waylink/{serial}");
-    let state_topic = format!("{topic}/state");
-    std::thread::spawn(move || {
-        for event in connection.iter() {
-            match event {
-                Ok(Event::Incoming(Packet::ConnAck(_))) => {
-                    let _ = subscriber.try_subscribe(state_topic.clone(), QoS::AtLeastOnce);
-                }
-                Ok(Event::Incoming(Packet::Publish(publish))) => {
-                    if let Ok(state) = serde_json::from_slice::<Value>(&publish.payload) {
-                        *record.lock().unwrap() = Some(state);
-                    }
-                }
-                Ok(_) => {}
-                Err(_) => std::thread::sleep(Duration::from_millis(100)),
+    let client = listen(
+        "soak-master",
+        port,
+        1 << 20,
+        64,
+        &format!("{topic}/state"),
+        QoS::AtLeastOnce,
+        move |heard| {
+            if let Heard::Message(publish) = heard
+                && let Ok(state) = serde_json::from_slice::<Value>(&publish.payload)
+            {
+                *record.lock().unwrap() = Some(state);
             }
-        }
-    });
+        },
+    );
     let state = |condition: &dyn Fn(&Value) -> bool, within: Duration| {
         let deadline = Instant::now() + within;
         loop {
