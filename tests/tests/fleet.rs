@@ -84,7 +84,8 @@ impl Master {
                 if version == Version::V2_0 && publish.topic.ends_with("/instantActions") {
                     return;
                 }
-                if let Err(violation) = validate_published(version, &publish.topic, &publish.payload)
+                if let Err(violation) =
+                    validate_published(version, &publish.topic, &publish.payload)
                 {
                     seen.violations.push(violation);
                 }

@@ -40,7 +40,10 @@ impl Master {
                 if let Heard::Message(publish) = heard {
                     let message = serde_json::from_slice(&publish.payload).unwrap_or_default();
                     let topic = publish.topic.clone();
-                    record.lock().unwrap().push((topic, message, publish.retain));
+                    record
+                        .lock()
+                        .unwrap()
+                        .push((topic, message, publish.retain));
                 }
             },
         );
