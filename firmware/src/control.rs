@@ -706,7 +706,46 @@ pub struct StallDetector {
     target: usize,
     best_distance: f64,
     best_heading: f64,
+    /// The heading error's vector when `best_heading` was taken from it.
+    best_aim: Option<Aim>,
     since_ms: u64,
+}
+
+/// tan [`STALL_PROGRESS_RAD`].
+const TAN_STALL_PROGRESS: f64 = 0.010_000_333_346_667_207;
+
+/// A heading error (x_e, |y_e|), whose angle in [0, π] is |θ_e|, and a margin for comparing
+/// angles with it, 10⁻⁹ of its length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Aim {
+    x: f64,
+    y: f64,
+    margin: f64,
+}
+
+impl Aim {
+    fn of(error: &PoseError) -> Self {
+        Self {
+            x: error.x,
+            y: error.y.abs(),
+            margin: 1e-9 * error.distance,
+        }
+    }
+
+    /// Whether |θ_e| of `error`, computed with `atan2`, is surely above this aim's |θ_e|
+    /// less [`STALL_PROGRESS_RAD`], as computed: the arctangent is not needed to know the
+    /// error is no better aimed. With δ the angle from this aim to the error's (x_e, |y_e|),
+    /// both in the upper half-plane, `turned` is |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to
+    /// rounding (a few 10⁻¹⁶ of |a||e|); above 10⁻⁹ |a||e|, δ is above −0.01 rad by about
+    /// 10⁻⁹ rad, far more than the arctangents' and the subtraction's errors (a few 10⁻¹⁶
+    /// rad). Closer to the bound, or at zero length, the answer is "not sure".
+    #[inline]
+    fn surely_not_better(&self, error: &PoseError) -> bool {
+        let (x, y) = (error.x, error.y.abs());
+        let cross = self.x * y - self.y * x;
+        let dot = self.x * x + self.y * y;
+        cross + TAN_STALL_PROGRESS * dot > self.margin * error.distance
+    }
 }
 
 impl StallDetector {
@@ -717,6 +756,7 @@ impl StallDetector {
             target: usize::MAX,
             best_distance: f64::INFINITY,
             best_heading: f64::INFINITY,
+            best_aim: None,
             since_ms: 0,
         }
     }
@@ -739,15 +779,21 @@ impl StallDetector {
             self.best_distance = error.distance;
         }
         // Once the best heading is under STALL_PROGRESS_RAD, the bound below is negative and
-        // no |θ_e| can reach it: the answer is known without the arctangent.
-        let aimed = self.best_heading >= STALL_PROGRESS_RAD && {
-            let heading = error.theta().abs();
-            let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
-            if aimed {
-                self.best_heading = heading;
-            }
-            aimed
-        };
+        // no |θ_e| can reach it: the answer is known without the arctangent. So it is when
+        // the error is surely no better aimed than the best by that much (a few products).
+        let aimed = self.best_heading >= STALL_PROGRESS_RAD
+            && !self
+                .best_aim
+                .is_some_and(|best| best.surely_not_better(error))
+            && {
+                let heading = error.theta().abs();
+                let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
+                if aimed {
+                    self.best_heading = heading;
+                    self.best_aim = Some(Aim::of(error));
+                }
+                aimed
+            };
         if closer || aimed {
             self.since_ms = now_ms;
             return None;
@@ -1365,6 +1411,58 @@ mod tests {
             let stalled_ms = now_ms.saturating_sub(self.since_ms);
             (stalled_ms >= 500).then_some(stalled_ms)
         }
+    }
+
+    #[test]
+    fn the_arctangent_skipped_near_the_bound_changes_no_decision() {
+        // A best aim at each of many angles, then errors aimed at that angle less 0.01 rad,
+        // give or take from 10⁻¹⁸ to 10⁻³ rad, on either side of the x axis, near and far.
+        let error = |angle: f64, distance: f64, side: f64| PoseError {
+            x: distance * angle.cos(),
+            y: side * distance * angle.sin(),
+            distance,
+        };
+        let mut offsets = std::vec![0.0];
+        for exponent in 3..=18 {
+            let offset = 10f64.powi(-exponent);
+            offsets.extend([offset, -offset, 3.0 * offset, -3.0 * offset]);
+        }
+        let (mut compared, mut aimed) = (0, 0);
+        for i in 0..400 {
+            let best_angle = 0.011 + (PI - 0.011) * f64::from(i) / 400.0;
+            for (distance, side) in [(300.0, 1.0), (0.4, -1.0), (55.5, -1.0), (1e4, 1.0)] {
+                let best = error(best_angle, distance, side);
+                for &offset in &offsets {
+                    let angle = best_angle - STALL_PROGRESS_RAD + offset;
+                    let candidate = error(angle, distance, -side);
+                    let mut detector = StallDetector::new(500);
+                    let mut plain = PlainStallDetector {
+                        target: usize::MAX,
+                        best_distance: f64::INFINITY,
+                        best_heading: f64::INFINITY,
+                        since_ms: 0,
+                    };
+                    for (now, e) in [(0, &best), (1000, &candidate)] {
+                        assert_eq!(
+                            detector.observe(now, 1, e).map(|s| s.stalled_ms),
+                            plain.observe(now, 1, e)
+                        );
+                        assert_eq!(
+                            detector.best_heading.to_bits(),
+                            plain.best_heading.to_bits(),
+                            "best {best_angle}, offset {offset}"
+                        );
+                        assert_eq!(detector.since_ms, plain.since_ms);
+                    }
+                    compared += 1;
+                    aimed += usize::from(detector.since_ms == 1000);
+                }
+            }
+        }
+        assert!(
+            aimed > compared / 3 && aimed < compared * 2 / 3,
+            "{aimed} of {compared}"
+        );
     }
 
     #[test]

@@ -19,6 +19,8 @@
 //!   ground station and the simulator with the same definitions.
 //! - [`path`]: the rules every mission must meet.
 //! - [`robot`]: the robot end of the protocol, sans-IO.
+//! - [`clock`]: the robot clock and the telemetry schedule, cheap on a processor without a
+//!   double-precision FPU.
 //! - [`board`]: what a board provides (steppers, the link's transmit side, a boot id).
 //!
 //! Float math beyond `core` comes from `libm`, so every target computes the same bits.
@@ -28,6 +30,7 @@
 extern crate std;
 
 pub mod board;
+pub mod clock;
 pub mod control;
 pub mod metrics;
 pub mod params;

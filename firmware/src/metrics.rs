@@ -175,9 +175,52 @@ fn distance_to_polyline_from<W: Waypoints + ?Sized>(p: Point, path: &W, hint: us
     libm::sqrt(nearest)
 }
 
+/// The segment a sample was last measured against, with the bits of its end points. A
+/// target changes once in hundreds of samples, and computing a segment, its square root
+/// included, is most of a sample's work on a processor without a double-precision FPU.
+#[derive(Clone, Copy, Default)]
+struct SegmentMemo(Option<([u64; 4], Segment)>);
+
+impl SegmentMemo {
+    /// The segment from `from` to `to`: the one kept if it joins the same points (the same
+    /// bits, so the same segment), else computed and kept.
+    fn segment(&mut self, from: Point, to: Point) -> Segment {
+        let ends = [
+            from.x.to_bits(),
+            from.y.to_bits(),
+            to.x.to_bits(),
+            to.y.to_bits(),
+        ];
+        match self.0 {
+            Some((kept, segment)) if kept == ends => segment,
+            _ => {
+                let segment = Segment::new(from, to);
+                self.0 = Some((ends, segment));
+                segment
+            }
+        }
+    }
+}
+
+/// A memo is no part of the metrics' value: two metrics with the same sums are equal and
+/// print the same, whatever segment each remembers.
+impl PartialEq for SegmentMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl core::fmt::Debug for SegmentMemo {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("SegmentMemo")
+    }
+}
+
 /// Running sums of the tracking metrics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingMetrics {
+    /// The segment of the last sample measured against the path's points.
+    last_segment: SegmentMemo,
     samples: u64,
     cross_track_sum: f64,
     cross_track_max: f64,
@@ -216,6 +259,7 @@ impl TrackingMetrics {
     /// proportional to the path's length per sample).
     pub fn new() -> Self {
         Self {
+            last_segment: SegmentMemo::default(),
             samples: 0,
             cross_track_sum: 0.0,
             cross_track_max: 0.0,
@@ -255,7 +299,7 @@ impl TrackingMetrics {
             _ => path
                 .waypoint(target)
                 .zip(path.waypoint(from))
-                .map(|(to, from)| Segment::new(from, to)),
+                .map(|(to, from)| self.last_segment.segment(from, to)),
         };
         let Some(segment) = segment else {
             return;
@@ -424,6 +468,32 @@ mod tests {
         // A target past the end (mission complete) adds nothing.
         m.add(pt(0.0, 0.0), &path, 2, 0.0, None, 40.0);
         assert_eq!(m.samples(), 2);
+    }
+
+    #[test]
+    fn a_remembered_segment_serves_the_same_points_only() {
+        // The same target index on another path, then on the first again: each sample is
+        // measured against its own path's segment, as a fresh metrics would measure it.
+        let first = [pt(0.0, 0.0), pt(100.0, 0.0)];
+        let second = [pt(0.0, 0.0), pt(0.0, 100.0)];
+        let mut m = TrackingMetrics::without_path_distance();
+        for (path, position, error) in [
+            (&first, pt(50.0, 3.0), 3.0),
+            (&first, pt(60.0, -4.0), 4.0),
+            (&second, pt(5.0, 50.0), 5.0),
+            (&first, pt(70.0, 6.0), 6.0),
+        ] {
+            let mut fresh = TrackingMetrics::without_path_distance();
+            fresh.add(position, path, 1, 40.0, None, 40.0);
+            assert_eq!(fresh.summary().max_cross_track_error_mm, error);
+            let before = m.summary();
+            m.add(position, path, 1, 40.0, None, 40.0);
+            let after = m.summary();
+            let added = after.avg_cross_track_error_mm * after.samples as f64
+                - before.avg_cross_track_error_mm * before.samples as f64;
+            assert!(close(added, error), "{added} for {error}");
+        }
+        assert_eq!(m.summary().max_cross_track_error_mm, 6.0);
     }
 
     /// A waypoint list that keeps its segments, as the simulator's does.

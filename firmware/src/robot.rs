@@ -14,6 +14,8 @@
 //! `now` is the board's link clock in ms; the robot clock (telemetry `time_ms`, stall
 //! timeout) counts ticks, so the emulator can run the control loop faster than the link.
 
+use core::mem::MaybeUninit;
+
 use heapless::Vec;
 use waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS;
 use waylink_protocol::mission::DEFAULT_STAGING_TIMEOUT_MS;
@@ -24,6 +26,7 @@ use waylink_protocol::{
 };
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
+use crate::clock::{RobotClock, TelemetrySchedule};
 use crate::control::{Drive, PeriodReport, Pose, Remembered, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
 use crate::params::{ParamError, RobotParams};
@@ -123,13 +126,12 @@ pub struct Firmware<const N: usize> {
     decoder: FrameDecoder<GroundMessage>,
     ground: Liveness,
     outbox: Vec<RobotMessage, { OUTBOX_LIMIT + 1 }>,
-    ticks: u64,
-    tick_ms: f64,
+    clock: RobotClock,
     phase: u32,
     period: Option<PeriodReport>,
     last_period: Option<PeriodReport>,
     metrics: TrackingMetrics,
-    next_telemetry_ms: f64,
+    telemetry_schedule: TelemetrySchedule,
     failsafe: Option<FailsafeReport>,
     stall: StallDetector,
     last_stall: Option<Stall>,
@@ -143,7 +145,28 @@ impl<const N: usize> Firmware<N> {
     /// in a control period or a zero tick would never run its control law or its clocks.
     pub fn new(config: FirmwareConfig, ids: &mut impl BootIdSource) -> Result<Self, ParamError> {
         config.params.validate()?;
-        let mut firmware = Self {
+        let mut firmware = Self::built(config, ids);
+        firmware.booted();
+        Ok(firmware)
+    }
+
+    /// [`new`](Self::new), building the firmware in `slot` (a board's static) rather than
+    /// returning it: a `Firmware<1024>` is about 24 KB, and a value returned, or returned in a
+    /// `Result`, may be copied on the stack on its way to where it stays.
+    pub fn new_in<'a>(
+        slot: &'a mut MaybeUninit<Self>,
+        config: FirmwareConfig,
+        ids: &mut impl BootIdSource,
+    ) -> Result<&'a mut Self, ParamError> {
+        config.params.validate()?;
+        let firmware = slot.write(Self::built(config, ids));
+        firmware.booted();
+        Ok(firmware)
+    }
+
+    /// The firmware as it boots, before its `Hello` is queued; `config` already checked.
+    fn built(config: FirmwareConfig, ids: &mut impl BootIdSource) -> Self {
+        Self {
             boot_id: ids.boot_id(),
             drive: Drive::with_trig(config.params, config.start_pose, Remembered::default()),
             receiver: MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS),
@@ -153,22 +176,24 @@ impl<const N: usize> Firmware<N> {
             decoder: FrameDecoder::with_version(config.protocol_version),
             ground: Liveness::new(config.failsafe_timeout_ms),
             outbox: Vec::new(),
-            ticks: 0,
-            tick_ms: config.params.tick * 1000.0,
+            clock: RobotClock::new(config.params.tick * 1000.0),
             phase: 0,
             period: None,
             last_period: None,
             metrics: TrackingMetrics::without_path_distance(),
-            next_telemetry_ms: 0.0,
+            telemetry_schedule: TelemetrySchedule::new(config.telemetry_hz),
             failsafe: None,
             stall: StallDetector::new(u64::from(config.stall_timeout_ms)),
             last_stall: None,
             telemetry_dropped: 0,
             replies_dropped: 0,
             config,
-        };
-        firmware.queue(firmware.hello());
-        Ok(firmware)
+        }
+    }
+
+    /// Queues the `Hello` a boot begins with.
+    fn booted(&mut self) {
+        self.queue(self.hello());
     }
 
     /// This boot's id.
@@ -193,7 +218,7 @@ impl<const N: usize> Firmware<N> {
 
     /// Robot time since boot, ms: ticks × Δt.
     pub fn robot_ms(&self) -> u64 {
-        (self.ticks as f64 * self.tick_ms) as u64
+        self.clock.ms()
     }
 
     /// The parameters in use.
@@ -485,7 +510,7 @@ impl<const N: usize> Firmware<N> {
             },
             (Command::SetTelemetryRate { hz }, _) if (1..=200).contains(&hz) => {
                 self.config.telemetry_hz = hz;
-                self.next_telemetry_ms = 0.0;
+                self.telemetry_schedule = TelemetrySchedule::new(hz);
                 AckResult::Done
             }
             (Command::SetTelemetryRate { .. }, _) => refuse(CommandRefusal::OutOfRange(0)),
@@ -503,7 +528,7 @@ impl<const N: usize> Firmware<N> {
     /// law at the period's first tick, then the steppers, with a pulse to `steppers` for
     /// each step.
     pub fn tick(&mut self, steppers: &mut impl Steppers) {
-        self.ticks += 1;
+        self.clock.tick();
         if self.state != MissionState::Running {
             return;
         }
@@ -604,9 +629,7 @@ impl<const N: usize> Firmware<N> {
     pub fn poll(&mut self, now: Millis) {
         self.receiver.poll(now);
         self.check_failsafe(now);
-        let interval = 1000.0 / f64::from(self.config.telemetry_hz.clamp(1, 200));
-        if (now as f64) >= self.next_telemetry_ms {
-            self.next_telemetry_ms = (self.next_telemetry_ms + interval).max(now as f64);
+        if self.telemetry_schedule.poll(now) {
             let telemetry = self.telemetry();
             self.queue(RobotMessage::Telemetry(telemetry));
         }

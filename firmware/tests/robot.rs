@@ -223,6 +223,28 @@ fn refused(reason: CommandRefusal) -> CommandOutcome {
 }
 
 #[test]
+fn a_robot_built_in_place_boots_as_a_returned_one_and_refuses_the_same_parameters() {
+    let mut slot = Box::new(std::mem::MaybeUninit::<Robot>::uninit());
+    let in_place = Robot::new_in(&mut slot, FirmwareConfig::default(), &mut || 77).unwrap();
+    let mut returned = boot_with_id(FirmwareConfig::default(), 77);
+    let hello = returned.poll_transmit();
+    assert!(hello.is_some());
+    assert_eq!(in_place.poll_transmit(), hello);
+    assert_eq!(in_place.poll_transmit(), None);
+    assert_eq!(
+        (in_place.boot_id(), in_place.state(), in_place.pose()),
+        (77, MissionState::Empty, returned.pose())
+    );
+    let mut wrong = FirmwareConfig::default();
+    wrong.params.tick = 0.0;
+    let refused = Robot::new(wrong.clone(), &mut || 1).err().unwrap();
+    assert_eq!(
+        Robot::new_in(&mut slot, wrong, &mut || 1).err(),
+        Some(refused)
+    );
+}
+
+#[test]
 fn boots_with_a_hello_and_answers_the_handshake() {
     let mut robot = boot_with_id(FirmwareConfig::default(), 77);
     let mut ground = Ground::new();

@@ -1,7 +1,8 @@
 //! On-target measurements (feature `measure`): the cost of every tick by kind, of every
 //! control period (the ticks' and the main loop's work in it) and of every main-loop pass,
-//! counted on a board clock ([`install`]), and reported with the stack's high-water mark
-//! through the board's report sink when a run ends, then counted afresh.
+//! counted on a board clock ([`install`]), and reported with the costliest period's ticks
+//! and passes and the stack's high-water mark through the board's report sink when a run
+//! ends, then counted afresh.
 //!
 //! The board's clock decides the unit: in QEMU with `-icount shift=0` a 1 GHz timer of
 //! virtual time counts instructions; on a real STM32F4, the DWT cycle counter counts cycles.
@@ -74,6 +75,23 @@ const KINDS: [(TickKind, &str); 5] = [
     (TickKind::Metrics, "tick.metrics"),
 ];
 
+/// The costs of one period's ticks and main-loop passes, in order (the first 32).
+#[derive(Clone, Copy, Default)]
+struct PeriodParts {
+    /// Each cost, and whether it was a tick (else a pass).
+    parts: [(bool, u32); 32],
+    len: usize,
+}
+
+impl PeriodParts {
+    fn push(&mut self, tick: bool, cost: u32) {
+        if let Some(part) = self.parts.get_mut(self.len) {
+            *part = (tick, cost);
+            self.len += 1;
+        }
+    }
+}
+
 #[derive(Default)]
 struct Meter {
     ticks: [Stat; 5],
@@ -87,6 +105,9 @@ struct Meter {
     phase: Option<u32>,
     /// The work counted so far in the current period.
     period_cost: u32,
+    /// The current period's parts, and those of the costliest period so far.
+    current: PeriodParts,
+    worst: PeriodParts,
     /// A run ended: the main loop writes the report.
     report_due: bool,
 }
@@ -136,12 +157,17 @@ pub fn ticked(started: u32, running: bool, stepped: bool, ticks_per_period: u32)
         if phase == 0 {
             if meter.phase.is_some() {
                 let period = meter.period_cost;
+                if period > meter.periods.max {
+                    meter.worst = meter.current;
+                }
                 meter.periods.add(period);
             }
             meter.period_cost = 0;
+            meter.current = PeriodParts::default();
         }
         meter.phase = Some(phase);
         meter.period_cost += cost;
+        meter.current.push(true, cost);
         let kind = match phase {
             0 => TickKind::Control,
             p if p + 1 == ticks_per_period => TickKind::Metrics,
@@ -162,6 +188,7 @@ pub fn passed(started: u32) {
         if meter.phase.is_some() {
             meter.passes.add(cost);
             meter.period_cost += cost;
+            meter.current.push(false, cost);
         }
         meter.report_due.then(|| {
             let last_tick = meter.last_tick;
@@ -175,8 +202,9 @@ pub fn passed(started: u32) {
     }
 }
 
-/// One line per figure: `measure NAME count=… min=… mean=… max=…`, then the stack's
-/// high-water mark in bytes.
+/// One line per figure: `measure NAME count=… min=… mean=… max=…`, then the costliest
+/// period's ticks and passes in order (`measure worst_period tick=… pass=… …`), then the
+/// stack's high-water mark in bytes.
 fn write_report(meter: &Meter, write: fn(&str)) {
     let mut out = Sink(write);
     let stats = KINDS
@@ -196,6 +224,11 @@ fn write_report(meter: &Meter, write: fn(&str)) {
             stat.count, stat.max
         );
     }
+    let _ = write!(out, "measure worst_period");
+    for &(tick, cost) in &meter.worst.parts[..meter.worst.len] {
+        let _ = write!(out, " {}={cost}", if tick { "tick" } else { "pass" });
+    }
+    let _ = writeln!(out);
     let _ = writeln!(
         out,
         "measure stack high_water={}",

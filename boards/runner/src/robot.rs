@@ -16,22 +16,21 @@ pub const CAPACITY: usize = 1024;
 /// The firmware a board runs.
 pub type Robot = Firmware<CAPACITY>;
 
-/// The firmware's storage: zeroed `.bss` until [`boot`] builds the
-/// firmware there, so the image carries no copy of it in flash.
+/// The firmware's storage: zeroed `.bss` until [`boot`] builds the firmware there
+/// (`Firmware::new_in`), so the image carries no copy of it in flash.
 static STORAGE: StaticCell<Robot> = StaticCell::new();
 
 /// The firmware, shared by the tick interrupt and the main loop; `None` until [`boot`].
 static ROBOT: Mutex<RefCell<Option<&'static mut Robot>>> = Mutex::new(RefCell::new(None));
 
-/// Boots the firmware: builds it into its static storage (on the way, the stack holds two
-/// copies: `Firmware::new`'s value and its result) and shares it with [`tick`] and [`run`]. Panics, so the
-/// robot stops at boot, if a parameter of `config` is out of its range; a second call panics
-/// too (there is one firmware).
+/// Boots the firmware: builds it into its static storage and shares it with [`tick`] and
+/// [`run`]. Panics, so the robot stops at boot, if a parameter of `config` is out of its
+/// range; a second call panics too (there is one firmware).
 pub fn boot(config: FirmwareConfig, ids: &mut impl BootIdSource) {
-    let robot = STORAGE.init_with(|| match Robot::new(config, ids) {
+    let robot = match Robot::new_in(STORAGE.uninit(), config, ids) {
         Ok(robot) => robot,
         Err(error) => panic!("a parameter is out of range: {error}"),
-    });
+    };
     critical_section::with(|cs| *ROBOT.borrow_ref_mut(cs) = Some(robot));
 }
 
