@@ -1386,6 +1386,15 @@ mod tests {
     }
 
     impl PlainStallDetector {
+        fn new() -> Self {
+            Self {
+                target: usize::MAX,
+                best_distance: f64::INFINITY,
+                best_heading: f64::INFINITY,
+                since_ms: 0,
+            }
+        }
+
         fn observe(&mut self, now_ms: u64, target: usize, error: &PoseError) -> Option<u64> {
             let heading = error.theta().abs();
             if target != self.target {
@@ -1436,12 +1445,7 @@ mod tests {
                     let angle = best_angle - STALL_PROGRESS_RAD + offset;
                     let candidate = error(angle, distance, -side);
                     let mut detector = StallDetector::new(500);
-                    let mut plain = PlainStallDetector {
-                        target: usize::MAX,
-                        best_distance: f64::INFINITY,
-                        best_heading: f64::INFINITY,
-                        since_ms: 0,
-                    };
+                    let mut plain = PlainStallDetector::new();
                     for (now, e) in [(0, &best), (1000, &candidate)] {
                         assert_eq!(
                             detector.observe(now, 1, e).map(|s| s.stalled_ms),
@@ -1468,12 +1472,7 @@ mod tests {
     #[test]
     fn skipping_the_arctangent_changes_no_stall_decision() {
         let mut detector = StallDetector::new(500);
-        let mut plain = PlainStallDetector {
-            target: usize::MAX,
-            best_distance: f64::INFINITY,
-            best_heading: f64::INFINITY,
-            since_ms: 0,
-        };
+        let mut plain = PlainStallDetector::new();
         // A heading that swings toward the target and away, across 0.01 rad and 0, and a
         // distance that creeps, with a new target now and then; a xorshift draws the noise.
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
