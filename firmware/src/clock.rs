@@ -45,12 +45,6 @@ impl RobotClock {
         self.ticks += 1;
     }
 
-    /// Ticks counted.
-    #[inline]
-    pub fn ticks(&self) -> u64 {
-        self.ticks
-    }
-
     /// The time, ms: `(ticks as f64 × tick_ms) as u64`, bit for bit.
     #[inline]
     pub fn ms(&self) -> u64 {
@@ -125,8 +119,8 @@ mod tests {
             let mut clock = RobotClock::new(tick_ms);
             for _ in 0..200_000 {
                 clock.tick();
-                let want = (clock.ticks() as f64 * tick_ms) as u64;
-                assert_eq!(clock.ms(), want, "tick {tick}, {} ticks", clock.ticks());
+                let want = (clock.ticks as f64 * tick_ms) as u64;
+                assert_eq!(clock.ms(), want, "tick {tick}, {} ticks", clock.ticks);
             }
             // Far on, where the product in f64 is no longer exact.
             for ticks in [(1u64 << 53) - 3, 1 << 53, (1 << 53) + 1, (1 << 60) + 12_345] {

@@ -734,11 +734,12 @@ impl Aim {
 
     /// Whether |θ_e| of `error`, computed with `atan2`, is surely above this aim's |θ_e|
     /// less [`STALL_PROGRESS_RAD`], as computed: the arctangent is not needed to know the
-    /// error is no better aimed. With δ the angle from this aim to the error's (x_e, |y_e|),
-    /// both in the upper half-plane, `turned` is |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to
-    /// rounding (a few 10⁻¹⁶ of |a||e|); above 10⁻⁹ |a||e|, δ is above −0.01 rad by about
-    /// 10⁻⁹ rad, far more than the arctangents' and the subtraction's errors (a few 10⁻¹⁶
-    /// rad). Closer to the bound, or at zero length, the answer is "not sure".
+    /// error is no better aimed. With δ the angle from this aim `a` to the error's
+    /// `e` = (x_e, |y_e|), both in the upper half-plane, `cross + tan(0.01)·dot` is
+    /// |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to rounding (a few 10⁻¹⁶ of |a||e|); above
+    /// 10⁻⁹ |a||e|, δ is above −0.01 rad by about 10⁻⁹ rad, far more than the arctangents' and
+    /// the subtraction's errors (a few 10⁻¹⁶ rad). Closer to the bound, or at zero length, the
+    /// answer is "not sure".
     #[inline]
     fn surely_not_better(&self, error: &PoseError) -> bool {
         let (x, y) = (error.x, error.y.abs());
