@@ -229,7 +229,7 @@ fn a_robot_of_another_protocol_version_is_reported_and_sent_nothing() {
     b.run_until(1000, |b| b.core.status().link == LinkState::Error);
     let reason = b.core.status().reason.unwrap();
     assert!(
-        reason.contains("robot speaks version 3, waylinkd speaks version 2"),
+        reason.contains("robot speaks version 4, waylinkd speaks version 3"),
         "{reason}"
     );
     b.sent.clear();
@@ -595,6 +595,10 @@ fn a_robot_that_starts_another_mission_mid_run_ends_the_first_run() {
         waypoint_capacity: 1024,
         mission: summary,
         params: waylink_firmware::params::RobotParams::default().controller(),
+        failsafe: FailsafeSetting {
+            timeout_ms: 3000,
+            action: FailsafeAction::Stop,
+        },
     };
     feed(&mut core, 1, hello);
     for (now, mission_id) in [(2, 1), (3, 2)] {
@@ -730,11 +734,8 @@ fn a_stop_while_the_link_is_down_says_so_and_is_delivered_when_it_is_back() {
         failsafe_timeout_ms: 20_000,
         ..FirmwareConfig::default()
     };
-    let session = SessionConfig {
-        failsafe_timeout_ms: 20_000,
-        ..SessionConfig::default()
-    };
-    let mut b = Bench::with_session(firmware, 1, session);
+    // The session assumes 3 s until the robot's hello says 20 s.
+    let mut b = Bench::with_session(firmware, 1, SessionConfig::default());
     b.run_until(100, connected);
     drive_rectangle(&mut b);
     b.cut = true;

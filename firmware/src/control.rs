@@ -210,18 +210,21 @@ fn scale_to_limit(v: f64, omega: f64, a: f64, s: f64) -> (f64, f64) {
     (v * a / s, omega * a / s)
 }
 
-/// Eq 4: body velocities to wheel angular velocities (ω1 right, ω2 left), rad/s.
+/// Eq 4: body velocities to wheel angular velocities (ω1 right, ω2 left), rad/s, each wheel
+/// with its effective diameter.
 #[inline]
 pub fn wheel_speeds(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
-    let w1 = (2.0 * v + p.track_width * omega) / p.wheel_diameter;
-    let w2 = (2.0 * v - p.track_width * omega) / p.wheel_diameter;
+    let w1 = (2.0 * v + p.track_width * omega) / p.right_wheel_diameter;
+    let w2 = (2.0 * v - p.track_width * omega) / p.left_wheel_diameter;
     (w1, w2)
 }
 
-/// Eq 3: wheel angular velocities to body velocities (v, ω).
+/// Eq 3: wheel angular velocities to body velocities (v, ω), each wheel with its effective
+/// diameter.
 pub fn body_velocity(w1: f64, w2: f64, p: &RobotParams) -> (f64, f64) {
-    let v = p.wheel_diameter * (w1 + w2) / 4.0;
-    let omega = p.wheel_diameter * (w1 - w2) / (2.0 * p.track_width);
+    let (rim1, rim2) = (p.right_wheel_diameter * w1, p.left_wheel_diameter * w2);
+    let v = (rim1 + rim2) / 4.0;
+    let omega = (rim1 - rim2) / (2.0 * p.track_width);
     (v, omega)
 }
 
@@ -363,8 +366,7 @@ pub struct Drive<T = Computed> {
     trig: T,
     params: RobotParams,
     beta: f64,
-    half_step: f64,
-    turn_step: f64,
+    wheels: WheelSteps,
     pose: Pose,
     cos_theta: f64,
     sin_theta: f64,
@@ -391,8 +393,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
             trig,
             params,
             beta: params.step_angle(),
-            half_step: params.step_size / 2.0,
-            turn_step: params.step_size / params.track_width,
+            wheels: WheelSteps::new(&params),
             pose,
             cos_theta: 1.0,
             sin_theta: 0.0,
@@ -618,18 +619,48 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     }
 
     /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
-    /// from the start of the tick. (v·Δt = d_w/4·β·(s1+s2) = step/2·(s1+s2);
-    /// ω·Δt = d_w·β·(s1−s2)/(2 w_T) = step·(s1−s2)/w_T.)
+    /// from the start of the tick (see [`WheelSteps::motion`]).
     #[inline]
     fn integrate(&mut self, right: i32, left: i32) {
-        let advance = self.half_step * f64::from(right + left);
+        let (advance, turn) = self.wheels.motion(right, left);
         self.pose.x += advance * self.cos_theta;
         self.pose.y += advance * self.sin_theta;
-        let turn = right - left;
-        if turn != 0 {
-            self.pose.theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(turn));
+        if turn != 0.0 {
+            self.pose.theta = wrap_angle(self.pose.theta + turn);
             (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
         }
+    }
+}
+
+/// What one step of each wheel moves the axle midpoint: the dead reckoning's geometry.
+#[derive(Debug, Clone, Copy)]
+struct WheelSteps {
+    /// Half the rim travel per step, right and left, mm.
+    half: [f64; 2],
+    /// Turn per step, right and left: rim travel / w_T, rad.
+    turn: [f64; 2],
+}
+
+impl WheelSteps {
+    fn new(params: &RobotParams) -> Self {
+        let [right, left] = params.wheel_steps();
+        Self {
+            half: [right / 2.0, left / 2.0],
+            turn: [right / params.track_width, left / params.track_width],
+        }
+    }
+
+    /// Eqs 3 and 31 for one tick's steps (−1, 0 or +1 each): the advance, mm, and the turn,
+    /// rad. (v·Δt = (s_1·n_1 + s_2·n_2)/2, ω·Δt = (s_1·n_1 − s_2·n_2)/w_T with s_j a wheel's
+    /// rim travel per step; for equal wheels step/2·(n_1+n_2) and step·(n_1−n_2)/w_T bit for
+    /// bit, since every product is ±s or 0 and the sums exact.)
+    #[inline]
+    fn motion(&self, right: i32, left: i32) -> (f64, f64) {
+        let (right, left) = (f64::from(right), f64::from(left));
+        (
+            self.half[0] * right + self.half[1] * left,
+            self.turn[0] * right - self.turn[1] * left,
+        )
     }
 }
 
@@ -638,8 +669,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
 #[derive(Debug, Clone, Copy)]
 pub struct Odometry {
     pose: Pose,
-    half_step: f64,
-    turn_step: f64,
+    wheels: WheelSteps,
     /// `sin_cos(pose.theta)`, recomputed when θ's bits change.
     sin_cos: (f64, f64),
 }
@@ -649,8 +679,7 @@ impl Odometry {
     pub fn new(params: &RobotParams, pose: Pose) -> Self {
         Self {
             pose,
-            half_step: params.step_size / 2.0,
-            turn_step: params.step_size / params.track_width,
+            wheels: WheelSteps::new(params),
             sin_cos: sin_cos(pose.theta),
         }
     }
@@ -666,11 +695,11 @@ impl Odometry {
         if right == 0 && left == 0 {
             return;
         }
-        let advance = self.half_step * f64::from(right + left);
+        let (advance, turn) = self.wheels.motion(right, left);
         let (sin, cos) = self.sin_cos;
         self.pose.x += advance * cos;
         self.pose.y += advance * sin;
-        let theta = wrap_angle(self.pose.theta + self.turn_step * f64::from(right - left));
+        let theta = wrap_angle(self.pose.theta + turn);
         if theta.to_bits() != self.pose.theta.to_bits() {
             self.sin_cos = sin_cos(theta);
         }

@@ -13,7 +13,7 @@
 //! ```
 //!
 //! - [`params`]: every parameter of the robot and controller, the paper's values as default,
-//!   and the table of the nine the ground station may set, with their ranges.
+//!   and the table of the twelve the ground station may set, with their ranges.
 //! - [`control`]: the control loop, pure and deterministic.
 //! - [`metrics`]: the paper's tracking metrics, computed by the robot over its run and by the
 //!   ground station and the simulator with the same definitions.

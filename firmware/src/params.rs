@@ -1,5 +1,5 @@
 //! The robot's parameters (docs/CONTROL.md, "Parameters"), with the paper's values as defaults, and
-//! their validation. The nine the ground station may set ([`ControllerParams`]) are described
+//! their validation. The twelve the ground station may set ([`ControllerParams`]) are described
 //! once, in [`CONTROLLER_PARAMS`] and [`CONTROLLER_ORDERS`]: names, units, defaults and ranges,
 //! which the validation reads and the daemon's API serves.
 
@@ -20,11 +20,19 @@ pub enum IncrementMode {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotParams {
-    /// Wheel track width w_T, mm.
+    /// Effective wheel track width w_T, mm: the control law's (eqs 4, 17) and the dead
+    /// reckoning's (eq 31); UMBmark corrects it.
     pub track_width: f64,
-    /// Wheel diameter d_w, mm.
+    /// Nominal wheel diameter d_w, mm: with `step_size` it sets the motors' step angle β and
+    /// the motor limit (eq 17).
     pub wheel_diameter: f64,
-    /// Wheel-rim travel per motor step, mm (step angle β = step / (d_w/2)).
+    /// Effective diameter of the right wheel d_1, mm: eq 4's and the dead reckoning's for that
+    /// wheel (a step moves its rim `step_size · d_1 / d_w`); UMBmark corrects it.
+    pub right_wheel_diameter: f64,
+    /// Effective diameter of the left wheel d_2, mm, as `right_wheel_diameter`.
+    pub left_wheel_diameter: f64,
+    /// Wheel-rim travel per motor step of a wheel of the nominal diameter, mm (step angle
+    /// β = step / (d_w/2)).
     pub step_size: f64,
     /// Maximum motor angular velocity ω_1max = ω_2max, rad/s.
     pub max_motor_speed: f64,
@@ -62,8 +70,10 @@ impl Default for RobotParams {
     /// The paper's e-puck and its Pareto point A.
     fn default() -> Self {
         Self {
-            track_width: 54.0,
+            track_width: controller_default("track_width"),
             wheel_diameter: 40.0,
+            right_wheel_diameter: controller_default("right_wheel_diameter"),
+            left_wheel_diameter: controller_default("left_wheel_diameter"),
             step_size: 0.13,
             max_motor_speed: 3.25,
             tick: 0.001,
@@ -132,7 +142,7 @@ pub struct Order {
 
 /// The controller parameters, in the order of [`ControllerParams`]' fields: a refusal's
 /// `OutOfRange` index is an index into this table.
-pub const CONTROLLER_PARAMS: [Param; 9] = [
+pub const CONTROLLER_PARAMS: [Param; 12] = [
     Param {
         name: "k1",
         label: "k₁",
@@ -223,6 +233,36 @@ pub const CONTROLLER_PARAMS: [Param; 9] = [
         min_exclusive: true,
         max: 500.0,
     },
+    Param {
+        name: "track_width",
+        label: "w_T",
+        unit: "mm",
+        description: "Effective track width: the distance between the wheels' contact points (UMBmark's E_b corrects it)",
+        default: 54.0,
+        min: 10.0,
+        min_exclusive: false,
+        max: 500.0,
+    },
+    Param {
+        name: "right_wheel_diameter",
+        label: "d₁",
+        unit: "mm",
+        description: "Effective diameter of the right wheel (UMBmark's E_d corrects the ratio of the two)",
+        default: 40.0,
+        min: 10.0,
+        min_exclusive: false,
+        max: 200.0,
+    },
+    Param {
+        name: "left_wheel_diameter",
+        label: "d₂",
+        unit: "mm",
+        description: "Effective diameter of the left wheel",
+        default: 40.0,
+        min: 10.0,
+        min_exclusive: false,
+        max: 200.0,
+    },
 ];
 
 /// The rules between controller parameters.
@@ -278,6 +318,9 @@ pub fn controller_field_mut(params: &mut ControllerParams, index: usize) -> &mut
         6 => &mut params.omega_min,
         7 => &mut params.omega_max,
         8 => &mut params.d_t,
+        9 => &mut params.track_width,
+        10 => &mut params.right_wheel_diameter,
+        11 => &mut params.left_wheel_diameter,
         _ => panic!("no controller parameter {index}"),
     }
 }
@@ -397,6 +440,15 @@ impl RobotParams {
         self.step_size / 2.0 / self.period()
     }
 
+    /// Rim travel per step of the right and the left wheel, mm: `step_size · d_j / d_w` (the
+    /// nominal step for a wheel of the nominal diameter, bit for bit).
+    pub fn wheel_steps(&self) -> [f64; 2] {
+        [
+            self.step_size * (self.right_wheel_diameter / self.wheel_diameter),
+            self.step_size * (self.left_wheel_diameter / self.wheel_diameter),
+        ]
+    }
+
     /// Control period T_lag, s.
     pub fn period(&self) -> f64 {
         self.tick * f64::from(self.ticks_per_period)
@@ -405,12 +457,6 @@ impl RobotParams {
     /// Checks every parameter against its valid range.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.validate_controller()?;
-        check(
-            "track_width",
-            self.track_width,
-            self.track_width > 0.0,
-            "> 0 mm",
-        )?;
         check(
             "wheel_diameter",
             self.wheel_diameter,
@@ -463,6 +509,9 @@ impl RobotParams {
             self.omega_min,
             self.omega_max,
             self.d_t,
+            self.track_width,
+            self.right_wheel_diameter,
+            self.left_wheel_diameter,
         ])
     }
 
@@ -478,6 +527,9 @@ impl RobotParams {
             omega_min: f64::from(c.omega_min),
             omega_max: f64::from(c.omega_max),
             d_t: f64::from(c.d_t),
+            track_width: f64::from(c.track_width),
+            right_wheel_diameter: f64::from(c.right_wheel_diameter),
+            left_wheel_diameter: f64::from(c.left_wheel_diameter),
             ..*self
         };
         next.validate_controller()?;
@@ -496,6 +548,9 @@ impl RobotParams {
             omega_min: self.omega_min as f32,
             omega_max: self.omega_max as f32,
             d_t: self.d_t as f32,
+            track_width: self.track_width as f32,
+            right_wheel_diameter: self.right_wheel_diameter as f32,
+            left_wheel_diameter: self.left_wheel_diameter as f32,
         }
     }
 }
@@ -669,20 +724,6 @@ mod tests {
         let ok = RobotParams::default();
         let refused = [
             (
-                "track_width",
-                RobotParams {
-                    track_width: 0.0,
-                    ..ok
-                },
-            ),
-            (
-                "track_width",
-                RobotParams {
-                    track_width: f64::INFINITY,
-                    ..ok
-                },
-            ),
-            (
                 "wheel_diameter",
                 RobotParams {
                     wheel_diameter: 0.0,
@@ -759,7 +800,6 @@ mod tests {
         let tiny = f64::MIN_POSITIVE;
         let edges = [
             RobotParams {
-                track_width: tiny,
                 wheel_diameter: tiny,
                 step_size: tiny,
                 max_motor_speed: tiny,

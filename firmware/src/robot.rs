@@ -18,7 +18,8 @@ use heapless::Vec;
 use waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS;
 use waylink_protocol::mission::DEFAULT_STAGING_TIMEOUT_MS;
 use waylink_protocol::{
-    AckResult, Command, CommandDeduper, CommandRefusal, FrameDecoder, FrameEncoder, GroundMessage,
+    AckResult, Command, CommandDeduper, CommandRefusal, FailsafeSetting, FrameDecoder, FrameEncoder,
+    GroundMessage,
     Liveness, MAX_FRAME_LEN, Millis, MissionEvent, MissionReceiver, MissionState, PROTOCOL_VERSION,
     RobotMessage, RunMetrics, Telemetry,
 };
@@ -48,15 +49,7 @@ fn keep_rank(message: &RobotMessage, newest_telemetry: bool) -> u8 {
 /// Default stall timeout, ms of robot time.
 pub const DEFAULT_STALL_TIMEOUT_MS: u32 = 5000;
 
-/// What the robot does when the ground station goes silent while it drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FailsafeAction {
-    /// Stop at once; the mission ends in state `Failsafe`.
-    Stop,
-    /// Keep driving the mission.
-    Continue,
-}
+pub use waylink_protocol::FailsafeAction;
 
 /// Settings of the robot.
 #[derive(Debug, Clone)]
@@ -251,6 +244,10 @@ impl<const N: usize> Firmware<N> {
             waypoint_capacity: self.receiver.capacity(),
             mission: self.receiver.summary(self.state),
             params: self.drive.params().controller(),
+            failsafe: FailsafeSetting {
+                timeout_ms: self.config.failsafe_timeout_ms,
+                action: self.config.failsafe_action,
+            },
         }
     }
 

@@ -224,7 +224,12 @@ fn refused(reason: CommandRefusal) -> CommandOutcome {
 
 #[test]
 fn boots_with_a_hello_and_answers_the_handshake() {
-    let mut robot = boot_with_id(FirmwareConfig::default(), 77);
+    let config = FirmwareConfig {
+        failsafe_timeout_ms: 1500,
+        failsafe_action: FailsafeAction::Continue,
+        ..FirmwareConfig::default()
+    };
+    let mut robot = boot_with_id(config, 77);
     let mut ground = Ground::new();
     ground.step(&mut robot);
     ground.send(
@@ -246,6 +251,7 @@ fn boots_with_a_hello_and_answers_the_handshake() {
         waypoint_capacity,
         mission,
         params,
+        failsafe,
     } = hellos[1]
     else {
         unreachable!()
@@ -256,6 +262,13 @@ fn boots_with_a_hello_and_answers_the_handshake() {
     );
     assert_eq!(mission.state, MissionState::Empty);
     assert_eq!(*params, robot.params().controller());
+    assert_eq!(
+        *failsafe,
+        FailsafeSetting {
+            timeout_ms: 1500,
+            action: FailsafeAction::Continue
+        }
+    );
 }
 
 #[test]

@@ -417,6 +417,9 @@ mod client_tests {
                 omega_min: 0.0,
                 omega_max: 0.0,
                 d_t: 0.0,
+                track_width: 0.0,
+                right_wheel_diameter: 0.0,
+                left_wheel_diameter: 0.0,
             }),
         );
         client.on_message(20, &ack(100, AckResult::Done));

@@ -43,7 +43,7 @@ pub use mission::{MissionUploader, UploadConfig, UploadError, UploadStatus};
 pub use retry::{Millis, RetryPolicy, RttEstimator};
 
 /// Protocol version written in every frame header and exchanged in the hello messages.
-pub const PROTOCOL_VERSION: u8 = 2;
+pub const PROTOCOL_VERSION: u8 = 3;
 
 /// Longest frame on the wire, delimiter included, in bytes. Longer runs are discarded.
 pub const MAX_FRAME_LEN: usize = 256;

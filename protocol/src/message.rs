@@ -56,6 +56,31 @@ pub struct ControllerParams {
     pub omega_max: f32,
     /// Waypoint transition distance d_T, mm.
     pub d_t: f32,
+    /// Effective track width w_T, mm (new in version 3).
+    pub track_width: f32,
+    /// Effective diameter of the right wheel, mm (new in version 3).
+    pub right_wheel_diameter: f32,
+    /// Effective diameter of the left wheel, mm (new in version 3).
+    pub left_wheel_diameter: f32,
+}
+
+/// What the robot does when the ground station goes silent while it drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailsafeAction {
+    /// Stop at once; the mission ends in state `Failsafe`.
+    Stop,
+    /// Keep driving the mission.
+    Continue,
+}
+
+/// The robot's failsafe: after how much ground silence it acts while driving, and how.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailsafeSetting {
+    /// Ground silence after which the failsafe acts, ms of link time.
+    pub timeout_ms: u32,
+    /// What it does then.
+    pub action: FailsafeAction,
 }
 
 /// State of the robot's mission, as the robot sees it.
@@ -390,6 +415,8 @@ pub enum RobotMessage {
         mission: MissionSummary,
         /// The controller parameters in use.
         params: ControllerParams,
+        /// The failsafe setting (new in version 3).
+        failsafe: FailsafeSetting,
     },
     /// Answer to every ground heartbeat.
     Heartbeat {

@@ -174,8 +174,8 @@ fn each_error_kind_is_counted() {
     assert!(matches!(
         errors[2],
         FrameError::Version {
-            received: 3,
-            expected: 2
+            received: 4,
+            expected: 3
         }
     ));
 }

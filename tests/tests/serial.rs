@@ -287,7 +287,7 @@ async fn a_daemon_restart_keeps_the_runs_and_its_sigterm_stops_the_driving_robot
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_robot_of_another_protocol_version_is_reported_and_sent_no_mission() {
     let dir = TempDir::new("version");
-    let robot = emulator(&dir, "robot", &["--protocol-version", "3"]);
+    let robot = emulator(&dir, "robot", &["--protocol-version", "4"]);
     let daemon = Daemon::start(
         &dir.0,
         &[format!("r1=serial:{}", robot.pty.as_deref().unwrap())],
@@ -297,7 +297,7 @@ async fn a_robot_of_another_protocol_version_is_reported_and_sent_no_mission() {
     });
     let reason = status["reason"].as_str().unwrap();
     assert!(
-        reason.contains("robot speaks version 3, waylinkd speaks version 2"),
+        reason.contains("robot speaks version 4, waylinkd speaks version 3"),
         "{reason}"
     );
     let sent = status["stats"]["frames_out"].as_u64().unwrap();

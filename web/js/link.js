@@ -30,6 +30,7 @@ export class LinkPanel {
       ['protocol', s.robot ? `v${s.robot.protocol_version}` : '—'],
       ['boot id', s.robot ? s.robot.boot_id : '—'],
       ['capacity', s.robot ? `${s.robot.waypoint_capacity} waypoints` : '—'],
+      ['failsafe', s.robot ? `${s.robot.failsafe.action === 'stop' ? 'stops' : 'carries on'} after ${(s.robot.failsafe.timeout_ms / 1000).toFixed(1)} s of silence` : '—'],
       ['address', s.address],
     ];
     $('link-panel').replaceChildren(...rows.flatMap(([k, v]) => {

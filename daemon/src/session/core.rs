@@ -53,9 +53,10 @@ pub struct SessionConfig {
     /// Farthest the robot may stand from the mission's first waypoint for `start`, mm; `None`
     /// is the controller's d_T as last set on the robot.
     pub start_distance_mm: Option<f32>,
-    /// The robot's failsafe timeout, ms: the ground silence after which a driving robot stops
-    /// by itself (the firmware's `failsafe_timeout_ms`). An unanswered stop is retried until
-    /// this much (plus [`FAILSAFE_MARGIN_MS`]) has passed since anything else was sent.
+    /// The robot's failsafe timeout assumed until its `Hello` reports its own, ms: the ground
+    /// silence after which a driving robot stops by itself (the firmware's
+    /// `failsafe_timeout_ms`). An unanswered stop is retried until the robot's timeout (plus
+    /// [`FAILSAFE_MARGIN_MS`]) has passed since anything else was sent.
     pub failsafe_timeout_ms: u32,
 }
 
@@ -479,6 +480,7 @@ impl SessionCore {
                 waypoint_capacity,
                 mission,
                 params,
+                failsafe,
             } => {
                 if protocol_version != PROTOCOL_VERSION {
                     self.mismatch(protocol_version, PROTOCOL_VERSION);
@@ -488,6 +490,7 @@ impl SessionCore {
                     protocol_version,
                     boot_id: Hex(boot_id),
                     waypoint_capacity,
+                    failsafe,
                 };
                 let rebooted = self.robot.is_some_and(|r| r.boot_id != info.boot_id);
                 if rebooted {
@@ -560,6 +563,7 @@ impl SessionCore {
                 state: MissionState::Running,
             }),
             params: self.params,
+            failsafe: robot.failsafe,
         };
         let mut buf = [0u8; MAX_FRAME_LEN];
         FrameEncoder::new()
@@ -881,12 +885,16 @@ impl SessionCore {
     }
 
     /// When the robot's failsafe has certainly stopped it, if the stop waiting for its answer
-    /// never reaches it: its failsafe timeout (plus [`FAILSAFE_MARGIN_MS`]) after the last
-    /// frame sent other than the stop (or after the stop was asked for, if none was sent).
+    /// never reaches it: its failsafe timeout (the one its `Hello` reported, else the
+    /// configured assumption) plus [`FAILSAFE_MARGIN_MS`] after the last frame sent other than
+    /// the stop (or after the stop was asked for, if none was sent).
     fn failsafe_certain_at(&self) -> Option<Millis> {
         let since = self.stop_since?;
         let heard = self.last_other_tx.unwrap_or(since);
-        Some(heard + u64::from(self.config.failsafe_timeout_ms) + FAILSAFE_MARGIN_MS)
+        let timeout_ms = self
+            .robot
+            .map_or(self.config.failsafe_timeout_ms, |r| r.failsafe.timeout_ms);
+        Some(heard + u64::from(timeout_ms) + FAILSAFE_MARGIN_MS)
     }
 
     /// Gives up the unanswered stop once the robot's failsafe has certainly stopped it.

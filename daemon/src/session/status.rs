@@ -2,7 +2,7 @@
 //! the JSON shapes of the HTTP and WebSocket API (docs/API.md).
 
 use serde::Serialize;
-use waylink_protocol::{LinkCounters, Telemetry};
+use waylink_protocol::{FailsafeSetting, LinkCounters, Telemetry};
 
 use super::outcome::CommandResult;
 use crate::ids::{Hex, MissionId, RunId};
@@ -57,6 +57,8 @@ pub struct RobotInfo {
     pub boot_id: Hex,
     /// Waypoints a mission may hold.
     pub waypoint_capacity: u16,
+    /// The robot's failsafe: its timeout and what it does then.
+    pub failsafe: FailsafeSetting,
 }
 
 /// The last pose the robot reported.

@@ -39,7 +39,7 @@ pub fn state() -> impl Strategy<Value = MissionState> {
 }
 
 pub fn params() -> impl Strategy<Value = ControllerParams> {
-    vec(coord(), 9).prop_map(|v| ControllerParams {
+    vec(coord(), 12).prop_map(|v| ControllerParams {
         k1: v[0],
         k2: v[1],
         k3: v[2],
@@ -49,6 +49,20 @@ pub fn params() -> impl Strategy<Value = ControllerParams> {
         omega_min: v[6],
         omega_max: v[7],
         d_t: v[8],
+        track_width: v[9],
+        right_wheel_diameter: v[10],
+        left_wheel_diameter: v[11],
+    })
+}
+
+pub fn failsafe() -> impl Strategy<Value = FailsafeSetting> {
+    (any::<u32>(), any::<bool>()).prop_map(|(timeout_ms, stop)| FailsafeSetting {
+        timeout_ms,
+        action: if stop {
+            FailsafeAction::Stop
+        } else {
+            FailsafeAction::Continue
+        },
     })
 }
 
@@ -215,17 +229,26 @@ pub fn ack_result() -> impl Strategy<Value = AckResult> {
 
 pub fn robot_message() -> impl Strategy<Value = RobotMessage> {
     prop_oneof![
-        (any::<u8>(), any::<u32>(), any::<u16>(), summary(), params()).prop_map(
-            |(protocol_version, boot_id, waypoint_capacity, mission, params)| {
-                RobotMessage::Hello {
-                    protocol_version,
-                    boot_id,
-                    waypoint_capacity,
-                    mission,
-                    params,
+        (
+            any::<u8>(),
+            any::<u32>(),
+            any::<u16>(),
+            summary(),
+            params(),
+            failsafe()
+        )
+            .prop_map(
+                |(protocol_version, boot_id, waypoint_capacity, mission, params, failsafe)| {
+                    RobotMessage::Hello {
+                        protocol_version,
+                        boot_id,
+                        waypoint_capacity,
+                        mission,
+                        params,
+                        failsafe,
+                    }
                 }
-            }
-        ),
+            ),
         (any::<u32>(), any::<u32>(), summary()).prop_map(|(echo_ms, time_ms, mission)| {
             RobotMessage::Heartbeat {
                 echo_ms,
