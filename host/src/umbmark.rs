@@ -30,6 +30,7 @@
 //! right to the left wheel's distance per step over the ratio the robot used, E_b the true
 //! track width over the one it used. With the nominal geometry they are the paper's factors.
 
+use waylink_firmware::params::RobotParams;
 use waylink_firmware::{Point, Pose};
 
 /// Fewest runs in each direction [`evaluate`] accepts.
@@ -118,6 +119,39 @@ pub struct Geometry {
     pub left_wheel_diameter_mm: f64,
     /// Effective track width (distance between the wheels' contact points), mm.
     pub track_width_mm: f64,
+}
+
+impl Geometry {
+    /// The geometry `params` runs with.
+    pub fn of(params: &RobotParams) -> Self {
+        Self {
+            right_wheel_diameter_mm: params.right_wheel_diameter,
+            left_wheel_diameter_mm: params.left_wheel_diameter,
+            track_width_mm: params.track_width,
+        }
+    }
+
+    /// `params` with this geometry.
+    pub fn applied_to(&self, params: RobotParams) -> RobotParams {
+        RobotParams {
+            right_wheel_diameter: self.right_wheel_diameter_mm,
+            left_wheel_diameter: self.left_wheel_diameter_mm,
+            track_width: self.track_width_mm,
+            ..params
+        }
+    }
+
+    /// This geometry with both systematic errors: the right wheel `diameter_ratio` times the
+    /// left one (the mean diameter kept) and the track width `1 + track_width_error` times
+    /// this one's. A ratio of 1 and an error of 0 give equal wheels of the mean diameter.
+    pub fn with_errors(&self, diameter_ratio: f64, track_width_error: f64) -> Self {
+        let mean = (self.right_wheel_diameter_mm + self.left_wheel_diameter_mm) / 2.0;
+        Self {
+            right_wheel_diameter_mm: 2.0 / (1.0 / diameter_ratio + 1.0) * mean,
+            left_wheel_diameter_mm: 2.0 / (diameter_ratio + 1.0) * mean,
+            track_width_mm: (1.0 + track_width_error) * self.track_width_mm,
+        }
+    }
 }
 
 /// The errors of one direction's runs.
@@ -316,14 +350,8 @@ pub fn evaluate(
     let right_angle = core::f64::consts::FRAC_PI_2;
     let e_b = right_angle / (right_angle - alpha_rad);
     // Eq U10 (the paper's c_L = 2/(E_d + 1), c_R = 2/(1/E_d + 1)), from the ratio the robot used.
-    let ratio = e_d * d_r / d_l;
-    let mean = (d_r + d_l) / 2.0;
-    let corrected = Geometry {
-        right_wheel_diameter_mm: 2.0 / (1.0 / ratio + 1.0) * mean,
-        left_wheel_diameter_mm: 2.0 / (ratio + 1.0) * mean,
-        // Eq U11: b_new = E_b · b.
-        track_width_mm: e_b * b,
-    };
+    // Eq U11: b_new = E_b · b.
+    let corrected = current.with_errors(e_d * d_r / d_l, e_b - 1.0);
     Ok(Calibration {
         cw,
         ccw,

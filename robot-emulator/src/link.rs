@@ -12,9 +12,11 @@ use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWriteExt};
 use tokio::sync::{mpsc, watch};
 use tokio::time::{Instant, MissedTickBehavior};
-use waylink_firmware::params::ParamError;
-use waylink_firmware::{Firmware, FirmwareConfig, LinkTx};
+use waylink_firmware::control::Odometry;
+use waylink_firmware::params::{ParamError, RobotParams};
+use waylink_firmware::{Direction, Firmware, FirmwareConfig, LinkTx, Pose, Steppers, Wheel};
 use waylink_host::stream::Stream;
+use waylink_host::umbmark::Geometry;
 use waylink_protocol::sim::{LinkModel, SimLink, SimLinkStats};
 use waylink_protocol::{MAX_FRAME_LEN, Millis, MissionEvent, MissionState};
 
@@ -34,13 +36,75 @@ pub fn boot(config: FirmwareConfig, boot_id: u32) -> Result<Box<EmulatedFirmware
 /// Runs `robot_ms` more milliseconds of robot time at link time `now`: the stepper ticks
 /// they hold (the remainder carried in `carry`, in ticks), then the link-clock timers.
 pub fn advance(firmware: &mut EmulatedFirmware, now: Millis, robot_ms: f64, carry: &mut f64) {
+    advance_wheels(firmware, &mut (), now, robot_ms, carry);
+}
+
+/// [`advance`], with every tick's steps going to `wheels` (the true pose's [`TrueWheels`]).
+pub fn advance_wheels(
+    firmware: &mut EmulatedFirmware,
+    wheels: &mut impl Wheels,
+    now: Millis,
+    robot_ms: f64,
+    carry: &mut f64,
+) {
     *carry += robot_ms / (firmware.params().tick * 1000.0);
     let ticks = carry.floor();
     *carry -= ticks;
     for _ in 0..ticks as u64 {
-        firmware.tick(&mut ());
+        firmware.tick(wheels);
+        wheels.end_tick();
     }
     firmware.poll(now);
+}
+
+/// Steppers that see whole ticks: the steps of one [`Firmware::tick`], then its end.
+pub trait Wheels: Steppers {
+    /// The tick's steps are all taken.
+    fn end_tick(&mut self);
+}
+
+impl Wheels for () {
+    fn end_tick(&mut self) {}
+}
+
+/// The wheels of an emulated robot as they really roll: a second dead reckoning, with the
+/// true geometry, of the steps the firmware takes. Its pose is the tape measure's.
+#[derive(Debug, Clone, Copy)]
+pub struct TrueWheels {
+    odometry: Odometry,
+    tick: [i32; 2],
+}
+
+impl TrueWheels {
+    /// Wheels of geometry `truth` (the rest of `params` as the robot's) standing at `pose`.
+    pub fn new(params: &RobotParams, truth: Geometry, pose: Pose) -> Self {
+        Self {
+            odometry: Odometry::new(&truth.applied_to(*params), pose),
+            tick: [0; 2],
+        }
+    }
+
+    /// Where the robot really is.
+    pub fn pose(&self) -> Pose {
+        self.odometry.pose()
+    }
+}
+
+impl Steppers for TrueWheels {
+    fn step(&mut self, wheel: Wheel, direction: Direction) {
+        let step = match direction {
+            Direction::Forward => 1,
+            Direction::Backward => -1,
+        };
+        self.tick[usize::from(wheel == Wheel::Left)] = step;
+    }
+}
+
+impl Wheels for TrueWheels {
+    fn end_tick(&mut self) {
+        let [right, left] = std::mem::take(&mut self.tick);
+        self.odometry.step(right, left);
+    }
 }
 
 /// A transmit side that is always ready and keeps every frame the robot hands over: the
@@ -74,7 +138,7 @@ impl LinkTx for Downlink<'_> {
     }
 }
 
-/// How the link behaves.
+/// How the link and the robot's host behave.
 #[derive(Debug, Clone)]
 pub struct LinkConfig {
     /// Robot time per link time.
@@ -85,16 +149,19 @@ pub struct LinkConfig {
     pub downlink: LinkModel,
     /// Seed of the fault draws.
     pub seed: u64,
+    /// The wheels' true geometry ([`TrueWheels`]); `None`: the one the robot boots with.
+    pub wheels: Option<Geometry>,
 }
 
 impl Default for LinkConfig {
-    /// Real time, a clean 115200-baud line both ways.
+    /// Real time, a clean 115200-baud line both ways, true wheels as the robot believes.
     fn default() -> Self {
         Self {
             speed: 1.0,
             uplink: LinkModel::default(),
             downlink: LinkModel::default(),
             seed: 0,
+            wheels: None,
         }
     }
 }
@@ -161,6 +228,7 @@ impl FrameSplitter {
 pub struct RobotHandle {
     connections: mpsc::Sender<Box<dyn Stream>>,
     report: watch::Receiver<LinkReport>,
+    true_pose: watch::Receiver<Pose>,
 }
 
 impl RobotHandle {
@@ -173,6 +241,12 @@ impl RobotHandle {
     pub fn report(&self) -> LinkReport {
         *self.report.borrow()
     }
+
+    /// Where the robot really is ([`TrueWheels`]): what a tape measure gives, not what the
+    /// robot believes.
+    pub fn true_pose(&self) -> Pose {
+        *self.true_pose.borrow()
+    }
 }
 
 /// Spawns the robot host task: `firmware` runs until `shutdown` turns true (or every handle
@@ -184,17 +258,22 @@ pub fn spawn_robot(
 ) -> (RobotHandle, tokio::task::JoinHandle<Box<EmulatedFirmware>>) {
     let (connections_tx, connections_rx) = mpsc::channel(4);
     let (report_tx, report_rx) = watch::channel(LinkReport::default());
+    let (pose_tx, pose_rx) = watch::channel(firmware.pose());
     let task = tokio::spawn(run_robot(
         firmware,
         link,
         connections_rx,
-        report_tx,
+        Reports {
+            link: report_tx,
+            true_pose: pose_tx,
+        },
         shutdown,
     ));
     (
         RobotHandle {
             connections: connections_tx,
             report: report_rx,
+            true_pose: pose_rx,
         },
         task,
     )
@@ -207,13 +286,21 @@ async fn read_some(connection: &mut Option<Connection>, buf: &mut [u8]) -> std::
     }
 }
 
+/// What the robot host task publishes.
+struct Reports {
+    link: watch::Sender<LinkReport>,
+    true_pose: watch::Sender<Pose>,
+}
+
 async fn run_robot(
     mut firmware: Box<EmulatedFirmware>,
     link: LinkConfig,
     mut connections: mpsc::Receiver<Box<dyn Stream>>,
-    report_tx: watch::Sender<LinkReport>,
+    reports: Reports,
     mut shutdown: watch::Receiver<bool>,
 ) -> Box<EmulatedFirmware> {
+    let truth = link.wheels.unwrap_or(Geometry::of(firmware.params()));
+    let mut wheels = TrueWheels::new(firmware.params(), truth, firmware.pose());
     let start = Instant::now();
     let now_ms = || start.elapsed().as_millis() as Millis;
     let mut uplink = SimLink::new(link.uplink.clone(), link.seed.wrapping_mul(2));
@@ -238,7 +325,8 @@ async fn run_robot(
                 while let Some(frame) = uplink.receive(now) {
                     firmware.receive(now, &frame);
                 }
-                advance(&mut firmware, now, (now - last_ms) as f64 * link.speed, &mut tick_carry);
+                advance_wheels(&mut firmware, &mut wheels, now, (now - last_ms) as f64 * link.speed, &mut tick_carry);
+                reports.true_pose.send_replace(wheels.pose());
                 last_ms = now;
                 log_change(&firmware, &mut seen);
                 firmware.transmit(&mut Downlink { link: &mut downlink, now });
@@ -251,7 +339,7 @@ async fn run_robot(
                 }
                 report.uplink = uplink.stats();
                 report.downlink = downlink.stats();
-                report_tx.send_replace(report);
+                reports.link.send_replace(report);
             }
             read = read_some(&mut connection, &mut buf) => match read {
                 Ok(0) | Err(_) => {
@@ -327,4 +415,48 @@ fn log_change(firmware: &EmulatedFirmware, seen: &mut Seen) {
         }
     }
     *seen = now;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn true_wheels_integrate_each_ticks_steps_with_the_true_geometry() {
+        let params = RobotParams::default();
+        let start = Pose::default();
+        let nominal = Geometry::of(&params);
+        let mut same = TrueWheels::new(&params, nominal, start);
+        let mut reference = Odometry::new(&params, start);
+        let mut larger_right = TrueWheels::new(&params, nominal.with_errors(1.01, 0.0), start);
+        let ticks = [
+            [Some(Direction::Forward), Some(Direction::Forward)],
+            [Some(Direction::Forward), None],
+            [None, Some(Direction::Backward)],
+            [Some(Direction::Backward), Some(Direction::Forward)],
+        ];
+        for _ in 0..200 {
+            for tick in ticks {
+                for wheels in [&mut same, &mut larger_right] {
+                    for (wheel, direction) in [Wheel::Right, Wheel::Left].into_iter().zip(tick) {
+                        if let Some(direction) = direction {
+                            wheels.step(wheel, direction);
+                        }
+                    }
+                    wheels.end_tick();
+                }
+                let step = |d: Option<Direction>| match d {
+                    Some(Direction::Forward) => 1,
+                    Some(Direction::Backward) => -1,
+                    None => 0,
+                };
+                reference.step(step(tick[0]), step(tick[1]));
+            }
+        }
+        assert_eq!(same.pose(), reference.pose());
+        // The larger right wheel turns the robot further left than it believes.
+        // (Net 200 steps a wheel: 200 · 0.13 mm · 1 % / 54 mm ≈ 0.0048 rad.)
+        let turned = larger_right.pose().theta - reference.pose().theta;
+        assert!((0.004..0.006).contains(&turned), "{turned}");
+    }
 }

@@ -19,7 +19,7 @@ use waylink_host::logging::{self, LogFormat};
 use waylink_host::paths;
 use waylink_host::signal::shutdown_signal;
 use waylink_robot::link::spawn_robot;
-use waylink_robot::options::{EmulatorOptions, apply_params, pose};
+use waylink_robot::options::{EmulatorOptions, OdometryErrors, apply_params, pose};
 use waylink_robot::sim::{Realism, SimConfig, SimResult, path_start, simulate};
 use waylink_robot::{plot, transport};
 
@@ -125,6 +125,9 @@ struct SimArgs {
     /// Seed of the slip draws.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The wheels' true geometry, unlike the robot's own (UMBmark's systematic errors).
+    #[command(flatten)]
+    odometry: OdometryErrors,
     /// Give up after this much simulated time, s.
     #[arg(long, default_value_t = 600.0)]
     time_limit: f64,
@@ -231,6 +234,7 @@ fn sim(args: SimArgs) -> Result<()> {
             slip_left: args.slip_left,
             start_error: args.start_error.unwrap_or_default(),
             seed: args.seed,
+            wheels: args.odometry.true_geometry(&params),
         },
         record_every: u32::from(args.trajectory.is_some() || args.plot.is_some()),
         stall_timeout_ms: args.stall_timeout,

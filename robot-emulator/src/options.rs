@@ -9,6 +9,7 @@ use waylink_firmware::params::{ParamError, RobotParams};
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
 use waylink_firmware::{FailsafeAction, FirmwareConfig, Pose};
 use waylink_host::speed::speed;
+use waylink_host::umbmark::Geometry;
 
 use crate::link::{EmulatedFirmware, LinkConfig, MAX_CAPACITY, boot};
 
@@ -93,6 +94,9 @@ pub struct EmulatorOptions {
     /// Override a robot parameter, NAME=VALUE (repeatable), e.g. k1=0.03 or v_max=60.
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
+    /// The wheels' true geometry, unlike the robot's own (UMBmark's systematic errors).
+    #[command(flatten)]
+    pub odometry: OdometryErrors,
     /// Boot id (random by default).
     #[arg(long, hide = true)]
     pub boot_id: Option<u32>,
@@ -178,8 +182,56 @@ impl EmulatorOptions {
             uplink: model.clone(),
             downlink: model,
             seed: self.seed,
+            wheels: self.odometry.true_geometry(&params),
         };
         Ok((firmware, link))
+    }
+}
+
+/// Largest deviation of the true right-to-left wheel diameter ratio from 1 (10 %).
+pub const MAX_DIAMETER_RATIO_ERROR: f64 = 0.1;
+/// Largest relative error of the true track width (20 %).
+pub const MAX_TRACK_WIDTH_ERROR: f64 = 0.2;
+
+/// The two systematic errors of dead reckoning UMBmark measures, as the true geometry of an
+/// emulated robot's wheels differs from the one the robot runs with (separately from the
+/// random slip of `sim`). The truth is set at boot and stays: correcting the robot's
+/// parameters changes what it believes, not its wheels.
+#[derive(Debug, Clone, Copy, PartialEq, Args)]
+pub struct OdometryErrors {
+    /// True ratio of the right wheel's diameter to the left one's (mean diameter kept), within
+    /// 1 ± 0.1; the robot believes its own parameters.
+    #[arg(long, default_value_t = 1.0, value_parser = diameter_ratio)]
+    pub diameter_ratio: f64,
+    /// True track width over the robot's, minus 1, within ±0.2: 0.02 is 2 % wider.
+    #[arg(long, default_value_t = 0.0, value_parser = track_width_error, allow_hyphen_values = true)]
+    pub track_width_error: f64,
+}
+
+impl OdometryErrors {
+    /// The true geometry of wheels with these errors, for a robot booted with `params`; `None`
+    /// without errors (the truth is then what the robot believes).
+    pub fn true_geometry(&self, params: &RobotParams) -> Option<Geometry> {
+        (self.diameter_ratio != 1.0 || self.track_width_error != 0.0)
+            .then(|| Geometry::of(params).with_errors(self.diameter_ratio, self.track_width_error))
+    }
+}
+
+fn diameter_ratio(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(r) if (r - 1.0).abs() <= MAX_DIAMETER_RATIO_ERROR => Ok(r),
+        _ => Err(format!(
+            "`{text}` is not a diameter ratio within 1 ± {MAX_DIAMETER_RATIO_ERROR}"
+        )),
+    }
+}
+
+fn track_width_error(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(f) if f.abs() <= MAX_TRACK_WIDTH_ERROR => Ok(f),
+        _ => Err(format!(
+            "`{text}` is not a track width error within ±{MAX_TRACK_WIDTH_ERROR}"
+        )),
     }
 }
 
@@ -276,7 +328,34 @@ mod tests {
         let (firmware, link) = o.configs().unwrap();
         assert_eq!(firmware.params.k1, 0.03);
         assert_eq!(link.uplink.outages, vec![(5000, 8000)]);
+        assert_eq!(link.wheels, None);
         assert_eq!(EmulatorOptions::default().speed, 1.0);
+    }
+
+    #[test]
+    fn odometry_errors_are_keys_and_give_the_true_geometry() {
+        let o = EmulatorOptions::from_key_values("diameter_ratio=1.005,track_width_error=-0.02")
+            .unwrap();
+        let (firmware, link) = o.configs().unwrap();
+        let truth = link.wheels.unwrap();
+        assert!(
+            (truth.right_wheel_diameter_mm / truth.left_wheel_diameter_mm - 1.005).abs() < 1e-12
+        );
+        assert!(
+            (truth.right_wheel_diameter_mm + truth.left_wheel_diameter_mm - 80.0).abs() < 1e-12
+        );
+        assert!((truth.track_width_mm - 54.0 * 0.98).abs() < 1e-12);
+        // The robot believes its own parameters.
+        assert_eq!(firmware.params.right_wheel_diameter, 40.0);
+        for (bad, limit) in [
+            ("diameter_ratio=1.2", "1 ± 0.1"),
+            ("track_width_error=0.3", "±0.2"),
+        ] {
+            let error = EmulatorOptions::from_key_values(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(error.contains(limit), "{error}");
+        }
     }
 
     #[test]

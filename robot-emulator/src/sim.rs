@@ -4,8 +4,9 @@
 //!
 //! Without realism options the dead-reckoned pose is the true pose, as in the paper's
 //! simulation. With [`Realism`], a separate true pose loses a fraction of each wheel's steps
-//! (slip) and may start away from where the robot believes it is; the metrics then score the
-//! true pose, as the paper's overhead camera did.
+//! (slip), may roll on wheels of another geometry than the robot believes (UMBmark's
+//! systematic errors) and may start away from where the robot believes it is; the metrics then
+//! score the true pose, as the paper's overhead camera did.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,6 +16,7 @@ use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
 use waylink_firmware::{Point, Pose};
+use waylink_host::umbmark::Geometry;
 
 /// Optional realism, off by default.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -25,6 +27,9 @@ pub struct Realism {
     pub slip_left: f64,
     /// The true start pose minus the believed one (x mm, y mm, θ rad).
     pub start_error: Pose,
+    /// The wheels' true geometry, when it is not the one the robot runs with: unequal wheel
+    /// diameters and another track width (UMBmark's systematic errors).
+    pub wheels: Option<Geometry>,
     /// Seed of the slip draws.
     pub seed: u64,
 }
@@ -229,7 +234,10 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
         y: config.start.y + realism.start_error.y,
         theta: config.start.theta + realism.start_error.theta,
     };
-    let mut truth = Odometry::new(params, true_start);
+    let true_params = realism
+        .wheels
+        .map_or(*params, |wheels| wheels.applied_to(*params));
+    let mut truth = Odometry::new(&true_params, true_start);
     let mut rng = ChaCha8Rng::seed_from_u64(realism.seed);
     let full = !config.objectives_only;
     let mut metrics = if full {
@@ -431,6 +439,39 @@ mod tests {
     }
 
     #[test]
+    fn true_wheels_of_another_geometry_move_the_true_pose_alone() {
+        let ideal = simulate(&paths::rectangle(), &SimConfig::default());
+        let nominal = Geometry::of(&RobotParams::default());
+        for (ratio, track) in [(1.005, 0.0), (1.0, 0.02)] {
+            let config = SimConfig {
+                realism: Realism {
+                    wheels: Some(nominal.with_errors(ratio, track)),
+                    ..Realism::default()
+                },
+                ..SimConfig::default()
+            };
+            let result = simulate(&paths::rectangle(), &config);
+            // The robot drives as it believes, bit for bit; the wheels take it elsewhere.
+            assert_eq!(result.final_pose, ideal.final_pose);
+            assert_eq!(result.ticks, ideal.ticks);
+            let off = (result.final_true_pose.x - result.final_pose.x)
+                .hypot(result.final_true_pose.y - result.final_pose.y);
+            assert!(off > 5.0, "{ratio} {track}: {result:?}");
+        }
+        // Without errors the true geometry is the believed one, bit for bit.
+        let config = SimConfig {
+            realism: Realism {
+                wheels: Some(nominal.with_errors(1.0, 0.0)),
+                ..Realism::default()
+            },
+            ..SimConfig::default()
+        };
+        let same = simulate(&paths::rectangle(), &config);
+        assert_eq!(same.final_true_pose, ideal.final_true_pose);
+        assert_eq!(same.metrics, ideal.metrics);
+    }
+
+    #[test]
     fn time_limit_stops_an_unfinished_run() {
         let config = SimConfig {
             time_limit_s: 2.0,
@@ -552,6 +593,7 @@ mod tests {
                 theta: 0.05,
             },
             seed: 7,
+            wheels: None,
         }
     }
 
