@@ -18,10 +18,9 @@ use heapless::Vec;
 use waylink_protocol::liveness::DEFAULT_LINK_TIMEOUT_MS;
 use waylink_protocol::mission::DEFAULT_STAGING_TIMEOUT_MS;
 use waylink_protocol::{
-    AckResult, Command, CommandDeduper, CommandRefusal, FailsafeSetting, FrameDecoder, FrameEncoder,
-    GroundMessage,
-    Liveness, MAX_FRAME_LEN, Millis, MissionEvent, MissionReceiver, MissionState, PROTOCOL_VERSION,
-    RobotMessage, RunMetrics, Telemetry,
+    AckResult, Command, CommandDeduper, CommandRefusal, FailsafeSetting, FrameDecoder,
+    FrameEncoder, GroundMessage, Liveness, MAX_FRAME_LEN, Millis, MissionEvent, MissionReceiver,
+    MissionState, PROTOCOL_VERSION, RobotMessage, RunMetrics, Telemetry,
 };
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
