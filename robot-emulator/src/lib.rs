@@ -18,7 +18,9 @@
 //! - [`options`]: emulator settings as CLI flags or `key=value` address options.
 //! - [`plot`]: SVG plots of a simulated run.
 //! - [`mopso`], [`tune`]: multi-objective particle swarm tuning of the controller gains.
+//! - [`calibrate`]: UMBmark odometry calibration on the simulator, with its check.
 
+pub mod calibrate;
 pub mod link;
 pub mod mopso;
 pub mod options;

@@ -3,6 +3,7 @@
 //! - `serve` runs the robot firmware behind a pseudo-terminal, a serial device or a TCP port,
 //!   with the link paced at the baud rate and faults injected as asked.
 //! - `sim` drives a path as fast as the CPU allows and prints the paper's metrics.
+//! - `tune` tunes the controller gains; `calibrate` runs UMBmark on the simulator.
 
 use std::io::Write;
 use std::net::SocketAddr;
@@ -18,6 +19,8 @@ use waylink_firmware::params::RobotParams;
 use waylink_host::logging::{self, LogFormat};
 use waylink_host::paths;
 use waylink_host::signal::shutdown_signal;
+use waylink_host::umbmark::Geometry;
+use waylink_robot::calibrate::CalibrateConfig;
 use waylink_robot::link::spawn_robot;
 use waylink_robot::options::{EmulatorOptions, OdometryErrors, apply_params, pose};
 use waylink_robot::sim::{Realism, SimConfig, SimResult, path_start, simulate};
@@ -46,6 +49,40 @@ enum Commands {
     Sim(SimArgs),
     /// Tune (k1, k2, k3, v_max, omega_max) with MOPSO and print the Pareto front.
     Tune(TuneArgs),
+    /// Run UMBmark on the simulator with systematic odometry errors, apply its correction and
+    /// run it again; print the estimate next to the truth.
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// The wheels' true geometry, unlike the robot's own.
+    #[command(flatten)]
+    odometry: OdometryErrors,
+    /// Side L of the square, mm.
+    #[arg(long, default_value_t = 400.0)]
+    side: f64,
+    /// Runs in each direction.
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Each measured coordinate off by a uniform draw in ±this, mm.
+    #[arg(long, default_value_t = 0.0)]
+    measurement_noise_mm: f64,
+    /// Fraction of right-wheel steps that slip, as `sim`'s.
+    #[arg(long, default_value_t = 0.0)]
+    slip_right: f64,
+    /// Fraction of left-wheel steps that slip.
+    #[arg(long, default_value_t = 0.0)]
+    slip_left: f64,
+    /// Seed of the slip and the measurement noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Override a robot parameter, NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -151,6 +188,7 @@ fn main() -> ExitCode {
         Commands::Serve(args) => serve(args),
         Commands::Sim(args) => sim(args),
         Commands::Tune(args) => tune(args),
+        Commands::Calibrate(args) => calibrate(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -206,6 +244,58 @@ fn serve(args: ServeArgs) -> Result<()> {
         );
         Ok(())
     })
+}
+
+fn calibrate(args: CalibrateArgs) -> Result<()> {
+    let params = apply_params(RobotParams::default(), &args.params)?;
+    let config = CalibrateConfig {
+        params,
+        truth: args
+            .odometry
+            .true_geometry(&params)
+            .unwrap_or(Geometry::of(&params)),
+        side_mm: args.side,
+        runs: args.runs,
+        measurement_noise_mm: args.measurement_noise_mm,
+        slip: [args.slip_right, args.slip_left],
+        seed: args.seed,
+    };
+    let report = waylink_robot::calibrate::calibrate(&config)?;
+    if args.json {
+        let keys = serde_json::json!({
+            "e_d": report.e_d,
+            "e_b": report.e_b,
+            "true_e_d": report.true_e_d,
+            "true_e_b": report.true_e_b,
+            "e_max_syst_before_mm": report.e_max_syst_before_mm,
+            "e_max_syst_after_mm": report.e_max_syst_after_mm,
+            "rectangle_cross_track_before_mm": report.rectangle_cross_track_before_mm,
+            "rectangle_cross_track_after_mm": report.rectangle_cross_track_after_mm,
+            "corrected": report.before.corrected,
+        });
+        println!("{keys}");
+    } else {
+        let c = report.before.corrected;
+        println!(
+            "UMBmark, {} runs each way around a {} mm square",
+            args.runs, args.side
+        );
+        println!("E_d {:.6} (true {:.6})", report.e_d, report.true_e_d);
+        println!("E_b {:.6} (true {:.6})", report.e_b, report.true_e_b);
+        println!(
+            "corrected: right wheel {:.4} mm, left wheel {:.4} mm, track width {:.4} mm",
+            c.right_wheel_diameter_mm, c.left_wheel_diameter_mm, c.track_width_mm
+        );
+        println!(
+            "E_max,syst {:.2} mm before, {:.2} mm after",
+            report.e_max_syst_before_mm, report.e_max_syst_after_mm
+        );
+        println!(
+            "rectangle, average cross-track error on the true pose: {:.3} mm before, {:.3} mm after",
+            report.rectangle_cross_track_before_mm, report.rectangle_cross_track_after_mm
+        );
+    }
+    Ok(())
 }
 
 fn sim(args: SimArgs) -> Result<()> {
