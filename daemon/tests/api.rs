@@ -36,8 +36,14 @@ async fn lists_robots_and_reports_link_robot_and_pose() {
     let (code, one) = d.get("/api/robots/emu").await;
     assert_eq!(code, StatusCode::OK);
     assert_eq!(one["robot"]["protocol_version"], PROTOCOL_VERSION);
+    // The robot's failsafe as its hello reported it.
+    assert_eq!(
+        one["robot"]["failsafe"],
+        serde_json::json!({"timeout_ms": 3000, "action": "stop"})
+    );
     assert_eq!(one["mission"]["state"], "none");
     assert_eq!(one["params"]["k2"], 2.9671);
+    assert_eq!(one["params"]["track_width"], 54.0);
     d.wait_for("emu", 5, "showing a pose", |s| s.pose.is_some())
         .await;
     let (_, one) = d.get("/api/robots/emu").await;
