@@ -1050,6 +1050,32 @@ mod tests {
     }
 
     #[test]
+    fn each_wheel_converts_and_integrates_with_its_own_diameter() {
+        let params = RobotParams {
+            right_wheel_diameter: 40.4,
+            ..p()
+        };
+        // Straight ahead, the larger right wheel turns slower for the same rim speed.
+        let (w1, w2) = wheel_speeds(40.0, 0.0, &params);
+        assert!(close(w1 * 40.4, w2 * 40.0) && w1 < w2);
+        let (v, w) = body_velocity(w1, w2, &params);
+        assert!(close(v, 40.0) && close(w, 0.0));
+        // Equal step counts: its rim goes 1 % further per step and the robot turns left.
+        let mut drive = Drive::new(params, Pose::default());
+        let mut odometry = Odometry::new(&params, Pose::default());
+        for _ in 0..1000 {
+            drive.integrate(1, 1);
+            odometry.step(1, 1);
+        }
+        let turn = 1000.0 * 0.13 * 0.01 / 54.0;
+        assert!(close(drive.pose().theta, turn), "{:?}", drive.pose());
+        assert_eq!(odometry.pose(), drive.pose());
+        // The axle midpoint goes the mean of the two: 0.13 · 1.005 mm a step.
+        let driven = drive.pose().x.hypot(drive.pose().y);
+        assert!((driven - 130.65).abs() < 0.01, "{driven}");
+    }
+
+    #[test]
     fn eqs28_29_steppers_step_both_ways_at_most_once_per_tick() {
         let beta = 0.0065;
         let mut acc = 0.016;
