@@ -746,8 +746,8 @@ fn a_stop_while_the_link_is_down_says_so_and_is_delivered_when_it_is_back() {
     };
     // Heartbeats went out until the stop was asked for: the robot may have heard them.
     assert!(
-        (20_000..=21_000).contains(failsafe_in_ms),
-        "{failsafe_in_ms}"
+        failsafe_in_ms.is_some_and(|ms| (20_000..=21_000).contains(&ms)),
+        "{failsafe_in_ms:?}"
     );
     assert!(
         refusal.to_string().contains("cannot be reached"),
@@ -803,6 +803,43 @@ fn a_stop_that_never_reaches_the_robot_ends_once_its_failsafe_has_certainly_fire
         "given up before the failsafe fired"
     );
     assert_eq!(b.core.status().stop, None);
+}
+
+#[test]
+fn a_stop_for_a_robot_whose_failsafe_carries_on_is_never_given_up() {
+    let mut b = Bench::new(FirmwareConfig {
+        failsafe_action: waylink_protocol::FailsafeAction::Continue,
+        ..FirmwareConfig::default()
+    });
+    b.run_until(100, connected);
+    drive_rectangle(&mut b);
+    b.cut = true;
+    b.run_until(5000, |b| b.core.status().link == LinkState::Lost);
+    let refusal = b.core.command(b.now, Command::Stop).unwrap_err();
+    let Refusal::Unreachable { failsafe_in_ms, .. } = &refusal else {
+        panic!("{refusal:?}")
+    };
+    assert_eq!(*failsafe_in_ms, None);
+    assert!(refusal.to_string().contains("carry on"), "{refusal}");
+    let stop = b.core.status().stop.unwrap();
+    assert_eq!(stop.failsafe_by_unix_ms, None);
+    // Well past the failsafe timeout (3 s) and its margin the robot still drives, and the
+    // stop is still pending.
+    let until = b.now + 10_000;
+    b.run_until(15_000, |b| b.now >= until);
+    assert_eq!(b.robot.state(), MissionState::Running);
+    assert_eq!(outcome_of(&mut b, stop.id), None);
+    assert!(b.core.status().stop.is_some());
+    // The link comes back: the stop goes out first and is answered.
+    b.sent.clear();
+    b.cut = false;
+    let mut outcome = None;
+    b.run_until(3000, |b| {
+        outcome = outcome_of(b, stop.id);
+        outcome.is_some()
+    });
+    assert_eq!(outcome, Some(CommandOutcome::Answered(AckResult::Done)));
+    assert_eq!(b.robot.state(), MissionState::Aborted);
 }
 
 #[test]

@@ -14,7 +14,8 @@ use waylink_firmware::Point;
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::path::validate_path;
 use waylink_protocol::{
-    AckResult, Command, CommandClient, CommandOutcome, ControllerParams, FrameDecoder,
+    AckResult, Command, CommandClient, CommandOutcome, ControllerParams, FailsafeAction,
+    FailsafeSetting, FrameDecoder,
     FrameEncoder, FrameError, GroundMessage, HeartbeatSchedule, Liveness, MAX_FRAME_LEN, Millis,
     MissionEvent, MissionState, MissionSummary, PROTOCOL_VERSION, RetryPolicy, RobotMessage,
     SubmitError, Telemetry, UploadConfig,
@@ -34,6 +35,18 @@ pub const SHUT_DOWN: &str = "the ground station shut down";
 
 /// Mission ids drawn at most for one upload before it is refused.
 const MISSION_ID_DRAWS: usize = 64;
+
+/// What an unreachable robot's stop becomes: retried until its failsafe has certainly acted
+/// (`failsafe_in_ms` from now), or until it answers, if its failsafe carries on.
+fn until_failsafe(failsafe_in_ms: Option<u64>) -> String {
+    match failsafe_in_ms {
+        Some(ms) => format!(
+            "the stop is sent the moment the link is back, for {:.1} s more, after which the robot's failsafe has stopped it (nothing else is sent to it meanwhile)",
+            ms as f64 / 1000.0
+        ),
+        None => "the stop is sent the moment the link is back, until the robot answers: its failsafe is set to carry on, so nothing else stops it (nothing else is sent to it meanwhile)".to_string(),
+    }
+}
 
 /// Time added to the robot's failsafe timeout before a stop that was never answered is given
 /// up: the delivery and polling delays of the robot's failsafe check, ms.
@@ -89,16 +102,14 @@ pub enum Refusal {
     Busy(String),
     /// A stop was asked for while the robot cannot be reached: it is kept, and sent the moment
     /// the link is back, until the robot's failsafe has certainly stopped it (nothing else is
-    /// sent to the robot meanwhile).
-    #[error(
-        "the robot cannot be reached ({reason}): the stop is sent the moment the link is back, for {:.1} s more, after which the robot's failsafe has stopped it (nothing else is sent to it meanwhile)",
-        *.failsafe_in_ms as f64 / 1000.0
-    )]
+    /// sent to the robot meanwhile); for a robot whose failsafe carries on, until it answers.
+    #[error("the robot cannot be reached ({reason}): {}", until_failsafe(*.failsafe_in_ms))]
     Unreachable {
         /// Why the robot cannot be reached.
         reason: String,
-        /// Time until the robot's failsafe has certainly stopped it, ms.
-        failsafe_in_ms: u64,
+        /// Time until the robot's failsafe has certainly stopped it, ms; `None` if its
+        /// failsafe carries on.
+        failsafe_in_ms: Option<u64>,
     },
     /// The run history cannot store the mission (a full disk): nothing was sent.
     #[error("{0}")]
@@ -887,13 +898,19 @@ impl SessionCore {
     /// When the robot's failsafe has certainly stopped it, if the stop waiting for its answer
     /// never reaches it: its failsafe timeout (the one its `Hello` reported, else the
     /// configured assumption) plus [`FAILSAFE_MARGIN_MS`] after the last frame sent other than
-    /// the stop (or after the stop was asked for, if none was sent).
+    /// the stop (or after the stop was asked for, if none was sent). Never, for a robot whose
+    /// `Hello` says its failsafe carries on: only the stop stops it.
     fn failsafe_certain_at(&self) -> Option<Millis> {
         let since = self.stop_since?;
         let heard = self.last_other_tx.unwrap_or(since);
-        let timeout_ms = self
-            .robot
-            .map_or(self.config.failsafe_timeout_ms, |r| r.failsafe.timeout_ms);
+        let timeout_ms = match self.robot.map(|r| r.failsafe) {
+            None => self.config.failsafe_timeout_ms,
+            Some(FailsafeSetting {
+                action: FailsafeAction::Stop,
+                timeout_ms,
+            }) => timeout_ms,
+            Some(_) => return None,
+        };
         Some(heard + u64::from(timeout_ms) + FAILSAFE_MARGIN_MS)
     }
 
@@ -1042,7 +1059,7 @@ impl SessionCore {
                 reason,
                 failsafe_in_ms: self
                     .failsafe_certain_at()
-                    .map_or(0, |at| at.saturating_sub(now)),
+                    .map(|at| at.saturating_sub(now)),
             }),
             Err(refusal) => Err(refusal),
         }
@@ -1052,12 +1069,12 @@ impl SessionCore {
     pub fn pending_stop(&self) -> Option<StopView> {
         let (id, attempts) = self.commands.pending_stop()?;
         let since = self.stop_since?;
-        let certain = self.failsafe_certain_at()?;
+        let unix = |at: Millis| self.out.unix_ms() - self.out.now() + at;
         Some(StopView {
             id,
             attempts,
-            since_unix_ms: self.out.unix_ms() - self.out.now() + since,
-            failsafe_by_unix_ms: self.out.unix_ms() - self.out.now() + certain,
+            since_unix_ms: unix(since),
+            failsafe_by_unix_ms: self.failsafe_certain_at().map(unix),
         })
     }
 

@@ -44,8 +44,10 @@ pub struct StopView {
     pub attempts: u8,
     /// When it was asked for, Unix ms.
     pub since_unix_ms: u64,
-    /// When the robot's failsafe has certainly stopped it if the stop never arrives, Unix ms.
-    pub failsafe_by_unix_ms: u64,
+    /// When the robot's failsafe has certainly stopped it if the stop never arrives, Unix ms;
+    /// `None` for a robot whose failsafe carries on (`continue`): then only the stop stops it,
+    /// and it is retried until the robot answers.
+    pub failsafe_by_unix_ms: Option<u64>,
 }
 
 /// The robot's identity, from its hello.
