@@ -14,6 +14,7 @@
 //! - [`access`]: the `Host`, `Origin` and token rules of the API and the Foxglove gate.
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
+//! - [`calibration`]: odometry calibration by UMBmark (the procedure; the maths is the host crate's).
 //! - [`clock`]: the wall clock for outgoing timestamps, and a sleep to an optional deadline.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
@@ -32,6 +33,7 @@
 pub mod access;
 pub mod address;
 pub mod api;
+pub mod calibration;
 pub mod clock;
 pub mod config;
 pub mod connections;

@@ -1,5 +1,6 @@
 //! The HTTP and WebSocket API (axum), documented route by route in `docs/API.md`.
 
+pub mod calibrations;
 pub mod error;
 pub mod metrics;
 pub mod params;
@@ -23,6 +24,7 @@ use axum::routing::{get, post};
 use error::ApiError;
 
 use crate::access::{self, Denied, HostRules};
+use crate::calibration::Calibrations;
 use crate::session::task::SessionHandle;
 use crate::store::Store;
 
@@ -51,6 +53,8 @@ pub struct AppState {
     pub counters: Arc<metrics::Counters>,
     /// What the VDA 5050 gateway reports in `/healthz`.
     pub gateway: Arc<crate::fleet::mqtt::GatewayAlerts>,
+    /// The robots' odometry calibrations.
+    pub calibrations: Arc<Calibrations>,
 }
 
 impl AppState {
@@ -65,8 +69,11 @@ impl AppState {
         for session in &sessions {
             tokio::spawn(metrics::count_outcomes(session.clone(), counters.clone()));
         }
+        let sessions: Arc<BTreeMap<_, _>> =
+            Arc::new(sessions.into_iter().map(|s| (s.name.clone(), s)).collect());
         Self {
-            sessions: Arc::new(sessions.into_iter().map(|s| (s.name.clone(), s)).collect()),
+            calibrations: Calibrations::new(store.clone(), sessions.clone()),
+            sessions,
             store,
             token: token.map(Arc::from),
             hosts: Arc::new(hosts),
@@ -98,6 +105,17 @@ pub fn router(state: AppState) -> Router {
             get(robots::get_params).put(robots::put_params),
         )
         .route("/api/robots/{name}/runs", get(runs::of_robot))
+        .route(
+            "/api/robots/{name}/calibrations",
+            get(calibrations::of_robot).post(calibrations::begin),
+        )
+        .route("/api/calibrations/{id}", get(calibrations::get))
+        .route("/api/calibrations/{id}/run", post(calibrations::run))
+        .route(
+            "/api/calibrations/{id}/measurement",
+            post(calibrations::measure),
+        )
+        .route("/api/calibrations/{id}/apply", post(calibrations::apply))
         .route("/api/robots/{name}/telemetry", get(ws::telemetry))
         .route("/api/params", get(params::get))
         .route("/api/plan", post(plan::post))

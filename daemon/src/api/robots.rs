@@ -186,7 +186,16 @@ pub async fn get_mission(
 }
 
 async fn command(state: &AppState, name: &str, command: Command) -> Result<Json<Value>, ApiError> {
-    let session = session(state, name)?;
+    send_command(session(state, name)?, command).await?;
+    Ok(Json(json!({ "result": "done" })))
+}
+
+/// Sends `command` to the robot of `session` and waits until the robot has carried it out, or
+/// answers the error for a refusal (409, 422), a timeout (504) or a session that cannot send it.
+pub(crate) async fn send_command(
+    session: &SessionHandle,
+    command: Command,
+) -> Result<(), ApiError> {
     let (reply, answer) = oneshot::channel();
     if !session.request(Request::Command { command, reply }).await {
         return Err(ApiError::session_gone());
@@ -194,7 +203,7 @@ async fn command(state: &AppState, name: &str, command: Command) -> Result<Json<
     let outcome = answer.await.map_err(|_| ApiError::session_gone())??;
     let (ending, detail) = describe(&command, outcome);
     let status = match ending {
-        Ending::Done => return Ok(Json(json!({ "result": "done" }))),
+        Ending::Done => return Ok(()),
         Ending::Refused => StatusCode::CONFLICT,
         Ending::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,
         Ending::TimedOut => StatusCode::GATEWAY_TIMEOUT,
@@ -319,7 +328,17 @@ pub async fn put_params(
 ) -> Result<Json<Value>, ApiError> {
     let current = session(&state, &name)?.status().params;
     let changes: serde_json::Map<String, Value> = json_body(&headers, &body(raw)?)?;
-    let mut values = std::array::from_fn(|index| tidy(controller_field(&current, index)));
+    let next = merged_params(&current, changes)?;
+    command(&state, &name, Command::SetParams(next)).await
+}
+
+/// `changes` (parameter names and values) over `current`, checked against the table: 422 for
+/// an unknown name, a value out of range or breaking an order, 400 for a value not a number.
+pub(crate) fn merged_params(
+    current: &ControllerParams,
+    changes: serde_json::Map<String, Value>,
+) -> Result<ControllerParams, ApiError> {
+    let mut values = std::array::from_fn(|index| tidy(controller_field(current, index)));
     for (key, v) in changes {
         let index = controller_index(&key).ok_or_else(|| {
             let known: Vec<_> = CONTROLLER_PARAMS.iter().map(|p| p.name).collect();
@@ -339,9 +358,9 @@ pub async fn put_params(
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string())
             .with_detail(json!({ "field": e.name, "value": e.value, "range": e.range.to_string() }))
     })?;
-    let mut next = current;
+    let mut next = *current;
     for (index, value) in values.into_iter().enumerate() {
         *controller_field_mut(&mut next, index) = value as f32;
     }
-    command(&state, &name, Command::SetParams(next)).await
+    Ok(next)
 }

@@ -28,8 +28,11 @@ pub struct Arena {
     pub height: f64,
 }
 
+/// The robot's radius a plan keeps from obstacles by default, mm (an e-puck's).
+pub const ROBOT_RADIUS_MM: f64 = 37.0;
+
 fn default_radius() -> f64 {
-    37.0
+    ROBOT_RADIUS_MM
 }
 fn default_margin() -> f64 {
     5.0

@@ -1,6 +1,6 @@
 //! The run history database: SQLite (`waylink.db` in the data directory) holding the missions
 //! the daemon uploaded (exact waypoint lists with ids and CRCs), the run reports, upload
-//! outcomes and link events. Synchronous: only the store's writer thread calls it.
+//! outcomes, link events and odometry calibrations. Synchronous: only the store's writer thread calls it.
 //!
 //! Every write is one transaction; the database runs in WAL mode with full synchronisation, so
 //! a kill -9 at any moment loses nothing committed and leaves no corruption. The schema is
@@ -13,6 +13,7 @@ use std::path::Path;
 use rusqlite::{Connection, OptionalExtension, params};
 
 use super::StoreError;
+use crate::calibration::Calibration;
 use crate::ids::{Hex, MissionId};
 use crate::mission::StoredMission;
 use crate::runs::RunReport;
@@ -21,7 +22,8 @@ use crate::session::effect::UploadRecord;
 use crate::session::status::{LinkState, UploadState};
 
 /// Schema migrations, in order; migration `i` takes the schema from version `i` to `i + 1`.
-const MIGRATIONS: &[&str] = &["
+const MIGRATIONS: &[&str] = &[
+    "
     CREATE TABLE missions (
         mission_id INTEGER PRIMARY KEY,
         crc INTEGER NOT NULL,
@@ -54,7 +56,17 @@ const MIGRATIONS: &[&str] = &["
         reason TEXT,
         at_ms INTEGER NOT NULL
     );
-"];
+",
+    "
+    CREATE TABLE calibrations (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        robot TEXT NOT NULL,
+        created_at_ms INTEGER NOT NULL,
+        body TEXT NOT NULL
+    );
+    CREATE INDEX calibrations_by_robot ON calibrations (robot, id);
+",
+];
 
 /// Schema version this build writes.
 pub const SCHEMA_VERSION: usize = MIGRATIONS.len();
@@ -62,8 +74,8 @@ pub const SCHEMA_VERSION: usize = MIGRATIONS.len();
 /// `PRAGMA application_id` of a Waylink run history ("WLNK"), written at every open.
 pub const APPLICATION_ID: i32 = 0x574c_4e4b;
 
-/// The tables of the schema this build writes, which a history of an older daemon (written
-/// before [`APPLICATION_ID`]) is recognised by.
+/// The tables of the first schema, which a history of an older daemon (written before
+/// [`APPLICATION_ID`]) is recognised by.
 const TABLES: [&str; 4] = ["link_events", "missions", "runs", "uploads"];
 
 /// The database file's name in the data directory.
@@ -174,6 +186,10 @@ fn check_history(db: &Connection) -> Result<(), StoreError> {
         )));
     }
     Ok(())
+}
+
+fn read_calibration(id: u64, body: &str) -> Result<Calibration, StoreError> {
+    serde_json::from_str(body).map_err(|e| corrupt(&format!("calibration {id}"), e))
 }
 
 fn corrupt(what: &str, error: impl std::fmt::Display) -> StoreError {
@@ -478,6 +494,67 @@ impl Database {
             params![robot, state.as_str(), reason, at_ms as i64],
         )?;
         Ok(())
+    }
+
+    /// Stores a new calibration and gives it its id (from 1, never reused).
+    pub fn add_calibration(&mut self, calibration: &mut Calibration) -> Result<(), StoreError> {
+        let tx = self.db.transaction()?;
+        tx.execute(
+            "INSERT INTO calibrations (robot, created_at_ms, body) VALUES (?1, ?2, '')",
+            params![calibration.robot, calibration.created_at_ms as i64],
+        )?;
+        calibration.id = tx.last_insert_rowid() as u64;
+        let body = serde_json::to_string(calibration).map_err(|e| corrupt("calibration", e))?;
+        tx.execute(
+            "UPDATE calibrations SET body = ?1 WHERE id = ?2",
+            params![body, calibration.id as i64],
+        )?;
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Stores a calibration's new state over its old one.
+    pub fn save_calibration(&mut self, calibration: &Calibration) -> Result<(), StoreError> {
+        let body = serde_json::to_string(calibration).map_err(|e| corrupt("calibration", e))?;
+        let changed = self.db.execute(
+            "UPDATE calibrations SET body = ?1 WHERE id = ?2",
+            params![body, calibration.id as i64],
+        )?;
+        if changed == 0 {
+            return Err(StoreError::Corrupt(format!(
+                "calibration {} is not in the history",
+                calibration.id
+            )));
+        }
+        Ok(())
+    }
+
+    /// A calibration, by id.
+    pub fn calibration(&self, id: u64) -> Result<Option<Calibration>, StoreError> {
+        let body = self
+            .db
+            .query_row(
+                "SELECT body FROM calibrations WHERE id = ?1",
+                [id as i64],
+                |row| row.get::<_, String>(0),
+            )
+            .optional()?;
+        body.map(|body| read_calibration(id, &body)).transpose()
+    }
+
+    /// The calibrations of a robot, oldest first.
+    pub fn calibrations(&self, robot: &str) -> Result<Vec<Calibration>, StoreError> {
+        let mut statement = self
+            .db
+            .prepare("SELECT id, body FROM calibrations WHERE robot = ?1 ORDER BY id")?;
+        let rows = statement.query_map([robot], |row| {
+            Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?))
+        })?;
+        rows.map(|row| {
+            let (id, body) = row?;
+            read_calibration(id as u64, &body)
+        })
+        .collect()
     }
 
     /// Link state changes of a robot, oldest first: (state, reason).

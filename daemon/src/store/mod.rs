@@ -24,6 +24,7 @@ use std::time::Duration;
 
 use tokio::sync::{mpsc, oneshot, watch};
 
+use crate::calibration::Calibration;
 use crate::ids::{MissionId, RunId};
 use crate::mission::StoredMission;
 use crate::recording::{Recorder, RecordingError, RecordingLimits};
@@ -503,6 +504,33 @@ impl Store {
         robot: String,
     ) -> Result<Vec<(String, Option<String>)>, StoreError> {
         self.call(move |db| db.link_events(&robot)).await
+    }
+
+    /// Stores a new calibration; answers it with its id.
+    pub async fn add_calibration(
+        &self,
+        mut calibration: Calibration,
+    ) -> Result<Calibration, StoreError> {
+        self.call(move |db| {
+            db.add_calibration(&mut calibration)?;
+            Ok(calibration)
+        })
+        .await
+    }
+
+    /// Stores a calibration's new state.
+    pub async fn save_calibration(&self, calibration: Calibration) -> Result<(), StoreError> {
+        self.call(move |db| db.save_calibration(&calibration)).await
+    }
+
+    /// A calibration, by id.
+    pub async fn calibration(&self, id: u64) -> Result<Option<Calibration>, StoreError> {
+        self.call(move |db| db.calibration(id)).await
+    }
+
+    /// The calibrations of a robot, oldest first.
+    pub async fn calibrations(&self, robot: String) -> Result<Vec<Calibration>, StoreError> {
+        self.call(move |db| db.calibrations(&robot)).await
     }
 
     /// Closes this handle and waits (at most `limit`) for the writer to finish what was queued,
