@@ -523,7 +523,7 @@ impl Calibration {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn geometry() -> Geometry {
@@ -561,7 +561,8 @@ mod tests {
         }
     }
 
-    fn calibration(runs: usize) -> Calibration {
+    /// A calibration of `runs` each way from (500, 800) facing +x, in a 1000 × 1600 arena.
+    pub(crate) fn calibration(runs: usize) -> Calibration {
         Calibration::new("emu", setup(runs), &robot(), geometry(), 1, None).unwrap()
     }
 

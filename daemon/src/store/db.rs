@@ -646,6 +646,64 @@ mod tests {
     }
 
     #[test]
+    fn calibrations_are_numbered_saved_and_listed_per_robot_across_a_reopen() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut first = crate::calibration::core::tests::calibration(2);
+        {
+            let mut db = Database::open(&dir, None).unwrap();
+            db.add_calibration(&mut first).unwrap();
+            let mut second = first.clone();
+            db.add_calibration(&mut second).unwrap();
+            assert_eq!((first.id, second.id), (1, 2));
+            first.note = Some("run 1 (cw) did not complete".into());
+            db.save_calibration(&first).unwrap();
+            let mut other = first.clone();
+            other.robot = "other".into();
+            db.add_calibration(&mut other).unwrap();
+            let unknown = Calibration {
+                id: 9,
+                ..first.clone()
+            };
+            assert!(db.save_calibration(&unknown).is_err());
+        }
+        let db = Database::open(&dir, None).unwrap();
+        assert_eq!(db.calibration(1).unwrap(), Some(first));
+        assert_eq!(db.calibration(4).unwrap(), None);
+        let ids: Vec<u64> = db
+            .calibrations("emu")
+            .unwrap()
+            .iter()
+            .map(|c| c.id)
+            .collect();
+        assert_eq!(ids, [1, 2]);
+        drop(db);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_history_of_the_first_schema_gains_the_calibrations_and_keeps_its_runs() {
+        let dir = temp();
+        std::fs::create_dir_all(&dir).unwrap();
+        {
+            let db = Connection::open(dir.join(DATABASE_FILE)).unwrap();
+            db.execute_batch(MIGRATIONS[0]).unwrap();
+            db.execute_batch(
+                "INSERT INTO link_events (robot, state, reason, at_ms) VALUES ('emu', 'lost', NULL, 1);
+                 PRAGMA user_version = 1;",
+            )
+            .unwrap();
+        }
+        let mut db = Database::open(&dir, None).unwrap();
+        assert_eq!(db.link_events("emu").unwrap().len(), 1);
+        let mut calibration = crate::calibration::core::tests::calibration(2);
+        db.add_calibration(&mut calibration).unwrap();
+        assert_eq!(db.calibrations("emu").unwrap(), [calibration]);
+        drop(db);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn the_schema_is_versioned_and_migrated_once() {
         let dir = temp();
         std::fs::create_dir_all(&dir).unwrap();
