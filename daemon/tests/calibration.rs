@@ -28,6 +28,10 @@ async fn robot_at_middle(d: &TestDaemon) {
         s.pose.is_some_and(|p| (p.x - 500.0).abs() < 0.01)
     })
     .await;
+    // A pose set is where the operator put the robot: the emulator's wheels stand there too.
+    let (code, truth) = d.get("/api/robots/emu/true-pose").await;
+    assert_eq!(code, StatusCode::OK, "{truth}");
+    assert_eq!(truth, json!({ "x": 500.0, "y": 800.0, "theta": 0.0 }));
 }
 
 /// Polls the calibration until `done` holds for it, failing after 60 s.

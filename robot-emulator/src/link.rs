@@ -322,8 +322,14 @@ async fn run_robot(
         tokio::select! {
             _ = ticker.tick() => {
                 let now = now_ms();
+                let believed = firmware.pose();
                 while let Some(frame) = uplink.receive(now) {
                     firmware.receive(now, &frame);
+                }
+                // A pose set from the ground (no wheel moves while frames are taken) is where
+                // the operator put the robot: its wheels stand there too.
+                if firmware.pose() != believed {
+                    wheels = TrueWheels::new(firmware.params(), truth, firmware.pose());
                 }
                 advance_wheels(&mut firmware, &mut wheels, now, (now - last_ms) as f64 * link.speed, &mut tick_carry);
                 reports.true_pose.send_replace(wheels.pose());

@@ -100,6 +100,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/robots/{name}/pause", post(robots::pause))
         .route("/api/robots/{name}/resume", post(robots::resume))
         .route("/api/robots/{name}/pose", post(robots::set_pose))
+        .route("/api/robots/{name}/true-pose", get(robots::true_pose))
         .route(
             "/api/robots/{name}/params",
             get(robots::get_params).put(robots::put_params),

@@ -243,6 +243,24 @@ pub async fn resume(
     command(&state, &name, Command::Resume).await
 }
 
+/// `GET /api/robots/{name}/true-pose`: where an emulated robot really is (its wheels' pose,
+/// what a tape measure gives), for calibrating it without a tape; 404 for a robot that is not
+/// emulated in this daemon.
+pub async fn true_pose(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let pose = session(&state, &name)?.true_pose().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("robot `{name}` is not emulated in this daemon: its true pose is what a tape measure gives"),
+        )
+    })?;
+    Ok(Json(
+        json!({ "x": pose.x, "y": pose.y, "theta": pose.theta }),
+    ))
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PoseBody {

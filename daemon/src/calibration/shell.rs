@@ -176,7 +176,7 @@ impl Calibrations {
             &session.name,
             setup,
             &now,
-            geometry_of(&now.params)?,
+            geometry_of(&now.params),
             now_ms(),
             previous,
         )?;

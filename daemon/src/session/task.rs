@@ -98,9 +98,21 @@ pub struct SessionHandle {
     poses: watch::Receiver<Option<PoseSample>>,
     mission: watch::Receiver<Option<Arc<StoredMission>>>,
     events: broadcast::Sender<Arc<SessionEvent>>,
+    /// The in-process robot, for an `emulator:` address.
+    #[cfg(feature = "emulator")]
+    emulated: Option<RobotHandle>,
 }
 
 impl SessionHandle {
+    /// Where an in-process emulated robot really is (its wheels' pose, what a tape measure
+    /// gives); `None` for any other robot.
+    pub fn true_pose(&self) -> Option<waylink_firmware::Pose> {
+        #[cfg(feature = "emulator")]
+        return self.emulated.as_ref().map(RobotHandle::true_pose);
+        #[cfg(not(feature = "emulator"))]
+        None
+    }
+
     /// The mission the robot holds, if this daemon uploaded it.
     pub fn mission(&self) -> Option<Arc<StoredMission>> {
         self.mission.borrow().clone()
@@ -283,6 +295,11 @@ pub fn spawn_session(
         poses: poses_rx,
         mission: mission_rx,
         events: events_tx.clone(),
+        #[cfg(feature = "emulator")]
+        emulated: match &connector {
+            Connector::Emulator { robot, .. } => Some(robot.clone()),
+            _ => None,
+        },
     };
     let shell = Shell {
         core,
