@@ -18,12 +18,12 @@ use serde::{Deserialize, Serialize};
 use waylink_firmware::path::MAX_COORDINATE_MM;
 use waylink_firmware::{Point, Pose};
 use waylink_host::umbmark::{self, Direction, Geometry, Run};
-use waylink_protocol::ControllerParams;
 
 use super::square::{DoesNotFit, check_fits, direction_name};
+use crate::fleet::state::RobotView;
 use crate::ids::MissionId;
 use crate::plan::{Arena, MAX_ARENA_MM, ROBOT_RADIUS_MM};
-use crate::session::status::{LinkState, MissionStateView, RobotStatus, UploadState};
+use crate::session::status::{LinkState, MissionStateView, UploadState};
 
 /// The side of the test square by default, mm (UMBmark's 4 m scaled to an e-puck's arena).
 pub const DEFAULT_SIDE_MM: f64 = 400.0;
@@ -82,82 +82,36 @@ fn default_runs() -> usize {
     DEFAULT_RUNS
 }
 
-/// What the procedure needs to know of the robot now, from its session's status.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RobotNow {
-    /// `None` when connected and introduced (hello); otherwise why the robot cannot be used.
-    pub unavailable: Option<String>,
-    /// Its pose, once reported.
-    pub pose: Option<Pose>,
-    /// Measured linear (mm/s) and angular (rad/s) speed.
-    pub speed: (f64, f64),
-    /// The mission the robot holds and its state.
-    pub mission: (Option<MissionId>, MissionStateView),
-    /// Why the mission is in that state.
-    pub mission_reason: Option<String>,
-    /// The latest upload: its mission, its state and its error.
-    pub upload: Option<(MissionId, UploadState, Option<String>)>,
-    /// The controller parameters the robot reported.
-    pub params: ControllerParams,
-}
-
-impl RobotNow {
-    /// The part of `status` the procedure reads.
-    pub fn of(status: &RobotStatus) -> Self {
-        let unavailable = match (status.link, status.robot) {
-            (LinkState::Connected, Some(_)) => None,
-            (link, _) => Some(format!(
-                "the robot is not connected ({})",
-                status.reason.as_deref().unwrap_or(link.as_str())
-            )),
-        };
-        Self {
-            unavailable,
-            pose: status.pose.map(|p| Pose {
-                x: p.x,
-                y: p.y,
-                theta: p.theta,
-            }),
-            speed: status.pose.map_or((0.0, 0.0), |p| (p.v_meas, p.omega_meas)),
-            mission: (status.mission.mission_id, status.mission.state),
-            mission_reason: status.mission.reason.clone(),
-            upload: status
-                .mission
-                .upload
-                .as_ref()
-                .map(|u| (u.mission_id, u.state, u.error.clone())),
-            params: status.params,
-        }
+/// Whether the robot may begin a calibration step now, and from where: connected and
+/// introduced, pose known, no mission driving, paused or uploading, standing still.
+fn ready(now: &RobotView) -> Result<Pose, CalibrationError> {
+    let refuse = |why: String| Err(CalibrationError::Robot(why));
+    if now.link != LinkState::Connected || now.capacity.is_none() {
+        return refuse(format!(
+            "the robot is not connected ({})",
+            now.link_reason.as_deref().unwrap_or(now.link.as_str())
+        ));
     }
-
-    /// The robot's pose if it may begin a run now: connected, pose known, no mission driving,
-    /// paused or uploading, standing still.
-    fn ready(&self) -> Result<Pose, CalibrationError> {
-        let refuse = |why: String| Err(CalibrationError::Robot(why));
-        if let Some(why) = &self.unavailable {
-            return refuse(why.clone());
-        }
-        let Some(pose) = self.pose else {
-            return refuse("the robot has not reported its pose yet".into());
-        };
-        if let (_, state @ (MissionStateView::Running | MissionStateView::Paused)) = self.mission {
-            let state = serde_json::to_value(state).unwrap_or_default();
-            return refuse(format!(
-                "the robot's mission is {}: stop it first",
-                state.as_str().unwrap_or("running")
-            ));
-        }
-        if let Some((_, UploadState::Uploading, _)) = self.upload {
-            return refuse("an upload to the robot is under way; wait for it to end".into());
-        }
-        let (v, omega) = self.speed;
-        if v.abs() > STILL.0 || omega.abs() > STILL.1 {
-            return refuse(format!(
-                "the robot is not standing still ({v:.1} mm/s, {omega:.3} rad/s): wait until it stops"
-            ));
-        }
-        Ok(pose)
+    let Some((x, y, theta)) = now.pose else {
+        return refuse("the robot has not reported its pose yet".into());
+    };
+    if let state @ (MissionStateView::Running | MissionStateView::Paused) = now.mission_state {
+        let state = serde_json::to_value(state).unwrap_or_default();
+        return refuse(format!(
+            "the robot's mission is {}: stop it first",
+            state.as_str().unwrap_or("running")
+        ));
     }
+    if let Some((_, UploadState::Uploading, _)) = now.upload {
+        return refuse("an upload to the robot is under way; wait for it to end".into());
+    }
+    let (v, omega) = now.velocity;
+    if v.abs() > STILL.0 || omega.abs() > STILL.1 {
+        return refuse(format!(
+            "the robot is not standing still ({v:.1} mm/s, {omega:.3} rad/s): wait until it stops"
+        ));
+    }
+    Ok(Pose { x, y, theta })
 }
 
 /// One run that ended at the square's start.
@@ -268,7 +222,7 @@ impl Calibration {
     pub fn new(
         robot: &str,
         setup: Setup,
-        now: &RobotNow,
+        now: &RobotView,
         geometry: Geometry,
         created_at_ms: u64,
         previous: Option<Previous>,
@@ -299,7 +253,7 @@ impl Calibration {
                 a.width, a.height
             ));
         }
-        let start = now.ready()?;
+        let start = ready(now)?;
         check_fits(start, setup.side_mm, a, ROBOT_RADIUS_MM).map_err(Box::new)?;
         Ok(Self {
             id: 0,
@@ -351,7 +305,7 @@ impl Calibration {
     }
 
     /// The next run, if one may begin now with the robot as it is.
-    pub fn begin_run(&self, now: &RobotNow) -> Result<RunOrder, CalibrationError> {
+    pub fn begin_run(&self, now: &RobotView) -> Result<RunOrder, CalibrationError> {
         if self.step != Step::AwaitingRun {
             let wanted = match self.step {
                 Step::AwaitingMeasurement => {
@@ -362,7 +316,7 @@ impl Calibration {
             };
             return Err(self.wrong_step(wanted));
         }
-        now.ready()?;
+        ready(now)?;
         let index = self.runs.len();
         let direction = self.direction_of(index);
         Ok(RunOrder {
@@ -380,8 +334,8 @@ impl Calibration {
     }
 
     /// How the run driving `mission_id` has ended, if it has, by `now`.
-    pub fn run_end(mission_id: MissionId, now: &RobotNow) -> Option<RunEnd> {
-        let (held, state) = now.mission;
+    pub fn run_end(mission_id: MissionId, now: &RobotView) -> Option<RunEnd> {
+        let (held, state) = (now.mission_id, now.mission_state);
         let why = |what: &str| {
             let reason = now.mission_reason.as_deref().map(|r| format!(": {r}"));
             Some(RunEnd::Failed(format!(
@@ -395,7 +349,10 @@ impl Calibration {
             );
         }
         match state {
-            MissionStateView::Completed => Some(RunEnd::Completed(now.pose?)),
+            MissionStateView::Completed => {
+                let (x, y, theta) = now.pose?;
+                Some(RunEnd::Completed(Pose { x, y, theta }))
+            }
             MissionStateView::Aborted => why("it was aborted"),
             MissionStateView::Stalled => why("it stalled"),
             MissionStateView::Interrupted => why("it was interrupted"),
@@ -534,17 +491,17 @@ pub(crate) mod tests {
         }
     }
 
-    fn robot() -> RobotNow {
-        RobotNow {
-            unavailable: None,
-            pose: Some(Pose {
-                x: 500.0,
-                y: 800.0,
-                theta: 0.0,
-            }),
-            speed: (0.0, 0.0),
-            mission: (None, MissionStateView::None),
+    fn robot() -> RobotView {
+        RobotView {
+            link: LinkState::Connected,
+            link_reason: None,
+            capacity: Some(1024),
+            pose: Some((500.0, 800.0, 0.0)),
+            velocity: (0.0, 0.0),
+            mission_id: None,
+            mission_state: MissionStateView::None,
             mission_reason: None,
+            target: None,
             upload: None,
             params: waylink_firmware::params::RobotParams::default().controller(),
         }
@@ -573,14 +530,10 @@ pub(crate) mod tests {
         let id = MissionId::new(mission);
         c.on_started(id);
         let mut now = robot();
-        now.mission = (Some(id), MissionStateView::Running);
+        (now.mission_id, now.mission_state) = (Some(id), MissionStateView::Running);
         assert_eq!(Calibration::run_end(id, &now), None);
-        now.mission = (Some(id), MissionStateView::Completed);
-        now.pose = Some(Pose {
-            x: believed.x,
-            y: believed.y,
-            theta: 0.1,
-        });
+        (now.mission_id, now.mission_state) = (Some(id), MissionStateView::Completed);
+        now.pose = Some((believed.x, believed.y, 0.1));
         let end = Calibration::run_end(id, &now).unwrap();
         c.on_run_end(end);
         assert_eq!(c.step, Step::AwaitingMeasurement);
@@ -620,11 +573,7 @@ pub(crate) mod tests {
     #[test]
     fn the_measurement_is_taken_against_the_believed_end_in_the_start_frame() {
         let mut turned = robot();
-        turned.pose = Some(Pose {
-            x: 500.0,
-            y: 800.0,
-            theta: std::f64::consts::PI,
-        });
+        turned.pose = Some((500.0, 800.0, std::f64::consts::PI));
         let mut c = Calibration::new("emu", setup(2), &turned, geometry(), 1, None).unwrap();
         for n in 0..4 {
             complete_run(&mut c, n + 1, Point { x: 503.0, y: 800.0 });
@@ -644,7 +593,7 @@ pub(crate) mod tests {
         let id = MissionId::new(7);
         c.on_started(id);
         let mut now = robot();
-        now.mission = (Some(id), MissionStateView::Stalled);
+        (now.mission_id, now.mission_state) = (Some(id), MissionStateView::Stalled);
         now.mission_reason = Some("stalled: no progress toward waypoint 2".into());
         c.on_run_end(Calibration::run_end(id, &now).unwrap());
         assert_eq!(c.step, Step::AwaitingRun);
@@ -656,7 +605,7 @@ pub(crate) mod tests {
         assert!(c.runs.is_empty());
         // Another mission on the robot ends the run too.
         c.on_started(id);
-        now.mission = (Some(MissionId::new(8)), MissionStateView::Running);
+        (now.mission_id, now.mission_state) = (Some(MissionId::new(8)), MissionStateView::Running);
         let end = Calibration::run_end(id, &now).unwrap();
         assert!(matches!(&end, RunEnd::Failed(why) if why.contains("no longer holds")));
         c.on_run_end(end);
@@ -736,14 +685,15 @@ pub(crate) mod tests {
     #[test]
     fn the_robot_must_be_connected_and_stand_still_with_no_mission_driving() {
         let mut moving = robot();
-        moving.speed = (12.0, 0.0);
+        moving.velocity = (12.0, 0.0);
         let error = Calibration::new("emu", setup(5), &moving, geometry(), 1, None).unwrap_err();
         assert!(
             error.to_string().contains("not standing still (12.0 mm/s"),
             "{error}"
         );
         let mut running = robot();
-        running.mission = (Some(MissionId::new(3)), MissionStateView::Running);
+        (running.mission_id, running.mission_state) =
+            (Some(MissionId::new(3)), MissionStateView::Running);
         let error = Calibration::new("emu", setup(5), &running, geometry(), 1, None).unwrap_err();
         assert!(
             error
@@ -752,7 +702,7 @@ pub(crate) mod tests {
             "{error}"
         );
         let mut gone = robot();
-        gone.unavailable = Some("the robot is not connected (link lost)".into());
+        (gone.link, gone.link_reason) = (LinkState::Lost, Some("link lost".into()));
         let c = calibration(5);
         assert_eq!(
             c.begin_run(&gone).unwrap_err().to_string(),

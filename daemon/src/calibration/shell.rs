@@ -13,11 +13,12 @@ use tokio::sync::oneshot;
 use waylink_firmware::Point;
 use waylink_protocol::{Command, Pose};
 
-use super::core::{Calibration, CalibrationError, Previous, RobotNow, RunOrder, Setup, Step};
+use super::core::{Calibration, CalibrationError, Previous, RunOrder, Setup, Step};
 use super::geometry::{geometry_of, with_geometry};
 use crate::api::error::ApiError;
 use crate::api::robots::send_command;
 use crate::clock::unix_time;
+use crate::fleet::state::RobotView;
 use crate::ids::MissionId;
 use crate::session::status::{RobotStatus, UploadState};
 use crate::session::task::{Request, SessionHandle};
@@ -158,7 +159,7 @@ impl Calibrations {
     ) -> Result<Calibration, ApiError> {
         let _turn = self.turn.lock().await;
         let status = session.status();
-        let now = RobotNow::of(&status);
+        let now = RobotView::of(&status);
         let previous = self
             .store
             .calibrations(session.name.clone())
@@ -198,7 +199,7 @@ impl Calibrations {
         let _turn = self.turn.lock().await;
         let mut calibration = self.load(id).await?;
         let session = self.session_of(&calibration)?;
-        let order = calibration.begin_run(&RobotNow::of(&session.status()))?;
+        let order = calibration.begin_run(&RobotView::of(&session.status()))?;
         let mission_id = drive(&session, &order).await?;
         calibration.on_started(mission_id);
         lock(&self.watched).insert(id);
@@ -214,7 +215,7 @@ impl Calibrations {
     async fn watch(self: Arc<Self>, id: u64, mission_id: MissionId, session: SessionHandle) {
         let mut status = session.status_watch();
         let end = loop {
-            let now = RobotNow::of(&status.borrow_and_update());
+            let now = RobotView::of(&status.borrow_and_update());
             if let Some(end) = Calibration::run_end(mission_id, &now) {
                 break Some(end);
             }

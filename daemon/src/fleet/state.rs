@@ -23,7 +23,7 @@ pub const ROBOT_SIZE_M: f64 = 0.075;
 /// specification's "good" of a vehicle that only tells good from bad (see docs/FLEET.md).
 pub const UNMEASURED_BATTERY_CHARGE: f64 = 80.0;
 
-/// A robot's session status, as much of it as the gateway uses.
+/// A robot's session status, as much of it as the gateway (and the calibration) uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotView {
     /// The link.
