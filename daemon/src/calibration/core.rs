@@ -349,10 +349,14 @@ impl Calibration {
             );
         }
         match state {
-            MissionStateView::Completed => {
+            // The end pose is a telemetry sample taken after the run ended (the robot reports
+            // no wheel speed then), not the last one while it drove, which the robot's event
+            // may overtake.
+            MissionStateView::Completed if now.velocity == (0.0, 0.0) => {
                 let (x, y, theta) = now.pose?;
                 Some(RunEnd::Completed(Pose { x, y, theta }))
             }
+            MissionStateView::Completed => None,
             MissionStateView::Aborted => why("it was aborted"),
             MissionStateView::Stalled => why("it stalled"),
             MissionStateView::Interrupted => why("it was interrupted"),
@@ -534,6 +538,10 @@ pub(crate) mod tests {
         assert_eq!(Calibration::run_end(id, &now), None);
         (now.mission_id, now.mission_state) = (Some(id), MissionStateView::Completed);
         now.pose = Some((believed.x, believed.y, 0.1));
+        // The last telemetry while driving does not end the run: the one after it does.
+        now.velocity = (40.0, 0.0);
+        assert_eq!(Calibration::run_end(id, &now), None);
+        now.velocity = (0.0, 0.0);
         let end = Calibration::run_end(id, &now).unwrap();
         c.on_run_end(end);
         assert_eq!(c.step, Step::AwaitingMeasurement);
