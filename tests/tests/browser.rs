@@ -2057,3 +2057,148 @@ async fn the_keyboard_adds_waypoints_and_keeps_the_focus_in_the_table() {
     );
     page.close().await;
 }
+
+/// The calibration panel walks an operator through UMBmark: Begin where the robot stands, a
+/// drawing of both squares, the start mark and, once a run ended, the two tapes from the walls
+/// to where the robot stopped; each measured point entered (filled in from the emulator's true
+/// pose, its track width 2 % off), the result shown, Apply. The panel's steps pass axe at zero
+/// critical or serious violations.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_calibration_panel_walks_through_umbmark_with_a_drawing_of_what_to_measure() {
+    let dir = TempDir::new("browser-calibration");
+    let robots = ["emu=emulator:speed=50,telemetry_hz=50,track_width_error=0.02".to_string()];
+    let Some(launched) = launch(&dir.0, &robots, "calibration").await else {
+        return;
+    };
+    let page = &launched.page;
+    page.viewport(1280, 800).await;
+    let (code, _) = http(
+        &page.daemon.addr,
+        "POST",
+        "/api/robots/emu/pose",
+        Some("application/json"),
+        br#"{"x":500,"y":800,"theta":0}"#,
+    )
+    .unwrap();
+    assert_eq!(code, 200);
+    page.load_fresh(&["emu"]).await;
+    page.open_panel("#calibration-begin").await;
+    page.wait_text("#calibration-step", 5, "no calibration yet", |t| {
+        t.starts_with("No calibration yet")
+    })
+    .await;
+    assert_eq!(page.text("#calibration-begin").await, "Begin on emu");
+    page.set_value("#calibration-runs", "2").await;
+    page.click("#calibration-begin").await;
+    page.wait_text("#calibration-step", 5, "the first run", |t| {
+        t.starts_with("Calibration 1: Run 1 of 4 (clockwise)")
+    })
+    .await;
+    let drawn = page
+        .js("return [...document.querySelectorAll('#calibration-figure [data-direction], #calibration-figure [data-part]')].map((e) => e.dataset.direction || e.dataset.part)")
+        .await;
+    assert_eq!(
+        drawn,
+        json!(["cw", "ccw", "start", "start-label"]),
+        "the squares and the start mark"
+    );
+    assert_eq!(page.audit().await, json!([]), "axe at the first run");
+    for run in 1..=4 {
+        assert_eq!(
+            page.text("#calibration-run").await,
+            format!("Drive run {run} on emu")
+        );
+        page.click("#calibration-run").await;
+        page.wait_js(
+            "return !document.getElementById('calibration-measure').hidden",
+            30,
+            "the measurement asked for",
+            |v| *v == json!(true),
+        )
+        .await;
+        let tapes = page
+            .js("return ['tape-x', 'tape-y'].map((p) => !!document.querySelector(`#calibration-figure [data-part=${p}]`))")
+            .await;
+        assert_eq!(tapes, json!([true, true]), "the tapes to lay, run {run}");
+        if run == 1 {
+            page.shot("measure").await;
+            assert_eq!(page.audit().await, json!([]), "axe while measuring");
+        }
+        // The emulator's true pose stands in for the tape.
+        page.wait_js(
+            "return !document.getElementById('calibration-fill').hidden",
+            5,
+            "the emulator's fill-in offered",
+            |v| *v == json!(true),
+        )
+        .await;
+        page.click("#calibration-fill").await;
+        page.wait_js(
+            "return document.getElementById('calibration-x').value !== ''",
+            5,
+            "the true pose filled in",
+            |v| *v == json!(true),
+        )
+        .await;
+        page.click("#calibration-enter").await;
+        page.wait_js(
+            "return document.getElementById('calibration-measure').hidden",
+            5,
+            "the measurement taken",
+            |v| *v == json!(true),
+        )
+        .await;
+    }
+    page.wait_text("#calibration-step", 5, "the result", |t| {
+        t.contains("Every run is measured")
+    })
+    .await;
+    let result = page.text("#calibration-result").await;
+    assert!(
+        result.contains("E_b (track width error)") && result.contains("track width54.000 → "),
+        "{result}"
+    );
+    assert!(page.displayed("#calibration-apply").await);
+    assert_eq!(page.audit().await, json!([]), "axe with the result");
+    page.click("#calibration-apply").await;
+    page.wait_text("#calibration-step", 10, "applied", |t| {
+        t.contains("Applied")
+    })
+    .await;
+    let (_, params) = page.daemon.get("/api/robots/emu/params").unwrap();
+    assert!(num(&params["track_width"]) > 54.0, "{params}");
+    page.shot("applied").await;
+    assert_eq!(page.js("return window.waylink.errors").await, json!([]));
+    page.close().await;
+}
+
+/// On a desktop nothing moves when the link banner or a plan's result appears: the arena keeps
+/// its place and size (the old page pushed everything down for the banner, and at 1920 px the
+/// plan's text wrapped into a third toolbar row and re-fitted the arena).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn no_layout_shift_when_the_banner_or_a_plan_result_appears_on_a_desktop() {
+    for (width, height) in [(1280, 800), (1920, 1080)] {
+        let Some((_dir, launched)) =
+            two_robots_page(&format!("shift-{width}"), width, height).await
+        else {
+            return;
+        };
+        let page = &launched.page;
+        let rect = "return ['arena', 'side', 'charts'].map((id) => document.getElementById(id).getBoundingClientRect().toJSON())";
+        let before = page.js(rect).await;
+        page.click("#example-plan").await;
+        page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
+            .await;
+        // The banner as the link panel shows it when the link is lost.
+        page.js("const b = document.getElementById('lost-banner'); document.getElementById('lost-text').textContent = 'emu: link lost: no frame for 3.0 s — showing the last known pose and state. Stop is still sent; the page says if it was not delivered.'; b.hidden = false;")
+            .await;
+        let after = page.js(rect).await;
+        assert_eq!(before, after, "{width}×{height}: the layout moved");
+        assert!(
+            page.displayed("#banner-stop").await,
+            "{width}×{height}: the banner's Stop"
+        );
+        page.shot("banner").await;
+        page.close().await;
+    }
+}

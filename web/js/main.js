@@ -1,5 +1,5 @@
 // The Waylink ground-station page: builds the parts (fleet, arena, tools, planner, waypoint
-// table, mission, parameters, link, charts, runs, messages) and routes between them. Each
+// table, mission, parameters, calibration, link, charts, runs, messages) and routes between them. Each
 // robot has its own draft, with its undo history, kept when another robot is picked and (the
 // path alone) across a reload. Each
 // status message of the picked robot is rendered once; the arena and the charts are drawn at
@@ -7,6 +7,7 @@
 
 import { api } from './api.js';
 import { ArenaView } from './arena.js';
+import { CalibrationPanel } from './calibration.js';
 import { ChartPanel } from './charts.js';
 import { DraftStore } from './drafts.js';
 import { PathEditor } from './editor.js';
@@ -91,6 +92,7 @@ const mission = new MissionPanel({
 });
 const planner = new Planner({ editor, board, store, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed });
 const params = new ParamsPanel({ api, board });
+const calibration = new CalibrationPanel({ api, board, arena: () => planner.arena, onApplied: (robot) => params.setRobot(robot) });
 const runs = new RunsPanel({ board, charts, onChange: changed });
 /** The name of the draft's waypoint `i`: as the robot's mission names it while the draft begins
  * at the mission's added start ("start", then the operator's own numbers). */
@@ -145,6 +147,7 @@ function pick(name) {
   editor.restore(stashed.get(name) ?? { points: store.draft(name) });
   runs.setRobot(name);
   params.setRobot(name);
+  calibration.setRobot(name);
   link.socket(robot.socketState);
   renderStatus(robot);
 }
