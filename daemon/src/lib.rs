@@ -15,6 +15,7 @@
 //! - [`address`]: robot addresses (`serial:`, `tcp:`, `emulator:`, `replay:`).
 //! - [`api`]: the HTTP and WebSocket API.
 //! - [`body_deadline`]: the deadline of a request's body.
+//! - [`calibration`]: odometry calibration by UMBmark (the procedure; the maths is the host crate's).
 //! - [`clock`]: the wall clock for outgoing timestamps, and a sleep to an optional deadline.
 //! - [`config`]: flags over the TOML file over defaults.
 //! - [`connections`]: the HTTP connection loop (connection limit, header and idle timeouts).
@@ -34,6 +35,7 @@ pub mod access;
 pub mod address;
 pub mod api;
 pub mod body_deadline;
+pub mod calibration;
 pub mod clock;
 pub mod config;
 pub mod connections;
