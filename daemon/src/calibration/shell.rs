@@ -61,6 +61,10 @@ fn lock<T>(held: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// Longest a run waits for the robot to be ready for it (standing still after the last run)
+/// before it is refused with the reason.
+const SETTLE: Duration = Duration::from_secs(2);
+
 fn now_ms() -> u64 {
     unix_time().as_millis() as u64
 }
@@ -199,6 +203,12 @@ impl Calibrations {
         let _turn = self.turn.lock().await;
         let mut calibration = self.load(id).await?;
         let session = self.session_of(&calibration)?;
+        // Right after a run the robot's status may still hold a sample taken while it drove:
+        // give it a moment to report itself standing still before refusing.
+        let _ = wait_status(&session, SETTLE, "a state a run can begin from", |status| {
+            calibration.begin_run(&RobotView::of(status)).ok()
+        })
+        .await;
         let order = calibration.begin_run(&RobotView::of(&session.status()))?;
         let mission_id = drive(&session, &order).await?;
         calibration.on_started(mission_id);
