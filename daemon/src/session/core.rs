@@ -15,10 +15,9 @@ use waylink_firmware::params::RobotParams;
 use waylink_firmware::path::validate_path;
 use waylink_protocol::{
     AckResult, Command, CommandClient, CommandOutcome, ControllerParams, FailsafeAction,
-    FailsafeSetting, FrameDecoder,
-    FrameEncoder, FrameError, GroundMessage, HeartbeatSchedule, Liveness, MAX_FRAME_LEN, Millis,
-    MissionEvent, MissionState, MissionSummary, PROTOCOL_VERSION, RetryPolicy, RobotMessage,
-    SubmitError, Telemetry, UploadConfig,
+    FailsafeSetting, FrameDecoder, FrameEncoder, FrameError, GroundMessage, HeartbeatSchedule,
+    Liveness, MAX_FRAME_LEN, Millis, MissionEvent, MissionState, MissionSummary, PROTOCOL_VERSION,
+    RetryPolicy, RobotMessage, SubmitError, Telemetry, UploadConfig,
 };
 
 use super::effect::{Decisions, Effect, RecordEntry};
@@ -1057,9 +1056,7 @@ impl SessionCore {
             Ok(_) => Ok(id),
             Err(Refusal::NotConnected(reason)) => Err(Refusal::Unreachable {
                 reason,
-                failsafe_in_ms: self
-                    .failsafe_certain_at()
-                    .map(|at| at.saturating_sub(now)),
+                failsafe_in_ms: self.failsafe_certain_at().map(|at| at.saturating_sub(now)),
             }),
             Err(refusal) => Err(refusal),
         }
