@@ -1824,6 +1824,77 @@ async fn run_rectangle(page: &Page) {
         });
 }
 
+/// The robot's failsafe setting shown; obstacles placed after a run clear the trails of the
+/// robots that stand idle, so no old trail is drawn through them, while a robot that drives
+/// keeps its live trail. (The old page kept the previous run's trail drawn through newly placed
+/// obstacles.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn obstacles_placed_after_a_run_clear_the_idle_robots_trails() {
+    let Some((_dir, launched)) = two_robots_page("trail-obstacles", 1280, 800).await else {
+        return;
+    };
+    let page = &launched.page;
+    // The link panel shows the failsafe setting the robot's hello reports.
+    page.wait_js(
+        "return document.querySelector('#link-panel dd[data-field=failsafe]')?.textContent",
+        5,
+        "the failsafe setting",
+        |v| *v == json!("stops after 3.0 s of silence"),
+    )
+    .await;
+    run_rectangle(page).await;
+    page.wait_js(
+        "return window.waylink.robot('emu').trailPoints",
+        10,
+        "the run's trail",
+        |v| v.as_f64().unwrap_or(0.0) > 10.0,
+    )
+    .await;
+    // The paper's obstacles put in: the finished run's trail goes (the robot standing there
+    // starts a new one at its spot).
+    page.click("#example-plan").await;
+    page.wait_js(
+        "return [window.waylink.scene.obstacles.length, window.waylink.robot('emu').trailPoints]",
+        5,
+        "the obstacles in and the old trail gone",
+        |v| v[0].as_f64().unwrap_or(0.0) > 0.0 && v[1].as_f64().is_some_and(|n| n <= 1.0),
+    )
+    .await;
+    // A robot that drives keeps its trail when an obstacle is placed.
+    let (code, answer) = page.daemon.put_json(
+        "/api/robots/emu/mission?from=robot",
+        &json!({ "waypoints": [{"x": 600, "y": 200}, {"x": 600, "y": 600}] }),
+    );
+    assert_eq!(code, 202, "{answer}");
+    page.daemon
+        .wait_robot("emu", Duration::from_secs(10), "ready", |s| {
+            s["mission"]["state"] == "ready"
+        });
+    let (code, answer) = page.daemon.post("/api/robots/emu/start");
+    assert_eq!(code, 200, "{answer}");
+    page.wait_js(
+        "return window.waylink.robot('emu').trailPoints",
+        10,
+        "a live trail",
+        |v| v.as_f64().unwrap_or(0.0) > 3.0,
+    )
+    .await;
+    let (code, answer) = page.daemon.post("/api/robots/emu/pause");
+    assert_eq!(code, 200, "{answer}");
+    page.wait_text("#mission-state", 10, "paused", |t| t == "paused")
+        .await;
+    page.click("#clear-obstacles").await;
+    page.click("#example-plan").await;
+    let kept = page
+        .js("return window.waylink.robot('emu').trailPoints")
+        .await;
+    assert!(
+        kept.as_f64().unwrap_or(0.0) > 3.0,
+        "the paused robot's trail: {kept}"
+    );
+    page.close().await;
+}
+
 /// One timeline: the scrubber, just under the arena on a phone, moves the ghost robot and a
 /// playhead on both charts. (The old page drew no playhead, and kept the scrubber about 1100 px
 /// from the arena on a phone.)

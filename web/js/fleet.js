@@ -77,6 +77,15 @@ export class Fleet {
   }
 
   /** Every robot, for drawing. */
+  /** Forgets the trails of the robots that drive no mission now (a run's trail belongs to the
+   * arena it was driven in; a driving robot's trail is kept). */
+  clearIdleTrails() {
+    for (const robot of this.robots.values()) {
+      const state = robot.status?.mission?.state;
+      if (state !== 'running' && state !== 'paused') robot.trail.clear();
+    }
+  }
+
   list() {
     return [...this.robots.values()];
   }

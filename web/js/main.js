@@ -90,7 +90,8 @@ const mission = new MissionPanel({
     pathChanged();
   },
 });
-const planner = new Planner({ editor, board, store, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed });
+// Obstacles placed anew change the arena: the trails of finished runs would cross them.
+const planner = new Planner({ editor, board, store, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed, onPlaced: () => fleet.clearIdleTrails() });
 const params = new ParamsPanel({ api, board });
 const calibration = new CalibrationPanel({ api, board, arena: () => planner.arena, onApplied: (robot) => params.setRobot(robot) });
 const runs = new RunsPanel({ board, charts, onChange: changed });

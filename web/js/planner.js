@@ -25,8 +25,9 @@ export function describeObstacle(o) {
 }
 
 export class Planner {
-  constructor({ editor, board, store, robot, onChange }) {
-    Object.assign(this, { editor, board, store, robot, onChange });
+  /** `onPlaced` is told when obstacles are placed (drawn, or the example's put in). */
+  constructor({ editor, board, store, robot, onChange, onPlaced }) {
+    Object.assign(this, { editor, board, store, robot, onChange, onPlaced });
     const kept = store.planner();
     this.obstacles = kept?.obstacles ?? [];
     if (kept?.arena) { $('arena-width').value = kept.arena.width; $('arena-height').value = kept.arena.height; }
@@ -66,6 +67,7 @@ export class Planner {
   add(obstacle) {
     this.obstacles.push(obstacle);
     this.selected = this.obstacles.length - 1;
+    this.onPlaced();
     this.render();
   }
 
@@ -108,7 +110,10 @@ export class Planner {
    * operator set it, for the next Plan. */
   example() {
     const paper = PAPER_OBSTACLES.map((o) => structuredClone(o));
-    if (JSON.stringify(paper) !== JSON.stringify(this.obstacles)) this.replace(paper, `replaced ${this.obstacles.length} obstacle${this.obstacles.length === 1 ? '' : 's'} by the example's`);
+    if (JSON.stringify(paper) !== JSON.stringify(this.obstacles)) {
+      this.onPlaced();
+      this.replace(paper, `replaced ${this.obstacles.length} obstacle${this.obstacles.length === 1 ? '' : 's'} by the example's`);
+    }
     $('arena-width').value = 1000; $('arena-height').value = 1600;
     this.save();
     this.editor.set([{ x: 200, y: 200 }, { x: 700, y: 1400 }]);
