@@ -24,8 +24,13 @@ struct Server {
 }
 
 async fn start(change: impl FnOnce(&mut Settings)) -> Server {
+    start_with_token(None, change).await
+}
+
+/// As [`start`], the API protected by `token` when one is given.
+async fn start_with_token(token: Option<&str>, change: impl FnOnce(&mut Settings)) -> Server {
     let dir = TempDir::new("connections");
-    let mut settings = settings(&[("emu", "emulator:")], &dir.0, None);
+    let mut settings = settings(&[("emu", "emulator:")], &dir.0, token);
     change(&mut settings);
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
@@ -258,23 +263,13 @@ async fn a_body_that_trickles_in_is_answered_408_at_its_deadline() {
 
 #[tokio::test]
 async fn routes_that_never_read_a_body_do_not_wait_for_one_that_trickles_in() {
-    let dir = TempDir::new("connections");
-    let mut settings = settings(&[("emu", "emulator:")], &dir.0, Some("secret"));
-    settings.header_timeout_ms = 30_000;
-    settings.idle_timeout_ms = 400;
-    settings.body_timeout_ms = 5_000;
-    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let (stop, stopped) = oneshot::channel::<()>();
-    let task = tokio::spawn(server::run(listener, settings, async move {
-        let _ = stopped.await;
-    }));
-    let server = Server {
-        addr,
-        stop,
-        task,
-        _dir: dir,
-    };
+    let server = start_with_token(Some("secret"), |s| {
+        s.header_timeout_ms = 30_000;
+        s.idle_timeout_ms = 400;
+        s.body_timeout_ms = 5_000;
+    })
+    .await;
+    let addr = server.addr;
     // A static page and an API route refused for its token: both answer without reading the
     // body, and the connection closes at once rather than at the body's deadline.
     for (path, expected) in [("/", 200), ("/api/robots", 401)] {

@@ -762,11 +762,17 @@ fn a_stop_while_the_link_is_down_says_so_and_is_delivered_when_it_is_back() {
     b.run_until(5000, |b| b.now >= until);
     assert_eq!(b.robot.state(), MissionState::Running);
     assert!(b.core.status().stop.is_some());
+    link_back_and_stopped(&mut b, stop.id);
+}
+
+/// Brings the cut link back and waits for the pending stop `id` to be answered: it goes out
+/// first, and the robot aborts its mission.
+fn link_back_and_stopped(b: &mut Bench, id: u16) {
     b.sent.clear();
     b.cut = false;
     let mut outcome = None;
     b.run_until(3000, |b| {
-        outcome = outcome_of(b, stop.id);
+        outcome = outcome_of(b, id);
         outcome.is_some()
     });
     assert_eq!(outcome, Some(CommandOutcome::Answered(AckResult::Done)));
@@ -831,15 +837,7 @@ fn a_stop_for_a_robot_whose_failsafe_carries_on_is_never_given_up() {
     assert_eq!(outcome_of(&mut b, stop.id), None);
     assert!(b.core.status().stop.is_some());
     // The link comes back: the stop goes out first and is answered.
-    b.sent.clear();
-    b.cut = false;
-    let mut outcome = None;
-    b.run_until(3000, |b| {
-        outcome = outcome_of(b, stop.id);
-        outcome.is_some()
-    });
-    assert_eq!(outcome, Some(CommandOutcome::Answered(AckResult::Done)));
-    assert_eq!(b.robot.state(), MissionState::Aborted);
+    link_back_and_stopped(&mut b, stop.id);
 }
 
 #[test]
