@@ -152,11 +152,7 @@ impl Bench {
 
 /// Uploads the rectangle, starts it and runs it to completion; the mission id.
 fn complete_rectangle(b: &mut Bench) -> MissionId {
-    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
-    b.run_until(2000, |b| {
-        b.core.status().mission.state == MissionStateView::Ready
-    });
-    b.core.command(b.now, Command::Start).unwrap();
+    let id = drive_rectangle(b);
     b.run_until(60_000, |b| {
         b.core.status().mission.state == MissionStateView::Completed
     });
@@ -483,12 +479,7 @@ fn ids_come_from_the_injected_source() {
 fn a_mission_the_robot_holds_is_looked_up_and_its_run_scored() {
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
-    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
-    b.run_until(2000, |b| {
-        b.core.status().mission.state == MissionStateView::Ready
-    });
-    b.core.command(b.now, Command::Start).unwrap();
-    b.run_until(2000, |b| b.core.status().run_id.is_some());
+    let id = drive_rectangle(&mut b);
     let mission = b.core.mission().unwrap();
     // A new session (a restarted daemon) meets the robot mid-run.
     for found in [None, Some((*mission).clone())] {
@@ -653,15 +644,16 @@ fn outcome_of(b: &mut Bench, id: u16) -> Option<CommandOutcome> {
         .map(|(_, _, o)| o)
 }
 
-/// Uploads the rectangle and starts it; returns once the robot drives it.
-fn drive_rectangle(b: &mut Bench) {
-    b.core.upload(b.now, &paths::rectangle()).unwrap();
+/// Uploads the rectangle and starts it; returns once the robot drives it, with the mission id.
+fn drive_rectangle(b: &mut Bench) -> MissionId {
+    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
     b.run_until(2000, |b| {
         b.core.status().mission.state == MissionStateView::Ready
     });
     b.core.command(b.now, Command::Start).unwrap();
     b.run_until(2000, |b| b.robot.state() == MissionState::Running);
     b.run_until(500, |b| b.core.status().run_id.is_some());
+    id
 }
 
 #[test]
@@ -924,12 +916,7 @@ fn reordered_frames_make_exactly_one_run_per_start_over_many_seeds() {
 fn a_robot_still_driving_the_mission_of_a_run_ended_at_shutdown_is_stopped_not_taken_up() {
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
-    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
-    b.run_until(2000, |b| {
-        b.core.status().mission.state == MissionStateView::Ready
-    });
-    b.core.command(b.now, Command::Start).unwrap();
-    b.run_until(2000, |b| b.core.status().run_id.is_some());
+    let id = drive_rectangle(&mut b);
     let run = b.core.status().run_id.unwrap().to_string();
     // The daemon shuts down and its stop never reaches the robot.
     b.cut = true;

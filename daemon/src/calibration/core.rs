@@ -498,16 +498,9 @@ pub(crate) mod tests {
     fn robot() -> RobotView {
         RobotView {
             link: LinkState::Connected,
-            link_reason: None,
             capacity: Some(1024),
             pose: Some((500.0, 800.0, 0.0)),
-            velocity: (0.0, 0.0),
-            mission_id: None,
-            mission_state: MissionStateView::None,
-            mission_reason: None,
-            target: None,
-            upload: None,
-            params: waylink_firmware::params::RobotParams::default().controller(),
+            ..RobotView::unknown()
         }
     }
 
