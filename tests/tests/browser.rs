@@ -2260,16 +2260,18 @@ async fn no_layout_shift_when_the_banner_or_a_plan_result_appears_on_a_desktop()
         page.click("#example-plan").await;
         page.wait_text("#plan-result", 10, "planned", |t| t.contains("waypoints,"))
             .await;
-        // The banner as the link panel shows it when the link is lost.
-        page.js("const b = document.getElementById('lost-banner'); document.getElementById('lost-text').textContent = 'emu: link lost: no frame for 3.0 s — showing the last known pose and state. Stop is still sent; the page says if it was not delivered.'; b.hidden = false;")
+        // The banner as the link panel shows it when the link is lost, measured in the same
+        // script: the link panel's next refresh hides it again, since this link is up.
+        let shown = page
+            .js(&format!("const b = document.getElementById('lost-banner'); document.getElementById('lost-text').textContent = 'emu: link lost: no frame for 3.0 s — showing the last known pose and state. Stop is still sent; the page says if it was not delivered.'; b.hidden = false; {rect}.concat([document.getElementById('banner-stop').checkVisibility()])"))
             .await;
-        let after = page.js(rect).await;
-        assert_eq!(before, after, "{width}×{height}: the layout moved");
-        assert!(
-            page.displayed("#banner-stop").await,
-            "{width}×{height}: the banner's Stop"
+        let mut expected = before.as_array().unwrap().clone();
+        expected.push(json!(true));
+        assert_eq!(
+            shown,
+            json!(expected),
+            "{width}×{height}: the layout moved, or the banner's Stop is not shown"
         );
-        page.shot("banner").await;
         page.close().await;
     }
 }
