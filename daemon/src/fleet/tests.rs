@@ -5,6 +5,7 @@ use std::collections::HashMap;
 
 use serde_json::{Value, json};
 use waylink_firmware::{FirmwareConfig, Point};
+use waylink_protocol::sim::{LinkModel, SimLink};
 use waylink_protocol::{Command, Pose};
 use waylink_robot::link::{EmulatedFirmware, Frames, advance, boot};
 
@@ -115,7 +116,13 @@ impl Rig {
 
     /// The latest state published.
     fn state(&self) -> State {
-        latest_state(&self.publishes)
+        let publish = self
+            .publishes
+            .iter()
+            .rev()
+            .find(|p| p.topic == Topic::State)
+            .expect("a state was published");
+        serde_json::from_slice(&publish.payload).unwrap()
     }
 
     fn published(&self, topic: Topic) -> usize {
@@ -158,16 +165,6 @@ impl Rig {
             v.target = Some(1);
         });
     }
-}
-
-/// The latest state among `publishes`.
-fn latest_state(publishes: &[Publish]) -> State {
-    let publish = publishes
-        .iter()
-        .rev()
-        .find(|p| p.topic == Topic::State)
-        .expect("a state was published");
-    serde_json::from_slice(&publish.payload).unwrap()
 }
 
 fn node_ids(state: &State) -> Vec<String> {
@@ -897,120 +894,13 @@ fn a_pause_while_the_start_is_under_way_pauses_the_robot_once_it_runs() {
     );
 }
 
-/// A vehicle over a real session core and the robot's firmware, across simulated links that
-/// delay and reorder frames both ways (the `lossy` robot's latency 20 ms and jitter 10 ms).
-struct LiveRig {
-    vehicle: Vehicle,
-    core: SessionCore,
-    robot: Box<EmulatedFirmware>,
-    up: waylink_protocol::sim::SimLink,
-    down: waylink_protocol::sim::SimLink,
-    ticks: f64,
-    now: u64,
-    publishes: Vec<Publish>,
-    /// Commands under way: the vehicle's token by command id.
-    commands: Vec<(u16, u64)>,
-}
-
-impl LiveRig {
-    fn new(seed: u64) -> Self {
-        use waylink_protocol::sim::{LinkModel, SimLink};
-        let model = LinkModel {
-            latency_ms: 20,
-            jitter_ms: 10,
-            ..LinkModel::default()
-        };
-        let mut core = SessionCore::new(
-            "emu1",
-            "test",
-            SessionConfig::default(),
-            EPOCH,
-            Box::new(RandomIds::seeded(seed)),
-        );
-        core.on_connected(0);
-        let mut vehicle = Vehicle::new(config(), EPOCH);
-        vehicle.on_connected(0);
-        Self {
-            vehicle,
-            core,
-            robot: boot(waylink_firmware::FirmwareConfig::default(), 1).unwrap(),
-            up: SimLink::new(model.clone(), seed * 2),
-            down: SimLink::new(model, seed * 2 + 1),
-            ticks: 0.0,
-            now: 0,
-            publishes: Vec::new(),
-            commands: Vec::new(),
-        }
-    }
-
-    /// One millisecond: bytes both ways, the robot's ticks, the session's timers, then the
-    /// vehicle sees the status and its requests go to the session.
-    fn step(&mut self) {
-        let now = self.now;
-        for frame in self.core.take_output().split_inclusive(|&b| b == 0) {
-            self.up.send(now, frame);
-        }
-        while let Some(frame) = self.up.receive(now) {
-            self.robot.receive(now, &frame);
-        }
-        advance(&mut self.robot, now, 1.0, &mut self.ticks);
-        let mut sent = Frames::default();
-        self.robot.transmit(&mut sent);
-        for frame in sent.0 {
-            self.down.send(now, &frame);
-        }
-        while let Some(frame) = self.down.receive(now) {
-            self.core.on_bytes(now, &frame);
-        }
-        self.core.poll(now);
-        self.core.take_effects();
-        for (id, command, outcome) in self.core.take_outcomes() {
-            if let Some(index) = self.commands.iter().position(|(c, _)| *c == id) {
-                let (_, token) = self.commands.remove(index);
-                let reply = describe(&command, outcome);
-                self.vehicle
-                    .on_reply(now, token, SessionReply::Commanded(Ok(reply)));
-            }
-        }
-        self.vehicle
-            .on_status(now, RobotView::of(&self.core.status()));
-        self.vehicle.on_tick(now);
-        for output in self.vehicle.take_outputs() {
-            match output {
-                Output::Publish(publish) => self.publishes.push(publish),
-                Output::Session { token, request } => {
-                    let reply = match request {
-                        SessionRequest::Upload(points) => SessionReply::Uploaded(
-                            self.core.upload(now, &points).map_err(|r| r.to_string()),
-                        ),
-                        SessionRequest::Command(command) => match self.core.command(now, command) {
-                            Ok(id) => {
-                                self.commands.push((id, token));
-                                continue;
-                            }
-                            Err(refusal) => SessionReply::Commanded(Err(refusal.to_string())),
-                        },
-                    };
-                    self.vehicle.on_reply(now, token, reply);
-                }
-            }
-        }
-        self.now += 1;
-    }
-
-    fn state(&self) -> State {
-        latest_state(&self.publishes)
-    }
-}
-
 #[test]
 fn over_a_reordering_link_no_order_the_robot_completed_is_reported_failed() {
     for seed in 0..8 {
-        let mut rig = LiveRig::new(seed);
-        while rig.core.status().pose.is_none() || rig.core.status().link != LinkState::Connected {
-            assert!(rig.now < 2000, "seed {seed}: no pose");
-            rig.step();
-        }
+        let mut rig = Driven::reordering(seed);
+        rig.run_until(2_000, |r| {
+            r.core.status().pose.is_some() && r.core.status().link == LinkState::Connected
+        });
         for order in 1..=3 {
             // A short triangle from the robot's boot pose (200, 200) mm back to it.
             let id = format!("order-{order}");
@@ -1024,9 +914,7 @@ fn over_a_reordering_link_no_order_the_robot_completed_is_reported_failed() {
                     ("n4", 0.2, 0.2, true),
                 ],
             );
-            let payload = serde_json::to_vec(&message).unwrap();
-            rig.vehicle
-                .on_message(rig.now, "uagv/v2/waylink/emu1/order", &payload);
+            rig.order(&message);
             let deadline = rig.now + 30_000;
             loop {
                 rig.step();
@@ -1198,11 +1086,14 @@ fn each_will_follows_the_online_of_its_connection_and_is_followed_by_what_comes_
 }
 
 /// A vehicle over a real session core and the real firmware, millisecond by millisecond: the
-/// vehicle's session requests carried out on the core, the robot's true pose at hand.
+/// vehicle's session requests carried out on the core, the robot's true pose at hand. The wire
+/// between core and robot is direct, or simulated links that delay and reorder frames both ways.
 struct Driven {
     vehicle: Vehicle,
     core: SessionCore,
     robot: Box<EmulatedFirmware>,
+    /// The simulated links to the robot and back; none for a direct wire.
+    links: Option<(SimLink, SimLink)>,
     carry: f64,
     now: u64,
     /// Command id on the core → the vehicle's token.
@@ -1214,18 +1105,38 @@ struct Driven {
 }
 
 impl Driven {
-    /// The paper's robot at (200, 200) mm sending `telemetry_hz` telemetry frames a second.
+    /// The paper's robot at (200, 200) mm on a direct wire, sending `telemetry_hz` telemetry
+    /// frames a second.
     fn new(telemetry_hz: u16) -> Self {
         let firmware = FirmwareConfig {
             telemetry_hz,
             ..FirmwareConfig::default()
         };
+        Self::over(firmware, 1, None)
+    }
+
+    /// The paper's robot behind the `lossy` robot's links (latency 20 ms, jitter 10 ms), their
+    /// delays drawn from `seed`.
+    fn reordering(seed: u64) -> Self {
+        let model = LinkModel {
+            latency_ms: 20,
+            jitter_ms: 10,
+            ..LinkModel::default()
+        };
+        let links = (
+            SimLink::new(model.clone(), seed * 2),
+            SimLink::new(model, seed * 2 + 1),
+        );
+        Self::over(FirmwareConfig::default(), seed, Some(links))
+    }
+
+    fn over(firmware: FirmwareConfig, seed: u64, links: Option<(SimLink, SimLink)>) -> Self {
         let mut core = SessionCore::new(
             "emu1",
             "test",
             SessionConfig::default(),
             EPOCH,
-            Box::new(RandomIds::seeded(1)),
+            Box::new(RandomIds::seeded(seed)),
         );
         core.on_connected(0);
         let mut vehicle = Vehicle::new(config(), EPOCH);
@@ -1234,6 +1145,7 @@ impl Driven {
             vehicle,
             core,
             robot: boot(firmware, 1).unwrap(),
+            links,
             carry: 0.0,
             now: 0,
             commands: Vec::new(),
@@ -1242,17 +1154,41 @@ impl Driven {
         }
     }
 
+    /// One millisecond: bytes both ways, the robot's ticks, the session's timers, then the
+    /// vehicle sees the status and its requests go to the session.
     fn step(&mut self) {
         let now = self.now;
         let out = self.core.take_output();
-        self.robot.receive(now, &out);
+        match &mut self.links {
+            None => self.robot.receive(now, &out),
+            Some((up, _)) => {
+                for frame in out.split_inclusive(|&b| b == 0) {
+                    up.send(now, frame);
+                }
+                while let Some(frame) = up.receive(now) {
+                    self.robot.receive(now, &frame);
+                }
+            }
+        }
         advance(&mut self.robot, now, 1.0, &mut self.carry);
         let pose = self.robot.pose();
         self.poses.push((pose.x, pose.y));
         let mut frames = Frames::default();
         self.robot.transmit(&mut frames);
-        for frame in frames.0 {
-            self.core.on_bytes(now, &frame);
+        match &mut self.links {
+            None => {
+                for frame in frames.0 {
+                    self.core.on_bytes(now, &frame);
+                }
+            }
+            Some((_, down)) => {
+                for frame in frames.0 {
+                    down.send(now, &frame);
+                }
+                while let Some(frame) = down.receive(now) {
+                    self.core.on_bytes(now, &frame);
+                }
+            }
         }
         self.core.poll(now);
         self.core.take_effects();
@@ -1268,6 +1204,11 @@ impl Driven {
         self.vehicle.on_tick(now);
         self.collect();
         self.now += 1;
+    }
+
+    /// The latest state published.
+    fn state(&self) -> State {
+        self.states.last().expect("a state was published").1.clone()
     }
 
     fn collect(&mut self) {
