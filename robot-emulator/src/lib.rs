@@ -19,12 +19,21 @@
 //! - [`plot`]: SVG plots of a simulated run.
 //! - [`mopso`], [`tune`]: multi-objective particle swarm tuning of the controller gains.
 //! - [`calibrate`]: UMBmark odometry calibration on the simulator, with its check.
+//!
+//! All but [`link`] and [`options`] come with the `tools` feature (on by default), as does
+//! the `robot-emulator` binary; `waylinkd` builds only those two for its `emulator:` robots.
 
+#[cfg(feature = "tools")]
 pub mod calibrate;
 pub mod link;
+#[cfg(feature = "tools")]
 pub mod mopso;
 pub mod options;
+#[cfg(feature = "tools")]
 pub mod plot;
+#[cfg(feature = "tools")]
 pub mod sim;
+#[cfg(feature = "tools")]
 pub mod transport;
+#[cfg(feature = "tools")]
 pub mod tune;
