@@ -16,7 +16,8 @@ echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 start=$(date +%s)
 CARGO_TARGET_DIR="$target" cargo build --release --offline -p waylinkd
 built=$(date +%s)
-cpu=$(times | tail -n 1)
+times >"$target/build-times"
+cpu=$(tail -n 1 "$target/build-times")
 "$target/release/waylinkd" --listen "127.0.0.1:$port" --data-dir "$data" >/dev/null 2>&1 &
 daemon=$!
 until curl -sf "http://127.0.0.1:$port/healthz" >/dev/null; do

@@ -210,15 +210,16 @@ impl RunScorer {
         Some(cross_track_error(Point { x, y }, from, to))
     }
 
-    /// Adds a telemetry sample taken while the robot drives this run; a sample with a
-    /// non-finite value is counted and left out.
-    pub fn on_telemetry(&mut self, t: &Telemetry) {
+    /// Adds a telemetry sample taken while the robot drives this run and says whether it was
+    /// scored: a sample no later than the last one is left out, and one with a non-finite value
+    /// is counted and left out.
+    pub fn on_telemetry(&mut self, t: &Telemetry) -> bool {
         if self.first_t_ms.is_some_and(|_| t.time_ms <= self.last_t_ms) {
-            return;
+            return false;
         }
         if !finite(t) {
             self.non_finite_samples += 1;
-            return;
+            return false;
         }
         self.first_t_ms.get_or_insert(t.time_ms);
         self.last_t_ms = t.time_ms;
@@ -244,6 +245,7 @@ impl RunScorer {
             self.track.push([t.pose.x, t.pose.y]);
             self.last_track_t_ms = Some(t.time_ms);
         }
+        true
     }
 
     /// Records that target `index` was reached.
@@ -335,10 +337,14 @@ mod tests {
             Point { x: 100.0, y: 100.0 },
         ];
         let mut run = scorer(path);
-        run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
-        run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
-        run.on_telemetry(&sample(500, 30.0, -4.0, 1, 38.0));
-        run.on_telemetry(&sample(1500, 98.0, 30.0, 2, 36.0));
+        let scored = [
+            sample(0, 10.0, 2.0, 1, 40.0),
+            sample(0, 10.0, 2.0, 1, 40.0),
+            sample(500, 30.0, -4.0, 1, 38.0),
+            sample(1500, 98.0, 30.0, 2, 36.0),
+        ]
+        .map(|t| run.on_telemetry(&t));
+        assert_eq!(scored, [true, false, true, true]);
         assert_eq!(run.cross_track(50.0, 3.0, 1), Some(3.0));
         let report = run.finish(RunOutcome::Aborted, Some("stopped".into()), None, 9000);
         assert_eq!(report.metrics.samples, 3);
@@ -356,10 +362,14 @@ mod tests {
     fn non_finite_telemetry_is_skipped_so_the_report_reads_back() {
         let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
         let mut run = scorer(path);
-        run.on_telemetry(&sample(0, 10.0, 2.0, 1, 40.0));
-        run.on_telemetry(&sample(100, f32::NAN, f32::INFINITY, 1, 40.0));
-        run.on_telemetry(&sample(200, 20.0, 2.0, 1, f32::NAN));
-        run.on_telemetry(&sample(300, 30.0, 2.0, 1, 40.0));
+        let scored = [
+            sample(0, 10.0, 2.0, 1, 40.0),
+            sample(100, f32::NAN, f32::INFINITY, 1, 40.0),
+            sample(200, 20.0, 2.0, 1, f32::NAN),
+            sample(300, 30.0, 2.0, 1, 40.0),
+        ]
+        .map(|t| run.on_telemetry(&t));
+        assert_eq!(scored, [true, false, false, true]);
         let report = run.finish(RunOutcome::Completed, None, None, 9000);
         let json = serde_json::to_string(&report).unwrap();
         let back: RunReport = serde_json::from_str(&json).expect("the report reads back");

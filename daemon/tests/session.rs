@@ -1013,3 +1013,80 @@ fn a_pose_that_is_not_finite_keeps_the_last_finite_one() {
         assert_eq!((pose.x, pose.y, pose.theta), (last.x, last.y, last.theta));
     }
 }
+
+/// The poses recorded so far.
+fn recorded_poses(b: &Bench) -> usize {
+    b.effects
+        .iter()
+        .filter(|e| {
+            matches!(
+                e,
+                Effect::Persist(Persist::Record {
+                    entry: RecordEntry::Pose(_),
+                    ..
+                })
+            )
+        })
+        .count()
+}
+
+/// A telemetry frame no later than the run's last sample (a robot that repeats one, or frames
+/// overtaking each other) is neither scored nor recorded: the recording holds one pose per
+/// scored sample, as a replay of it scores the run again.
+#[test]
+fn a_repeated_sample_is_neither_scored_nor_recorded() {
+    let mut b = Bench::new(FirmwareConfig::default());
+    b.run_until(100, connected);
+    let id = drive_rectangle(&mut b);
+    b.run_until(1000, |b| recorded_poses(b) >= 3);
+    let last = b.core.status().pose.unwrap();
+    // Past the reordering horizon a hand-made frame (numbered from 0) is taken as the newest.
+    b.cut = true;
+    let resume = b.now + REORDER_HORIZON_MS + 1;
+    b.run_until(1000, |b| b.now >= resume);
+    let before = recorded_poses(&b);
+    let telemetry = Telemetry {
+        time_ms: last.t_ms,
+        pose: Pose {
+            x: last.x as f32,
+            y: last.y as f32,
+            theta: last.theta as f32,
+        },
+        v_cmd: 0.0,
+        omega_cmd: 0.0,
+        v_meas: 0.0,
+        omega_meas: 0.0,
+        target_index: 1,
+        mission_id: id.get(),
+        state: MissionState::Running,
+        steps_right: 0,
+        steps_left: 0,
+    };
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let frame = FrameEncoder::new()
+        .encode(&RobotMessage::Telemetry(telemetry), &mut buf)
+        .unwrap();
+    b.core.on_bytes(b.now, frame);
+    b.core.poll(b.now);
+    b.effects.extend(b.core.take_effects());
+    assert_eq!(
+        recorded_poses(&b),
+        before,
+        "the repeated sample was recorded"
+    );
+    b.cut = false;
+    b.run_until(60_000, |b| !finished_runs(b).is_empty());
+    let samples = b
+        .effects
+        .iter()
+        .find_map(|e| match e {
+            Effect::Persist(Persist::FinishRun { report, .. }) => Some(report.metrics.samples),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(
+        recorded_poses(&b) as u64,
+        samples,
+        "one pose per scored sample"
+    );
+}

@@ -123,7 +123,10 @@ impl RunLifecycle {
         else {
             return;
         };
-        run.on_telemetry(t);
+        // The recording holds the samples the run was scored on, one pose each.
+        if !run.on_telemetry(t) {
+            return;
+        }
         let cte = run.cross_track(
             f64::from(t.pose.x),
             f64::from(t.pose.y),
