@@ -18,10 +18,16 @@ pub struct StoredMission {
     pub crc: Hex,
     /// The waypoints, mm, exactly as sent (rounded to the wire's `f32`).
     pub waypoints: Vec<Point>,
+    /// True if the daemon prepended the robot's position as waypoint 0 (an upload
+    /// `?from=robot` from afar): the uploader's own waypoints begin at waypoint 1. Missions
+    /// stored before this was kept read as false.
+    #[serde(default)]
+    pub start_added: bool,
 }
 
 impl StoredMission {
-    /// The mission `mission_id` of `points`, rounded to what the wire carries, with its CRC.
+    /// The mission `mission_id` of `points`, rounded to what the wire carries, with its CRC
+    /// (the points as given: no start added).
     pub fn new(mission_id: MissionId, points: &[Point]) -> Self {
         let wire = wire_points(points);
         Self {
@@ -34,6 +40,7 @@ impl StoredMission {
                     y: f64::from(p.y),
                 })
                 .collect(),
+            start_added: false,
         }
     }
 

@@ -827,6 +827,10 @@ async fn a_mission_starts_where_the_robot_is_or_begins_at_it_on_request() {
     let (_, mission) = d.get("/api/robots/emu/mission").await;
     assert_eq!(mission["waypoints"][0], json!({"x": 1460.0, "y": 200.0}));
     assert_eq!(mission["waypoints"][1], json!({"x": 200.0, "y": 200.0}));
+    assert_eq!(
+        mission["start_added"], true,
+        "the report says so: {mission}"
+    );
     assert_eq!(d.post("/api/robots/emu/start").await.0, StatusCode::OK);
 }
 
@@ -843,6 +847,17 @@ async fn a_robot_already_at_waypoint_0_gets_the_mission_as_given_from_robot() {
         (code, &body["waypoints"]),
         (StatusCode::ACCEPTED, &json!(5)),
         "{body}"
+    );
+    let id = body["mission_id"].clone();
+    d.wait_for("emu", 10, "holding the mission", |s| {
+        s.mission.state == MissionStateView::Ready
+    })
+    .await;
+    let (_, mission) = d.get("/api/robots/emu/mission").await;
+    assert_eq!(
+        (&mission["mission_id"], &mission["start_added"]),
+        (&id, &json!(false)),
+        "{mission}"
     );
     let (code, body) = d
         .put_json("/api/robots/emu/mission?from=somewhere", &rectangle())

@@ -233,7 +233,7 @@ fn a_robot_of_another_protocol_version_is_reported_and_sent_nothing() {
     assert!(b.sent.is_empty(), "sent {:?}", b.sent);
     let points: Vec<RobotPoint> = paths::rectangle();
     assert!(matches!(
-        b.core.upload(b.now, &points),
+        b.core.upload(b.now, &points, false),
         Err(Refusal::NotConnected(_))
     ));
 }
@@ -242,7 +242,7 @@ fn a_robot_of_another_protocol_version_is_reported_and_sent_nothing() {
 fn a_reboot_during_a_run_interrupts_it() {
     let mut b = Bench::with_boot_id(FirmwareConfig::default(), 1);
     b.run_until(100, connected);
-    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.core.upload(b.now, &paths::rectangle(), false).unwrap();
     b.run_until(2000, |b| {
         b.core.status().mission.state == MissionStateView::Ready
     });
@@ -516,7 +516,7 @@ fn a_mission_the_robot_holds_is_looked_up_and_its_run_scored() {
 fn a_failed_look_up_is_asked_again() {
     let mut b = Bench::new(FirmwareConfig::default());
     b.run_until(100, connected);
-    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    let id = b.core.upload(b.now, &paths::rectangle(), false).unwrap();
     b.run_until(2000, |b| {
         b.core.status().mission.state == MissionStateView::Ready
     });
@@ -646,7 +646,7 @@ fn outcome_of(b: &mut Bench, id: u16) -> Option<CommandOutcome> {
 
 /// Uploads the rectangle and starts it; returns once the robot drives it, with the mission id.
 fn drive_rectangle(b: &mut Bench) -> MissionId {
-    let id = b.core.upload(b.now, &paths::rectangle()).unwrap();
+    let id = b.core.upload(b.now, &paths::rectangle(), false).unwrap();
     b.run_until(2000, |b| {
         b.core.status().mission.state == MissionStateView::Ready
     });
@@ -843,7 +843,7 @@ fn start_is_refused_when_the_robot_is_far_from_the_first_waypoint() {
         ..FirmwareConfig::default()
     });
     b.run_until(100, connected);
-    b.core.upload(b.now, &paths::rectangle()).unwrap();
+    b.core.upload(b.now, &paths::rectangle(), false).unwrap();
     b.run_until(2000, |b| {
         b.core.status().mission.state == MissionStateView::Ready
     });
@@ -891,7 +891,7 @@ fn reordered_frames_make_exactly_one_run_per_start_over_many_seeds() {
     for seed in 0..24 {
         let mut b = Bench::over(model.clone(), seed);
         b.run_until(1000, connected);
-        b.core.upload(b.now, &triangle).unwrap();
+        b.core.upload(b.now, &triangle, false).unwrap();
         b.run_until(3000, |b| {
             b.core.status().mission.state == MissionStateView::Ready
         });

@@ -1895,9 +1895,39 @@ async fn obstacles_placed_after_a_run_clear_the_idle_robots_trails() {
     page.close().await;
 }
 
-/// One timeline: the scrubber, just under the arena on a phone, moves the ghost robot and a
-/// playhead on both charts. (The old page drew no playhead, and kept the scrubber about 1100 px
-/// from the arena on a phone.)
+/// Where the run row's button is on the screen, with the run row scrolled to the middle.
+const RUN_ROW_TOP: &str = "const b = document.querySelector('#runs-table button[data-run]'); return b.getBoundingClientRect().top;";
+
+/// Shows the first run of the runs table, as an operator does; answers how far its row moved on
+/// the screen meanwhile, px.
+async fn show_first_run(page: &Page) -> f64 {
+    page.js(
+        "document.querySelector('#runs-table button[data-run]').scrollIntoView({block: 'center'})",
+    )
+    .await;
+    let before = num(&page.js(RUN_ROW_TOP).await);
+    page.click("#runs-table button[data-run]").await;
+    page.wait_eq(
+        "return window.waylink.charts().run",
+        10,
+        "the run's charts",
+        json!(true),
+    )
+    .await;
+    num(&page.js(RUN_ROW_TOP).await) - before
+}
+
+/// The id of the element after the charts in the document (the focus order): `side` when the
+/// charts come before the side panel.
+const AFTER_CHARTS: &str =
+    "return document.getElementById('charts').nextElementSibling?.id ?? null";
+
+/// One timeline: the scrubber moves the ghost robot and a playhead on both charts; on a phone
+/// the scrubber sits just under the arena and the charts just under the scrubber, before the
+/// side panel (in the document too, so the focus follows), without moving what is on the
+/// screen; laptop and wall screens keep their one-screen layout. (The old page drew no
+/// playhead, and on a phone kept the charts below the whole side panel, about 1100 px from the
+/// arena and the scrubber.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_replay_scrubber_drives_a_playhead_on_every_chart() {
     let Some((_dir, launched)) = two_robots_page("replay", 390, 844).await else {
@@ -1920,14 +1950,13 @@ async fn the_replay_scrubber_drives_a_playhead_on_every_chart() {
         json!("4 of 4"),
         "the runs table counts as the run does"
     );
-    page.click("#runs-table button[data-run]").await;
-    page.wait_eq(
-        "return window.waylink.charts().run",
-        10,
-        "the run's charts",
-        json!(true),
-    )
-    .await;
+    // Live, the charts follow the side panel; with a run shown they come before it.
+    assert_eq!(page.js(AFTER_CHARTS).await, json!(null));
+    let moved = show_first_run(page).await;
+    assert!(
+        moved.abs() < 1.0,
+        "the run row moved {moved} px on the screen"
+    );
     page.set_value("#replay-scrubber", "500").await;
     let t = page
         .wait_js(
@@ -1946,18 +1975,48 @@ async fn the_replay_scrubber_drives_a_playhead_on_every_chart() {
         )
         .await;
     assert_eq!(heads, json!([t, t]));
-    // On the phone, the scrubber sits just under the arena.
-    let gap = page
+    // On the phone, the scrubber sits just under the arena, the first chart just under the
+    // scrubber: with the scrubber in the middle of the screen, the arena's lower half, the
+    // scrubber and the whole first chart are on it.
+    let m = page
         .js(
-            "const r = (id) => document.getElementById(id).getBoundingClientRect();
-             return r('replay-scrubber').top - r('arena').bottom;",
+            "document.getElementById('replay-scrubber').scrollIntoView({block: 'center'});
+             const r = (id) => document.getElementById(id).getBoundingClientRect();
+             const [arena, scrubber, cte] = [r('arena'), r('replay-scrubber'), r('chart-cte')];
+             return { arena: scrubber.top - arena.bottom, chart: cte.top - scrubber.bottom,
+                      arenaMiddle: arena.top + arena.height / 2, chartBottom: cte.bottom, screen: window.innerHeight };",
         )
         .await;
+    eprintln!("replay on the phone: {m}");
     assert!(
-        num(&gap) >= 0.0 && num(&gap) < 120.0,
-        "the scrubber is {gap} px below the arena"
+        num(&m["arena"]) >= 0.0 && num(&m["arena"]) < 120.0,
+        "the scrubber is {} px below the arena: {m}",
+        m["arena"]
+    );
+    assert!(
+        num(&m["chart"]) >= 0.0 && num(&m["chart"]) < 120.0,
+        "the first chart is {} px below the scrubber: {m}",
+        m["chart"]
+    );
+    assert!(
+        num(&m["arenaMiddle"]) >= 0.0 && num(&m["chartBottom"]) <= num(&m["screen"]),
+        "the arena's lower half, the scrubber and the first chart are not on one screen: {m}"
+    );
+    assert_eq!(
+        page.js(AFTER_CHARTS).await,
+        json!("side"),
+        "the charts before the side panel in the document"
     );
     page.shot("playhead").await;
+    assert_eq!(
+        page.audit().await,
+        json!([]),
+        "axe-core, a replay on the phone"
+    );
+    // Cleared, the charts go back after the side panel, and the screen stays where it was.
+    page.js("document.getElementById('run-clear').scrollIntoView({block: 'center'})")
+        .await;
+    let before = num(&page.js(RUN_ROW_TOP).await);
     page.click("#run-clear").await;
     page.wait_eq(
         "return window.waylink.charts().playhead",
@@ -1966,6 +2025,52 @@ async fn the_replay_scrubber_drives_a_playhead_on_every_chart() {
         json!([null, null]),
     )
     .await;
+    let moved = num(&page.js(RUN_ROW_TOP).await) - before;
+    assert!(
+        moved.abs() < 1.0,
+        "the run row moved {moved} px on the screen"
+    );
+    assert_eq!(page.js(AFTER_CHARTS).await, json!(null));
+    // Laptop and wall: a run shown keeps everything on one screen, the charts beside the side
+    // panel where they were.
+    for (width, height) in [(1280, 800), (1920, 1080)] {
+        page.viewport(width, height).await;
+        page.js("window.scrollTo(0, 0)").await;
+        let charts = "return document.getElementById('charts').getBoundingClientRect().toJSON()";
+        let live = page.js(charts).await;
+        show_first_run(page).await;
+        let m = page
+            .js(
+                "const r = (id) => document.getElementById(id).getBoundingClientRect();
+                 return { scrollHeight: document.documentElement.scrollHeight, scrubber: r('replay-scrubber').bottom,
+                          charts: r('charts').toJSON(), after: document.getElementById('charts').nextElementSibling?.id ?? null };",
+            )
+            .await;
+        let h = f64::from(height);
+        assert!(
+            num(&m["scrollHeight"]) <= h + 0.5 && num(&m["scrubber"]) <= h,
+            "{width}×{height}: {m}"
+        );
+        assert_eq!(
+            (&m["charts"], &m["after"]),
+            (&live, &json!(null)),
+            "{width}×{height}: the charts moved"
+        );
+        page.shot(&format!("replay-{width}x{height}")).await;
+        assert_eq!(
+            page.audit().await,
+            json!([]),
+            "axe-core, a replay at {width}×{height}"
+        );
+        page.click("#run-clear").await;
+        page.wait_eq(
+            "return window.waylink.charts().run",
+            5,
+            "the run cleared",
+            json!(false),
+        )
+        .await;
+    }
     page.close().await;
 }
 
@@ -1994,18 +2099,28 @@ async fn the_numbers_shown_are_the_ones_entered() {
         t == "the robot's mission"
     })
     .await;
-    let rows = page
-        .js("return [...document.querySelectorAll('#waypoint-table tbody tr')].map((tr) => [tr.cells[0].textContent, ...[...tr.querySelectorAll('input')].map((i) => i.value)])")
-        .await;
-    assert_eq!(
-        rows,
-        json!([
+    let names = "return [[...document.querySelectorAll('#waypoint-table tbody tr')].map((tr) => [tr.cells[0].textContent, ...[...tr.querySelectorAll('input')].map((i) => i.value)]),
+                         [0, 1, 2].map(window.waylink.scene.missionLabel), document.getElementById('path-state').textContent]";
+    let expected = json!([
+        [
             ["start", "200", "200"],
             ["0", "500.3", "196.4"],
             ["1", "700.1", "300.7"]
-        ]),
+        ],
+        ["start", "0", "1"],
+        "the robot's mission"
+    ]);
+    assert_eq!(
+        page.js(names).await,
+        expected,
         "the added start and the operator's numbers, at 0.1 mm"
     );
+    // The same after a reload: from what the daemon reports of the mission (the old page
+    // remembered the added start only until a reload, then numbered it 0).
+    page.load(&["emu", "twin"]).await;
+    page.open_panel("#waypoint-table").await;
+    page.wait_eq(names, 10, "the names after a reload", expected)
+        .await;
     // A dense plan: 35 waypoints 4 mm apart. Numbers that would overlap are left out; the
     // first and the last are written.
     let dense: String = (0..35)

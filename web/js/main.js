@@ -94,7 +94,19 @@ const mission = new MissionPanel({
 const planner = new Planner({ editor, board, store, robot: () => (fleet.get(fleet.picked)?.pose ? fleet.picked : null), onChange: changed, onPlaced: () => fleet.clearIdleTrails() });
 const params = new ParamsPanel({ api, board });
 const calibration = new CalibrationPanel({ api, board, arena: () => planner.arena, onApplied: (robot) => params.setRobot(robot) });
-const runs = new RunsPanel({ board, charts, onChange: changed });
+const runs = new RunsPanel({ board, charts, onChange: () => { placeCharts(); changed(); } });
+
+/** In one column (a phone: style.css sets `--one-column`), a replay is one timeline: the charts
+ * come up under the arena and its scrubber, before the side panel; otherwise they follow the
+ * side panel. Moved in the document, so that the focus goes in the order shown; the browser's
+ * scroll anchoring keeps what is on the screen in place. */
+function placeCharts() {
+  const oneColumn = getComputedStyle(document.documentElement).getPropertyValue('--one-column').trim() === '1';
+  const under = oneColumn && !$('replay-bar').hidden;
+  const [charts, side] = [$('charts'), $('side')];
+  if (under && charts.nextElementSibling !== side) side.before(charts);
+  if (!under && side.nextElementSibling !== charts) side.after(charts);
+}
 /** The name of the draft's waypoint `i`: as the robot's mission names it while the draft begins
  * at the mission's added start ("start", then the operator's own numbers). */
 function draftLabel(i) {
@@ -259,6 +271,7 @@ function frame(now) {
 }
 
 function resize() {
+  placeCharts();
   if (view.resize() && !tools.userView) fit();
   charts.draw(true);
   changed();

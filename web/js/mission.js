@@ -28,13 +28,11 @@ export class MissionPanel {
     this.robot = null;
     this.status = null;
     this.lastUpMs = null;
-    this.points = []; // the mission the robot holds
-    this.missionId = null;
+    this.hold(null);
     this.dropped = false; // the robot no longer holds the mission the page showed (it rebooted)
     this.reported = null; // the mission id the daemon's status last reported
     this.waiting = null; // { missionId, resolve, reject, timer } for "start from the robot"
     this.adopt = null; // the id of an upload from this page: its mission replaces the edit
-    this.added = null; // the id of an upload of this page to which the daemon added the start
     for (const name of ['start', 'pause', 'resume', 'stop']) $(name).onclick = () => this.press(name);
     $('banner-stop').onclick = () => this.press('stop');
     $('upload').onclick = () => this.press('upload');
@@ -52,8 +50,7 @@ export class MissionPanel {
     }
     $('start-from-robot').textContent = `Start ${name} from where it is`;
     this.status = null;
-    this.points = [];
-    this.missionId = null;
+    this.hold(null);
     this.reported = null; // the mission id the daemon's status last reported
     this.dropped = false;
     $('command-log').replaceChildren();
@@ -65,8 +62,7 @@ export class MissionPanel {
     try {
       const m = await api('GET', `/api/robots/${robot}/mission`);
       if (robot !== this.robot) return;
-      this.points = m.mission_id ? m.waypoints || [] : [];
-      this.missionId = m.mission_id;
+      this.hold(m);
       if (m.mission_id) this.dropped = false;
       const adopt = !!m.mission_id && m.mission_id === this.adopt;
       if (adopt) this.adopt = null;
@@ -74,6 +70,17 @@ export class MissionPanel {
     } catch (error) {
       this.board.show(`mission of ${robot}: ${error.message}`, 'command');
     }
+  }
+
+  /** Takes `report` (`GET …/mission`, or null for none) as the robot's mission: its id, its
+   * points, and whether the daemon added the robot's position as its start (`startAdded`:
+   * waypoint 0 is then "start" and the operator's own numbers follow), as the daemon says,
+   * after a reload too. */
+  hold(report) {
+    const id = report?.mission_id ?? null;
+    this.missionId = id;
+    this.points = id ? report.waypoints || [] : [];
+    this.startAdded = !!id && report.start_added === true;
   }
 
   /** Whether the draft is the robot's mission: `none` (no draft), `same`, `modified` (a
@@ -134,20 +141,8 @@ export class MissionPanel {
       const waypoints = this.editor.points;
       // Once uploaded, the edit becomes the robot's mission as it holds it (with the robot's
       // position first, if it was added).
-      this.adoptUpload(await api('PUT', `/api/robots/${this.robot}/mission${from}`, { waypoints }), waypoints);
+      this.adopt = (await api('PUT', `/api/robots/${this.robot}/mission${from}`, { waypoints })).mission_id;
     });
-  }
-
-  /** Takes the daemon's `answer` to an upload of `sent`: its mission will replace the edit,
-   * and whether the robot's position was added as its start is remembered. */
-  adoptUpload(answer, sent) {
-    this.adopt = answer.mission_id;
-    this.added = answer.waypoints === sent.length + 1 ? answer.mission_id : null;
-  }
-
-  /** True if the robot's mission begins with a start the daemon added (the robot's position). */
-  get startAdded() {
-    return !!this.missionId && this.added === this.missionId;
   }
 
   /** The waypoints the operator gave for the robot's mission (without an added start). */
@@ -160,7 +155,7 @@ export class MissionPanel {
     const waypoints = this.operatorPoints();
     return this.run(async () => {
       const answer = await api('PUT', `/api/robots/${this.robot}/mission?from=robot`, { waypoints });
-      this.adoptUpload(answer, waypoints);
+      this.adopt = answer.mission_id;
       await new Promise((resolve, reject) => {
         const timer = setTimeout(() => { this.waiting = null; reject(new Error('the upload did not finish within 30 s')); }, UPLOAD_WAIT_MS);
         this.waiting = { missionId: answer.mission_id, resolve, reject, timer };
@@ -197,8 +192,7 @@ export class MissionPanel {
     // taken for that.
     const reported = s?.mission ? s.mission.mission_id ?? null : undefined;
     if (status && this.reported && reported === null && this.missionId) {
-      this.points = [];
-      this.missionId = null;
+      this.hold(null);
       this.dropped = true;
     }
     if (status && reported !== undefined) this.reported = reported;

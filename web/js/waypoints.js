@@ -1,6 +1,7 @@
 // The waypoint table: x and y of each waypoint of the edit (shown to 0.1 mm), editable, with
 // insert, delete and reorder buttons; the selected waypoint's row is marked, and a row's inputs
-// select it. An edit that keeps the number of waypoints updates the cells in place, so the
+// select it. An edit that keeps the number of waypoints updates the cells (and the waypoints'
+// names: a start the daemon added is named once the robot's mission is known) in place, so the
 // focus stays where Tab takes it; one that changes it rebuilds the rows and keeps the focus on
 // the same cell (or button) of the same row.
 
@@ -11,9 +12,26 @@ export function shownMm(v) {
   return String(Math.round(v * 10) / 10);
 }
 
-function button(text, label, field, onclick, disabled = false) {
+/** The accessible names of a row's inputs and buttons (by the part of their `data-field` after
+ * the row), for waypoint `name`. */
+const NAMES = {
+  x: (name) => `waypoint ${name} x, mm`,
+  y: (name) => `waypoint ${name} y, mm`,
+  up: (name) => `↑ move waypoint ${name} up`,
+  down: (name) => `↓ move waypoint ${name} down`,
+  insert: (name) => `+ insert a waypoint after ${name}`,
+  delete: (name) => `× delete waypoint ${name}`,
+};
+
+/** Names row `tr` (its header cell and the accessible names of its fields) for waypoint `name`. */
+function nameRow(tr, name) {
+  if (tr.cells[0].textContent === name) return;
+  tr.cells[0].textContent = name;
+  for (const field of tr.querySelectorAll('[data-field]')) field.setAttribute('aria-label', NAMES[field.dataset.field.split('-')[1]](name));
+}
+
+function button(text, field, onclick, disabled = false) {
   const b = Object.assign(document.createElement('button'), { type: 'button', textContent: text, onclick, disabled });
-  b.setAttribute('aria-label', label);
   b.dataset.field = field;
   return b;
 }
@@ -32,6 +50,7 @@ export class WaypointTable {
     $('waypoint-empty').hidden = points.length > 0;
     if (this.shown?.length === points.length) {
       points.forEach((p, i) => {
+        nameRow(this.body.rows[i], this.label(i));
         for (const axis of ['x', 'y']) {
           const input = this.body.rows[i].querySelector(`[data-field="${i}-${axis}"]`);
           if (input.value !== shownMm(p[axis])) input.value = shownMm(p[axis]);
@@ -52,14 +71,9 @@ export class WaypointTable {
 
   row(p, i, count) {
     const tr = document.createElement('tr');
-    const index = document.createElement('th');
-    index.scope = 'row';
-    const name = this.label(i);
-    index.textContent = name;
-    tr.append(index);
+    tr.append(Object.assign(document.createElement('th'), { scope: 'row' }));
     for (const axis of ['x', 'y']) {
       const input = Object.assign(document.createElement('input'), { type: 'number', step: 'any', value: shownMm(p[axis]) });
-      input.setAttribute('aria-label', `waypoint ${name} ${axis}, mm`);
       input.dataset.field = `${i}-${axis}`;
       input.onfocus = () => { if (this.editor.selected !== i) this.editor.select(i); };
       input.onchange = () => {
@@ -74,12 +88,13 @@ export class WaypointTable {
     const actions = document.createElement('td');
     actions.className = 'actions';
     actions.append(
-      button('↑', `↑ move waypoint ${name} up`, `${i}-up`, () => this.editor.reorder(i, -1), i === 0),
-      button('↓', `↓ move waypoint ${name} down`, `${i}-down`, () => this.editor.reorder(i, 1), i === count - 1),
-      button('+', `+ insert a waypoint after ${name}`, `${i}-insert`, () => this.editor.insertAfter(i)),
-      button('×', `× delete waypoint ${name}`, `${i}-delete`, () => this.editor.remove(i)),
+      button('↑', `${i}-up`, () => this.editor.reorder(i, -1), i === 0),
+      button('↓', `${i}-down`, () => this.editor.reorder(i, 1), i === count - 1),
+      button('+', `${i}-insert`, () => this.editor.insertAfter(i)),
+      button('×', `${i}-delete`, () => this.editor.remove(i)),
     );
     tr.append(actions);
+    nameRow(tr, this.label(i));
     return tr;
   }
 }

@@ -182,6 +182,7 @@ pub async fn get_mission(
         "mission_id": mission.as_ref().map(|m| m.mission_id),
         "crc": mission.as_ref().map(|m| m.crc),
         "waypoints": mission.as_ref().map(|m| &m.waypoints),
+        "start_added": mission.as_ref().map(|m| m.start_added),
     })))
 }
 

@@ -981,7 +981,9 @@ impl LiveRig {
                 Output::Session { token, request } => {
                     let reply = match request {
                         SessionRequest::Upload(points) => SessionReply::Uploaded(
-                            self.core.upload(now, &points).map_err(|r| r.to_string()),
+                            self.core
+                                .upload(now, &points, false)
+                                .map_err(|r| r.to_string()),
                         ),
                         SessionRequest::Command(command) => match self.core.command(now, command) {
                             Ok(id) => {
@@ -1281,7 +1283,10 @@ impl Driven {
                 Output::Publish(_) => {}
                 Output::Session { token, request } => match request {
                     SessionRequest::Upload(points) => {
-                        let result = self.core.upload(now, &points).map_err(|e| e.to_string());
+                        let result = self
+                            .core
+                            .upload(now, &points, false)
+                            .map_err(|e| e.to_string());
                         self.vehicle
                             .on_reply(now, token, SessionReply::Uploaded(result));
                     }

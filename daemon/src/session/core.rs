@@ -973,8 +973,15 @@ impl SessionCore {
         }
     }
 
-    /// Starts uploading `points` (already validated as a path) and returns the mission id.
-    pub fn upload(&mut self, now: Millis, points: &[Point]) -> Result<MissionId, Refusal> {
+    /// Starts uploading `points` (already validated as a path) and returns the mission id;
+    /// `start_added` says that the first point is the robot's position, prepended by
+    /// [`Self::begin_at_robot`] (the mission report says so).
+    pub fn upload(
+        &mut self,
+        now: Millis,
+        points: &[Point],
+        start_added: bool,
+    ) -> Result<MissionId, Refusal> {
         self.set_now(now);
         let robot = self.require_connected()?;
         if points.len() > usize::from(robot.waypoint_capacity) {
@@ -1005,7 +1012,10 @@ impl SessionCore {
                     "no free mission id in {MISSION_ID_DRAWS} draws of the id source"
                 ))
             })?;
-        let mission = Arc::new(StoredMission::new(mission_id, points));
+        let mission = Arc::new(StoredMission {
+            start_added,
+            ..StoredMission::new(mission_id, points)
+        });
         self.known.insert(mission.clone());
         persist_mission(&mut self.out, mission.clone());
         self.notice = None;
@@ -1146,8 +1156,9 @@ impl SessionCore {
     }
 
     /// `points` beginning where the robot is: its position prepended as waypoint 0, unless it
-    /// already stands within the start distance of the first one (then `points` as given).
-    pub fn begin_at_robot(&self, mut points: Vec<Point>) -> Result<Vec<Point>, Refusal> {
+    /// already stands within the start distance of the first one (then `points` as given);
+    /// and whether it was prepended.
+    pub fn begin_at_robot(&self, mut points: Vec<Point>) -> Result<(Vec<Point>, bool), Refusal> {
         let robot = self.robot_position()?;
         let near = points
             .first()
@@ -1161,7 +1172,7 @@ impl SessionCore {
                 robot.x, robot.y
             ))
         })?;
-        Ok(points)
+        Ok((points, !near))
     }
 
     /// The mission the robot holds, if this daemon uploaded it and the session has it at hand.

@@ -428,10 +428,10 @@ impl Shell {
                 } else if from_robot {
                     self.core.begin_at_robot(points)
                 } else {
-                    Ok(points)
+                    Ok((points, false))
                 };
-                let uploaded = points.and_then(|points| {
-                    let id = self.core.upload(now, &points)?;
+                let uploaded = points.and_then(|(points, start_added)| {
+                    let id = self.core.upload(now, &points, start_added)?;
                     Ok((id, points.len()))
                 });
                 let _ = reply.send(uploaded);

@@ -66,6 +66,9 @@ const MIGRATIONS: &[&str] = &[
     );
     CREATE INDEX calibrations_by_robot ON calibrations (robot, id);
 ",
+    "
+    ALTER TABLE missions ADD COLUMN start_added INTEGER NOT NULL DEFAULT 0;
+",
 ];
 
 /// Schema version this build writes.
@@ -402,12 +405,13 @@ impl Database {
         let waypoints =
             serde_json::to_string(&mission.waypoints).map_err(|e| corrupt("waypoints", e))?;
         self.db.execute(
-            "INSERT OR REPLACE INTO missions (mission_id, crc, waypoints, created_at_ms) VALUES (?1, ?2, ?3, ?4)",
+            "INSERT OR REPLACE INTO missions (mission_id, crc, waypoints, created_at_ms, start_added) VALUES (?1, ?2, ?3, ?4, ?5)",
             params![
                 i64::from(mission.mission_id.get()),
                 i64::from(mission.crc.0),
                 waypoints,
-                at_ms as i64
+                at_ms as i64,
+                mission.start_added
             ],
         )?;
         Ok(())
@@ -418,12 +422,18 @@ impl Database {
         let row = self
             .db
             .query_row(
-                "SELECT crc, waypoints FROM missions WHERE mission_id = ?1",
+                "SELECT crc, waypoints, start_added FROM missions WHERE mission_id = ?1",
                 [i64::from(mission_id.get())],
-                |row| Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?)),
+                |row| {
+                    Ok((
+                        row.get::<_, i64>(0)?,
+                        row.get::<_, String>(1)?,
+                        row.get::<_, bool>(2)?,
+                    ))
+                },
             )
             .optional()?;
-        let Some((crc, waypoints)) = row else {
+        let Some((crc, waypoints, start_added)) = row else {
             return Ok(None);
         };
         Ok(Some(StoredMission {
@@ -431,6 +441,7 @@ impl Database {
             crc: Hex(crc as u32),
             waypoints: serde_json::from_str(&waypoints)
                 .map_err(|e| corrupt(&format!("mission {mission_id}"), e))?,
+            start_added,
         }))
     }
 
@@ -588,9 +599,14 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = vec![Point { x: 0.0, y: 0.0 }, Point { x: 100.0, y: 0.0 }];
         let mission = StoredMission::new(MissionId::new(0xdead_beef), &path);
+        let from_robot = StoredMission {
+            start_added: true,
+            ..StoredMission::new(MissionId::new(0xfeed), &path)
+        };
         let id = {
             let mut db = Database::open(&dir, None).unwrap();
             db.add_mission(&mission, 1).unwrap();
+            db.add_mission(&from_robot, 1).unwrap();
             let report = RunScorer::new(
                 RunId::new(5, 1),
                 "emu",
@@ -629,6 +645,7 @@ mod tests {
             mission.mission_id
         );
         assert_eq!(db.mission(mission.mission_id).unwrap(), Some(mission));
+        assert_eq!(db.mission(from_robot.mission_id).unwrap(), Some(from_robot));
         assert_eq!(db.mission(MissionId::new(1)).unwrap(), None);
         assert_eq!(
             db.uploads("emu").unwrap()[0].error.as_deref(),
@@ -682,7 +699,7 @@ mod tests {
     }
 
     #[test]
-    fn a_history_of_the_first_schema_gains_the_calibrations_and_keeps_its_runs() {
+    fn a_history_of_the_first_schema_is_migrated_and_keeps_what_it_held() {
         let dir = temp();
         std::fs::create_dir_all(&dir).unwrap();
         {
@@ -690,12 +707,21 @@ mod tests {
             db.execute_batch(MIGRATIONS[0]).unwrap();
             db.execute_batch(
                 "INSERT INTO link_events (robot, state, reason, at_ms) VALUES ('emu', 'lost', NULL, 1);
+                 INSERT INTO missions (mission_id, crc, waypoints, created_at_ms) VALUES (9, 4660, '[{\"x\":1.0,\"y\":2.0}]', 1);
                  PRAGMA user_version = 1;",
             )
             .unwrap();
         }
         let mut db = Database::open(&dir, None).unwrap();
         assert_eq!(db.link_events("emu").unwrap().len(), 1);
+        // A mission stored before the start was kept: its points as given.
+        let mission = StoredMission {
+            mission_id: MissionId::new(9),
+            crc: Hex(4660),
+            waypoints: vec![Point { x: 1.0, y: 2.0 }],
+            start_added: false,
+        };
+        assert_eq!(db.mission(MissionId::new(9)).unwrap(), Some(mission));
         let mut calibration = crate::calibration::core::tests::calibration(2);
         db.add_calibration(&mut calibration).unwrap();
         assert_eq!(db.calibrations("emu").unwrap(), [calibration]);
