@@ -107,6 +107,7 @@ function placeCharts() {
   if (under && charts.nextElementSibling !== side) side.before(charts);
   if (!under && side.nextElementSibling !== charts) side.after(charts);
 }
+
 /** The name of the draft's waypoint `i`: as the robot's mission names it while the draft begins
  * at the mission's added start ("start", then the operator's own numbers). */
 function draftLabel(i) {
