@@ -1222,7 +1222,10 @@ impl Driven {
                 Output::Publish(_) => {}
                 Output::Session { token, request } => match request {
                     SessionRequest::Upload(points) => {
-                        let result = self.core.upload(now, &points).map_err(|e| e.to_string());
+                        let result = self
+                            .core
+                            .upload(now, &points, false)
+                            .map_err(|e| e.to_string());
                         self.vehicle
                             .on_reply(now, token, SessionReply::Uploaded(result));
                     }
