@@ -162,14 +162,25 @@ pub fn repo_target() -> PathBuf {
 
 /// Polls `condition` every 20 ms until it holds, panicking with `what` after `timeout`.
 pub fn wait_until<T>(timeout: Duration, what: &str, mut condition: impl FnMut() -> Option<T>) -> T {
+    wait_seeing(timeout, what, || condition().ok_or("nothing"))
+}
+
+/// Polls `condition` every 20 ms until it gives `Ok`, panicking with `what` and the last `Err`
+/// it gave (what was seen instead) after `timeout`.
+pub fn wait_seeing<T, Seen: std::fmt::Display>(
+    timeout: Duration,
+    what: &str,
+    mut condition: impl FnMut() -> Result<T, Seen>,
+) -> T {
     let deadline = Instant::now() + timeout;
     loop {
-        if let Some(value) = condition() {
-            return value;
-        }
+        let seen = match condition() {
+            Ok(value) => return value,
+            Err(seen) => seen,
+        };
         assert!(
             Instant::now() < deadline,
-            "timed out after {timeout:?} waiting for {what}"
+            "timed out after {timeout:?} waiting for {what}; last seen: {seen}"
         );
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -327,8 +338,13 @@ impl Daemon {
         what: &str,
         mut condition: impl FnMut(&Value) -> bool,
     ) -> Value {
-        wait_until(timeout, &format!("{name} {what}"), || {
-            Some(self.robot(name)).filter(|s| condition(s))
+        wait_seeing(timeout, &format!("{name} {what}"), || {
+            let status = self.robot(name);
+            if condition(&status) {
+                Ok(status)
+            } else {
+                Err(status)
+            }
         })
     }
 }

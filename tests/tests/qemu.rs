@@ -123,7 +123,9 @@ async fn a_stop_halts_the_emulated_stm32f4_and_a_reset_interrupts_its_run() {
         s["mission"]["state"] == "running"
     });
     robot.system_reset();
-    let back = daemon.wait_robot("q", Duration::from_secs(15), "rebooted", |s| {
+    // On a loaded machine QEMU gets little CPU: the reboot and the handshake after it took
+    // longer than 15 s there once (3 s on a quiet one).
+    let back = daemon.wait_robot("q", Duration::from_secs(40), "rebooted", |s| {
         s["link"] == "connected" && s["robot"]["boot_id"] != booted
     });
     assert_eq!(back["mission"]["state"], "interrupted", "{back}");
