@@ -305,71 +305,12 @@ pub struct PeriodReport {
     pub completed: bool,
 }
 
-/// Where a [`Drive`] takes the sine and cosine of each new heading from.
-pub trait HeadingTrig {
-    /// `(sin θ, cos θ)`, bit for bit [`sin_cos`]`(theta)`.
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64);
-}
-
-/// Computes the sine and cosine at every turn: a board's choice, no memory spent.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Computed;
-
-impl HeadingTrig for Computed {
-    #[inline]
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
-        sin_cos(theta)
-    }
-}
-
-/// Slots of [`Remembered`].
-const REMEMBERED_SLOTS: usize = 64;
-
-/// Remembers the sine and cosine of recent headings, 64 slots chosen by the heading's bits
-/// (1.5 KiB): the simulator's choice. A robot holding a line turns back and forth between
-/// a few headings, and the same bits give the same [`sin_cos`], so a remembered pair is the
-/// one computing it would give. On the paper's paths about three turns in four find theirs
-/// (two in three with 16 slots; the rest are headings not met before, so more slots do not
-/// help).
-#[derive(Debug, Clone, Copy)]
-pub struct Remembered {
-    slots: [(u64, f64, f64); REMEMBERED_SLOTS],
-}
-
-impl Default for Remembered {
-    fn default() -> Self {
-        let (sin, cos) = sin_cos(0.0);
-        Self {
-            slots: [(0.0f64.to_bits(), sin, cos); REMEMBERED_SLOTS],
-        }
-    }
-}
-
-impl HeadingTrig for Remembered {
-    #[inline]
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
-        let bits = theta.to_bits();
-        let slot =
-            &mut self.slots[((bits ^ (bits >> 17) ^ (bits >> 31)) as usize) % REMEMBERED_SLOTS];
-        if slot.0 != bits {
-            let (sin, cos) = sin_cos(theta);
-            *slot = (bits, sin, cos);
-        }
-        (slot.1, slot.2)
-    }
-}
-
-/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose. `T`
-/// gives the sine and cosine of each new heading ([`Computed`] unless chosen otherwise).
+/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
 #[derive(Debug, Clone)]
-pub struct Drive<T = Computed> {
-    trig: T,
+pub struct Drive {
     params: RobotParams,
     beta: f64,
-    wheels: WheelSteps,
-    pose: Pose,
-    cos_theta: f64,
-    sin_theta: f64,
+    odometry: Odometry,
     target: usize,
     accumulators: [f64; 2],
     per_tick: [f64; 2],
@@ -379,33 +320,19 @@ pub struct Drive<T = Computed> {
 }
 
 impl Drive {
-    /// A drive at `pose` with the first target P_w1.
+    /// A drive at `pose` (its heading wrapped to (−π, π]) with the first target P_w1.
     pub fn new(params: RobotParams, pose: Pose) -> Self {
-        Self::with_trig(params, pose, Computed)
-    }
-}
-
-impl<T: HeadingTrig + Clone> Drive<T> {
-    /// A drive at `pose` with the first target P_w1, taking each new heading's sine and
-    /// cosine from `trig`.
-    pub fn with_trig(params: RobotParams, pose: Pose, trig: T) -> Self {
-        let mut drive = Self {
-            trig,
+        Self {
             params,
             beta: params.step_angle(),
-            wheels: WheelSteps::new(&params),
-            pose,
-            cos_theta: 1.0,
-            sin_theta: 0.0,
+            odometry: Odometry::new(&params, wrapped(pose)),
             target: 1,
             accumulators: [0.0; 2],
             per_tick: [0.0; 2],
             pipeline: [WheelCommand::default(); MAX_COMMAND_DELAY as usize + 1],
             pipeline_head: 0,
             steps: [0; 2],
-        };
-        drive.set_pose(pose);
-        drive
+        }
     }
 
     /// The parameters in use.
@@ -415,24 +342,20 @@ impl<T: HeadingTrig + Clone> Drive<T> {
 
     /// Replaces the parameters (between missions); pending motion is discarded.
     pub fn set_params(&mut self, params: RobotParams) {
-        let (pose, steps, target) = (self.pose, self.steps, self.target);
-        *self = Self::with_trig(params, pose, self.trig.clone());
+        let (pose, steps, target) = (self.pose(), self.steps, self.target);
+        *self = Self::new(params, pose);
         self.steps = steps;
         self.target = target;
     }
 
     /// The dead-reckoned pose.
     pub fn pose(&self) -> Pose {
-        self.pose
+        self.odometry.pose()
     }
 
-    /// Overwrites the dead-reckoned pose.
+    /// Overwrites the dead-reckoned pose (its heading wrapped to (−π, π]).
     pub fn set_pose(&mut self, pose: Pose) {
-        self.pose = Pose {
-            theta: wrap_angle(pose.theta),
-            ..pose
-        };
-        (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
+        self.odometry.set_pose(wrapped(pose));
     }
 
     /// The current target index.
@@ -445,9 +368,12 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         self.steps
     }
 
-    /// Starts over at the first target P_w1.
+    /// Starts over at the first target P_w1, with the heading's sine and cosine computed
+    /// afresh from it (they are carried by rotation from turn to turn, see [`Odometry`]), so a
+    /// run from a pose drives the same whatever the runs before it turned.
     pub fn restart(&mut self) {
         self.target = 1;
+        self.set_pose(self.pose());
         self.halt();
     }
 
@@ -463,7 +389,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     /// The period's [`tick`](Self::tick)s follow; none do once the report says `completed`.
     #[inline(always)]
     pub fn begin_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
-        let pose = self.pose;
+        let pose = self.pose();
         let previous_target = self.target;
         self.target = select_target(&pose, path, self.target, self.params.d_t);
         let Some(target_point) = path.waypoint(self.target) else {
@@ -479,13 +405,8 @@ impl<T: HeadingTrig + Clone> Drive<T> {
                 completed: true,
             };
         };
-        let (command, error) = command_for(
-            &pose,
-            self.cos_theta,
-            self.sin_theta,
-            target_point,
-            &self.params,
-        );
+        let (sin_theta, cos_theta) = self.odometry.sin_cos;
+        let (command, error) = command_for(&pose, cos_theta, sin_theta, target_point, &self.params);
         let slots = self.params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
         // The next slot of the ring, without a division: pipeline_head < slots.
@@ -546,7 +467,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     fn take_steps(&mut self, [right, left]: [i32; 2]) {
         self.steps[0] += i64::from(right);
         self.steps[1] += i64::from(left);
-        self.integrate(right, left);
+        self.odometry.step(right, left);
     }
 
     /// Runs one whole control period along `path`: [`begin_period`](Self::begin_period) and
@@ -617,60 +538,82 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         }
         report
     }
+}
 
-    /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
-    /// from the start of the tick (see [`WheelSteps::motion`]).
-    #[inline]
-    fn integrate(&mut self, right: i32, left: i32) {
-        let (advance, turn) = self.wheels.motion(right, left);
-        self.pose.x += advance * self.cos_theta;
-        self.pose.y += advance * self.sin_theta;
-        if turn != 0.0 {
-            self.pose.theta = wrap_angle(self.pose.theta + turn);
-            (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
-        }
+/// The pose with its heading wrapped to (−π, π].
+fn wrapped(pose: Pose) -> Pose {
+    Pose {
+        theta: wrap_angle(pose.theta),
+        ..pose
     }
 }
 
-/// What one step of each wheel moves the axle midpoint: the dead reckoning's geometry.
+/// What one tick's steps move the axle midpoint (eqs 3 and 31), for one pair of steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepMotion {
+    /// v·Δt, mm.
+    advance: f64,
+    /// ω·Δt, rad.
+    turn: f64,
+    /// sin and cos of `turn`, which rotate the heading's sine and cosine by it.
+    sin_turn: f64,
+    cos_turn: f64,
+}
+
+/// The dead reckoning's geometry: the motion of each of the nine pairs of steps a tick can
+/// take (−1, 0 or +1 a wheel), computed once.
 #[derive(Debug, Clone, Copy)]
 struct WheelSteps {
-    /// Half the rim travel per step, right and left, mm.
-    half: [f64; 2],
-    /// Turn per step, right and left: rim travel / w_T, rad.
-    turn: [f64; 2],
+    /// Indexed by `(right + 1) · 3 + (left + 1)`.
+    motions: [StepMotion; 9],
 }
 
 impl WheelSteps {
+    /// v·Δt = (s_1·n_1 + s_2·n_2)/2, ω·Δt = (s_1·n_1 − s_2·n_2)/w_T with s_j a wheel's rim
+    /// travel per step, for steps n_1, n_2 (right, left); for equal wheels step/2·(n_1+n_2)
+    /// and step·(n_1−n_2)/w_T bit for bit, since every product is ±s or 0 and the sums exact.
     fn new(params: &RobotParams) -> Self {
         let [right, left] = params.wheel_steps();
+        let half = [right / 2.0, left / 2.0];
+        let turn = [right / params.track_width, left / params.track_width];
         Self {
-            half: [right / 2.0, left / 2.0],
-            turn: [right / params.track_width, left / params.track_width],
+            motions: core::array::from_fn(|index| {
+                let right = f64::from(index as i32 / 3 - 1);
+                let left = f64::from(index as i32 % 3 - 1);
+                let turn = turn[0] * right - turn[1] * left;
+                let (sin_turn, cos_turn) = sin_cos(turn);
+                StepMotion {
+                    advance: half[0] * right + half[1] * left,
+                    turn,
+                    sin_turn,
+                    cos_turn,
+                }
+            }),
         }
     }
 
-    /// Eqs 3 and 31 for one tick's steps (−1, 0 or +1 each): the advance, mm, and the turn,
-    /// rad. (v·Δt = (s_1·n_1 + s_2·n_2)/2, ω·Δt = (s_1·n_1 − s_2·n_2)/w_T with s_j a wheel's
-    /// rim travel per step; for equal wheels step/2·(n_1+n_2) and step·(n_1−n_2)/w_T bit for
-    /// bit, since every product is ±s or 0 and the sums exact.)
+    /// The motion of one tick's steps, −1, 0 or +1 each.
     #[inline]
-    fn motion(&self, right: i32, left: i32) -> (f64, f64) {
-        let (right, left) = (f64::from(right), f64::from(left));
-        (
-            self.half[0] * right + self.half[1] * left,
-            self.turn[0] * right - self.turn[1] * left,
-        )
+    fn motion(&self, right: i32, left: i32) -> &StepMotion {
+        &self.motions[((right + 1) * 3 + left + 1) as usize]
     }
 }
 
-/// Dead reckoning from steps alone (eqs 3, 31), for a pose kept beside the drive's own, such
+/// Dead reckoning from steps (eqs 3, 31): the drive's own pose, and one kept beside it such
 /// as the true pose of a slipping robot.
+///
+/// The Euler step of eq 31 needs cos θ and sin θ of the heading at every tick with a step.
+/// They are kept with the pose and, when a tick turns the robot by ω·Δt, rotated by that
+/// angle, whose sine and cosine the [`WheelSteps`] computed once: four multiplications and
+/// two additions instead of a `sincos` (in software `f64` on a Cortex-M4F, about 600
+/// instructions against 4 800). The rotated pair follows θ to within rounding, about
+/// 10⁻¹⁶ per turn (the tests bound the drift over 10⁵ turns); [`set_pose`](Self::set_pose)
+/// computes it afresh from θ.
 #[derive(Debug, Clone, Copy)]
 pub struct Odometry {
     pose: Pose,
     wheels: WheelSteps,
-    /// `sin_cos(pose.theta)`, recomputed when θ's bits change.
+    /// (sin θ, cos θ), carried by rotation from the last [`set_pose`](Self::set_pose).
     sin_cos: (f64, f64),
 }
 
@@ -689,21 +632,30 @@ impl Odometry {
         self.pose
     }
 
-    /// One tick with the given wheel steps.
+    /// Overwrites the pose; the heading's sine and cosine are computed from it.
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = pose;
+        self.sin_cos = sin_cos(pose.theta);
+    }
+
+    /// One tick with the given wheel steps (−1, 0 or +1 each): the position advanced along
+    /// the heading at the tick's start, then the heading turned.
     #[inline]
     pub fn step(&mut self, right: i32, left: i32) {
         if right == 0 && left == 0 {
             return;
         }
-        let (advance, turn) = self.wheels.motion(right, left);
+        let motion = self.wheels.motion(right, left);
         let (sin, cos) = self.sin_cos;
-        self.pose.x += advance * cos;
-        self.pose.y += advance * sin;
-        let theta = wrap_angle(self.pose.theta + turn);
-        if theta.to_bits() != self.pose.theta.to_bits() {
-            self.sin_cos = sin_cos(theta);
+        self.pose.x += motion.advance * cos;
+        self.pose.y += motion.advance * sin;
+        if motion.turn != 0.0 {
+            self.pose.theta = wrap_angle(self.pose.theta + motion.turn);
+            self.sin_cos = (
+                sin * motion.cos_turn + cos * motion.sin_turn,
+                cos * motion.cos_turn - sin * motion.sin_turn,
+            );
         }
-        self.pose.theta = theta;
     }
 }
 
@@ -1111,7 +1063,7 @@ mod tests {
         let mut drive = Drive::new(params, Pose::default());
         let mut odometry = Odometry::new(&params, Pose::default());
         for _ in 0..1000 {
-            drive.integrate(1, 1);
+            drive.odometry.step(1, 1);
             odometry.step(1, 1);
         }
         let turn = 1000.0 * 0.13 * 0.01 / 54.0;
@@ -1167,11 +1119,11 @@ mod tests {
     #[test]
     fn eq31_one_wheel_step_turns_and_advances_half_a_step() {
         let mut drive = Drive::new(p(), Pose::default());
-        drive.integrate(1, 0);
+        drive.odometry.step(1, 0);
         assert!(close(drive.pose().x, 0.065));
         assert!(close(drive.pose().theta, 0.13 / 54.0));
         // θ from the start of the tick: the next advance uses the new heading.
-        drive.integrate(1, 1);
+        drive.odometry.step(1, 1);
         assert!(close(drive.pose().y, 0.13 * (0.13f64 / 54.0).sin()));
     }
 
@@ -1278,11 +1230,11 @@ mod tests {
         ];
         let mut drive = Drive::new(p(), Pose::default());
         for _ in 0..3000 {
+            let (sin, cos) = drive.odometry.sin_cos;
             let report = drive.run_period(&path);
             if report.completed {
                 return;
             }
-            let (sin, cos) = sin_cos(report.pose.theta);
             let expected = pose_error(&report.pose, cos, sin, path[report.target]);
             assert_eq!(report.error, Some(expected));
         }
@@ -1360,7 +1312,7 @@ mod tests {
                             theta: 0.2,
                         };
                         let mut by_tick = Drive::new(params, start);
-                        let mut by_step = Drive::with_trig(params, start, Remembered::default());
+                        let mut by_step = Drive::new(params, start);
                         for _ in 0..20_000 / ticks_per_period {
                             let mut ticked = std::vec::Vec::new();
                             let a = by_tick.run_period_observed(&path[..], |right, left| {
@@ -1375,10 +1327,7 @@ mod tests {
                             assert_eq!(a, b);
                             assert_eq!(ticked, stepped);
                             assert_eq!(bits(by_tick.pose()), bits(by_step.pose()));
-                            assert_eq!(
-                                (by_tick.sin_theta, by_tick.cos_theta),
-                                (by_step.sin_theta, by_step.cos_theta)
-                            );
+                            assert_eq!(by_tick.odometry.sin_cos, by_step.odometry.sin_cos);
                             assert_eq!(by_tick.steps(), by_step.steps());
                             compared += 1;
                             if a.completed {
@@ -1394,43 +1343,65 @@ mod tests {
     }
 
     #[test]
-    fn remembered_sines_and_cosines_are_the_computed_ones() {
-        let mut remembered = Remembered::default();
-        let mut angle = -PI;
-        // Sweeps over (−π, π] several times, back and forth, in steps that collide in slots.
-        for sweep in 0..6 {
-            for i in 0..5000 {
-                let theta = if sweep % 2 == 0 {
-                    angle + f64::from(i) * 0.000_125_7
-                } else {
-                    angle - f64::from(i) * 0.000_125_7
-                };
-                let got = remembered.sin_cos(theta);
-                let want = sin_cos(theta);
-                assert_eq!(
-                    (got.0.to_bits(), got.1.to_bits()),
-                    (want.0.to_bits(), want.1.to_bits())
-                );
+    fn each_pair_of_steps_moves_as_the_formula_says() {
+        // Unequal wheels, so that no two pairs share a motion by symmetry.
+        let params = RobotParams {
+            right_wheel_diameter: 41.3,
+            left_wheel_diameter: 40.9,
+            ..p()
+        };
+        let wheels = WheelSteps::new(&params);
+        let [right_step, left_step] = params.wheel_steps();
+        for right in -1..=1 {
+            for left in -1..=1 {
+                let (r, l) = (f64::from(right), f64::from(left));
+                let motion = wheels.motion(right, left);
+                let turn = right_step / params.track_width * r - left_step / params.track_width * l;
+                assert_eq!(motion.advance, right_step / 2.0 * r + left_step / 2.0 * l);
+                assert_eq!(motion.turn, turn);
+                assert_eq!((motion.sin_turn, motion.cos_turn), sin_cos(turn));
             }
-            angle = -angle;
         }
-        assert_eq!(remembered.sin_cos(0.0), sin_cos(0.0));
-        assert_eq!(
-            remembered.sin_cos(-0.0).0.to_bits(),
-            sin_cos(-0.0).0.to_bits()
-        );
+        assert!(wheels.motion(1, 1).turn > 0.0 && wheels.motion(1, 0).advance > 0.0);
     }
 
     #[test]
-    fn the_heading_trigonometry_kept_is_that_of_the_pose() {
-        let path = [Point { x: 0.0, y: 0.0 }, Point { x: -300.0, y: 10.0 }];
-        let mut drive = Drive::new(p(), Pose::default());
-        for _ in 0..500 {
-            drive.run_period(&path);
-            let (sin, cos) = sin_cos(drive.pose().theta);
-            assert_eq!((drive.sin_theta, drive.cos_theta), (sin, cos));
+    fn the_rotated_heading_stays_with_the_pose_and_a_restart_computes_it_afresh() {
+        // 400 000 ticks of steps drawn at random (pivots, single wheels, unequal wheels so
+        // that straight steps turn too): the rotated pair and θ's sum drift apart by their
+        // rounding alone (1.2·10⁻¹² after 355 000 turns), far below anything the control law
+        // could tell (10⁻⁹ mm a metre away).
+        let params = RobotParams {
+            right_wheel_diameter: 41.3,
+            left_wheel_diameter: 40.9,
+            ..p()
+        };
+        let mut odometry = Odometry::new(&params, Pose::default());
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let (mut worst, mut turns) = (0.0f64, 0);
+        for tick in 0..400_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let (right, left) = ((state % 3) as i32 - 1, ((state >> 8) % 3) as i32 - 1);
+            let theta = odometry.pose().theta;
+            odometry.step(right, left);
+            turns += usize::from(odometry.pose().theta != theta);
+            if tick % 1000 == 0 {
+                let (sin, cos) = sin_cos(odometry.pose().theta);
+                let (kept_sin, kept_cos) = odometry.sin_cos;
+                worst = worst
+                    .max((kept_sin - sin).abs())
+                    .max((kept_cos - cos).abs());
+            }
         }
-        assert!(drive.pose().theta.abs() > 1.0, "{:?}", drive.pose());
+        assert!(turns > 300_000, "{turns} turns");
+        assert!(worst > 0.0 && worst < 1e-11, "drift {worst:e}");
+        let mut drive = Drive::new(params, odometry.pose());
+        drive.odometry = odometry;
+        drive.restart();
+        assert_eq!(drive.odometry.sin_cos, sin_cos(odometry.pose().theta));
+        assert_eq!(drive.pose(), odometry.pose());
     }
 
     /// The stall detector's test as written before the arctangent was skipped, for comparison.

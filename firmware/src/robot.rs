@@ -27,7 +27,7 @@ use waylink_protocol::{
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
 use crate::clock::{RobotClock, TelemetrySchedule};
-use crate::control::{Drive, PeriodReport, Pose, Remembered, Stall, StallDetector};
+use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
 use crate::params::{ParamError, RobotParams};
 
@@ -108,9 +108,7 @@ struct FailsafeReport {
 pub struct Firmware<const N: usize> {
     config: FirmwareConfig,
     boot_id: u32,
-    /// The drive, remembering recent headings' sines and cosines as the simulator does: the
-    /// same bits, a quarter of the turning ticks' `sincos` calls.
-    drive: Drive<Remembered>,
+    drive: Drive,
     receiver: MissionReceiver<N>,
     state: MissionState,
     deduper: CommandDeduper,
@@ -160,7 +158,7 @@ impl<const N: usize> Firmware<N> {
     fn built(config: FirmwareConfig, ids: &mut impl BootIdSource) -> Self {
         Self {
             boot_id: ids.boot_id(),
-            drive: Drive::with_trig(config.params, config.start_pose, Remembered::default()),
+            drive: Drive::new(config.params, config.start_pose),
             receiver: MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS),
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),

@@ -11,7 +11,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use waylink_firmware::control::{Drive, Odometry, Remembered, Stall, StallDetector, Waypoints};
+use waylink_firmware::control::{Drive, Odometry, Stall, StallDetector, Waypoints};
 use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
 use waylink_firmware::params::RobotParams;
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
@@ -226,7 +226,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     let params = &config.params;
     let period = params.period();
     let max_periods = (config.time_limit_s / period).ceil() as u64;
-    let mut drive = Drive::with_trig(*params, config.start, Remembered::default());
+    let mut drive = Drive::new(*params, config.start);
     let realism = config.realism;
     let ideal = realism.is_ideal();
     let true_start = Pose {
@@ -749,12 +749,15 @@ mod tests {
     }
 
     #[test]
-    fn the_rectangle_scores_as_recorded_before_the_event_driven_loop() {
+    fn the_rectangle_scores_as_recorded() {
         // `robot-emulator sim --json --path rectangle` (and with `--slip-right 0.04
         // --slip-left 0.01 --start-error 5,-3,0.05 --seed 7`), printed by the tick-by-tick
-        // simulator before the event-driven loop and the metrics' kept segments.
-        let ideal = r#"{"avg_cross_track_error_mm":4.3450254158561314,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":2.8150215395290052,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"max_cross_track_error_mm":26.97841175876789,"path_length_mm":1341.0796482897458,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
-        let slipping = r#"{"avg_cross_track_error_mm":37.959519285648035,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":39.877850943153,"avg_velocity_error_mm_s":2.691386841900248,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.25732799459144,"y":226.79664083972503},"final_true_pose":{"theta":-2.328370492364931,"x":153.53800702783627,"y":450.21973099472393},"max_cross_track_error_mm":152.5117185911501,"path_length_mm":1307.0198036097272,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
+        // simulator before the event-driven loop and the metrics' kept segments (which left
+        // every bit as it was), and again when the heading's sine and cosine came to be
+        // carried by rotation (`control::Odometry`), which moved the last digits (by 10⁻¹¹ mm
+        // or less) and no step.
+        let ideal = r#"{"avg_cross_track_error_mm":4.345025415834661,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":2.8150215395065996,"avg_velocity_error_mm_s":2.6913868418998383,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.257327994678,"y":226.7966408397279},"final_true_pose":{"theta":-1.540592714587181,"x":199.257327994678,"y":226.7966408397279},"max_cross_track_error_mm":26.97841175881112,"path_length_mm":1341.0796482896653,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
+        let slipping = r#"{"avg_cross_track_error_mm":37.95951928564531,"avg_measured_velocity_error_100ms_mm_s":2.7006954594672306,"avg_measured_velocity_error_mm_s":8.945099752439202,"avg_path_distance_mm":39.87785094312202,"avg_velocity_error_mm_s":2.6913868418998383,"duration_s":34.335,"final_pose":{"theta":-1.540592714587181,"x":199.257327994678,"y":226.7966408397279},"final_true_pose":{"theta":-2.328370492364931,"x":153.53800702798225,"y":450.21973099468465},"max_cross_track_error_mm":152.51171859119512,"path_length_mm":1307.0198036095437,"reached_all_waypoints":true,"reference_length_mm":1400.0,"samples":6867,"stalled":null,"ticks":34335,"waypoints_reached":4}"#;
         let slip = slip_with_start_error();
         for (realism, recorded) in [(Realism::default(), ideal), (slip, slipping)] {
             let config = SimConfig {

@@ -117,14 +117,16 @@ mod tests {
         let tuning = Tuning::new(paths::trapezoid(), SimConfig::default());
         let front = feasible(optimise(&tuning, &settings, &|_, _| {}).front());
         // `robot-emulator tune --json --evaluations 200 --particles 20`, printed before the
-        // event-driven simulator and the objectives-only scoring.
+        // event-driven simulator and the objectives-only scoring, and again when the heading's
+        // sine and cosine came to be carried by rotation (`control::Odometry`), which moved
+        // the last digits (by about 10⁻¹¹) and nothing else.
         let recorded = [
-            [5.311240298236911, 0.5868038899047471],
-            [5.32718589177074, 0.5862370698266061],
-            [5.3296085538897335, 0.5833049091019392],
-            [5.343787809403005, 0.5815435830111774],
-            [5.361650451780297, 0.5807612664874858],
-            [5.366862321942568, 0.580369550433641],
+            [5.311240298210456, 0.5868038899047477],
+            [5.327185891743219, 0.5862370698266064],
+            [5.329608553862319, 0.5833049091019394],
+            [5.343787809375952, 0.5815435830111775],
+            [5.361650451754105, 0.5807612664874864],
+            [5.366862321915688, 0.5803695504336416],
         ];
         assert_eq!(front.iter().map(|s| s.f).collect::<Vec<_>>(), recorded);
         // The tick-by-tick loop with every metric kept finds the same front, variables and all.
