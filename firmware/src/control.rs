@@ -681,14 +681,19 @@ pub struct Stall {
 ///
 /// This catches the law's singular case (docs/CONTROL.md, "Stalls"): a target exactly behind
 /// the robot gives ω = 0 and, with v_min = 0, v = 0, so the robot stands still for ever.
+///
+/// "Better aimed" compares |θ_e| = |atan2(y_e, x_e)| with the best so far, less 0.01 rad, as
+/// computed. Its decisions are made with a few products of the two errors' vectors wherever
+/// they are sure (everywhere but within about 10⁻⁹ rad of a bound), and with the arctangents
+/// only there: the same decisions as comparing the arctangents every time, without their cost
+/// (about 3 300 instructions in software `f64` on a Cortex-M4F).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StallDetector {
     timeout_ms: u64,
     target: usize,
     best_distance: f64,
-    best_heading: f64,
-    /// The heading error's vector when `best_heading` was taken from it.
-    best_aim: Option<Aim>,
+    /// The best aimed error toward this target, `None` before its first observation.
+    best: Option<BestAim>,
     since_ms: u64,
 }
 
@@ -704,6 +709,17 @@ struct Aim {
     margin: f64,
 }
 
+/// What the vectors tell of an angle against a bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    /// Surely above the bound, as computed.
+    Above,
+    /// Surely below it.
+    Below,
+    /// Within about 10⁻⁹ rad of it: the arctangents decide.
+    Unsure,
+}
+
 impl Aim {
     fn of(error: &PoseError) -> Self {
         Self {
@@ -713,20 +729,104 @@ impl Aim {
         }
     }
 
-    /// Whether |θ_e| of `error`, computed with `atan2`, is surely above this aim's |θ_e|
-    /// less [`STALL_PROGRESS_RAD`], as computed: the arctangent is not needed to know the
-    /// error is no better aimed. With δ the angle from this aim `a` to the error's
+    /// |θ_e|, as `atan2(y_e, x_e).abs()` computes it (`atan2` is odd in y, bit for bit).
+    fn heading(&self) -> f64 {
+        libm::atan2(self.y, self.x)
+    }
+
+    /// The side of |θ_e| of `error`, computed with `atan2`, against this aim's |θ_e| less
+    /// [`STALL_PROGRESS_RAD`], as computed. With δ the angle from this aim `a` to the error's
     /// `e` = (x_e, |y_e|), both in the upper half-plane, `cross + tan(0.01)·dot` is
-    /// |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to rounding (a few 10⁻¹⁶ of |a||e|); above
-    /// 10⁻⁹ |a||e|, δ is above −0.01 rad by about 10⁻⁹ rad, far more than the arctangents' and
-    /// the subtraction's errors (a few 10⁻¹⁶ rad). Closer to the bound, or at zero length, the
-    /// answer is "not sure".
+    /// |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to rounding (a few 10⁻¹⁶ of |a||e|). Beyond
+    /// 10⁻⁹ |a||e| either way, δ is beyond −0.01 rad by about 10⁻⁹ rad, far more than the
+    /// arctangents' and the subtraction's errors (a few 10⁻¹⁶ rad), provided δ + 0.01 stays
+    /// in (−π, π]: so it does when this aim's |θ_e| is at least 0.01 rad (the caller's
+    /// [`BestAim::improvable`]), since δ ≥ −π and |θ_e| ≤ π. Closer to the bound, or at zero
+    /// length, the answer is [`Side::Unsure`].
     #[inline]
-    fn surely_not_better(&self, error: &PoseError) -> bool {
+    fn side_of(&self, error: &PoseError) -> Side {
         let (x, y) = (error.x, error.y.abs());
         let cross = self.x * y - self.y * x;
         let dot = self.x * x + self.y * y;
-        cross + TAN_STALL_PROGRESS * dot > self.margin * error.distance
+        let sine = cross + TAN_STALL_PROGRESS * dot;
+        let margin = self.margin * error.distance;
+        if sine > margin {
+            Side::Above
+        } else if sine < -margin {
+            Side::Below
+        } else {
+            Side::Unsure
+        }
+    }
+
+    /// The side of this aim's |θ_e| against [`STALL_PROGRESS_RAD`]: `y − tan(0.01)·x` is
+    /// |a|·sin(|θ_e| − 0.01 rad)/cos(0.01 rad) up to rounding, positive for |θ_e| in
+    /// (0.01, π], negative below; sure beyond 10⁻⁹ |a|, as in [`side_of`](Self::side_of).
+    #[inline]
+    fn side_of_progress(&self) -> Side {
+        let sine = self.y - TAN_STALL_PROGRESS * self.x;
+        if sine > self.margin {
+            Side::Above
+        } else if sine < -self.margin {
+            Side::Below
+        } else {
+            Side::Unsure
+        }
+    }
+}
+
+/// The best aimed error so far.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BestAim {
+    aim: Aim,
+    /// Its |θ_e| from `atan2`, once computed (only near a bound is it needed).
+    heading: Option<f64>,
+    /// Whether its |θ_e| is at least [`STALL_PROGRESS_RAD`]: below, the bound it sets is
+    /// negative and no error can be better aimed.
+    improvable: bool,
+}
+
+impl BestAim {
+    /// `error` as the best aim, with its |θ_e| if already computed.
+    fn of(error: &PoseError, heading: Option<f64>) -> Self {
+        let aim = Aim::of(error);
+        let mut best = Self {
+            aim,
+            heading,
+            improvable: false,
+        };
+        best.improvable = match (heading, aim.side_of_progress()) {
+            (Some(heading), _) => heading >= STALL_PROGRESS_RAD,
+            (None, Side::Above) => true,
+            (None, Side::Below) => false,
+            (None, Side::Unsure) => best.heading() >= STALL_PROGRESS_RAD,
+        };
+        best
+    }
+
+    /// Its |θ_e|, computed once.
+    fn heading(&mut self) -> f64 {
+        *self.heading.get_or_insert_with(|| self.aim.heading())
+    }
+
+    /// Whether `error` is better aimed by [`STALL_PROGRESS_RAD`] (|θ_e| at most this one's
+    /// less that, as computed), and its |θ_e| if that took computing.
+    #[inline]
+    fn bettered_by(&mut self, error: &PoseError) -> (bool, Option<f64>) {
+        if !self.improvable {
+            return (false, None);
+        }
+        match self.aim.side_of(error) {
+            Side::Above => (false, None),
+            Side::Below => (true, None),
+            Side::Unsure => {
+                let heading = Aim::of(error).heading();
+                (
+                    heading <= self.heading() - STALL_PROGRESS_RAD,
+                    Some(heading),
+                )
+            }
+        }
     }
 }
 
@@ -737,8 +837,7 @@ impl StallDetector {
             timeout_ms,
             target: usize::MAX,
             best_distance: f64::INFINITY,
-            best_heading: f64::INFINITY,
-            best_aim: None,
+            best: None,
             since_ms: 0,
         }
     }
@@ -760,22 +859,14 @@ impl StallDetector {
         if closer {
             self.best_distance = error.distance;
         }
-        // Once the best heading is under STALL_PROGRESS_RAD, the bound below is negative and
-        // no |θ_e| can reach it: the answer is known without the arctangent. So it is when
-        // the error is surely no better aimed than the best by that much (a few products).
-        let aimed = self.best_heading >= STALL_PROGRESS_RAD
-            && !self
-                .best_aim
-                .is_some_and(|best| best.surely_not_better(error))
-            && {
-                let heading = error.theta().abs();
-                let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
-                if aimed {
-                    self.best_heading = heading;
-                    self.best_aim = Some(Aim::of(error));
-                }
-                aimed
-            };
+        // The first observation is the best aim so far (the bound was +∞).
+        let (aimed, heading) = self
+            .best
+            .as_mut()
+            .map_or((true, None), |best| best.bettered_by(error));
+        if aimed {
+            self.best = Some(BestAim::of(error, heading));
+        }
         if closer || aimed {
             self.since_ms = now_ms;
             return None;
@@ -1449,6 +1540,64 @@ mod tests {
         }
     }
 
+    /// The detector's best |θ_e| (+∞ before the first observation).
+    fn best_heading(detector: &StallDetector) -> f64 {
+        detector
+            .best
+            .map_or(f64::INFINITY, |mut best| best.heading())
+    }
+
+    #[test]
+    fn a_best_aim_near_the_progress_bound_decides_as_its_arctangent() {
+        // Best aims at 0.01 rad give or take from 10⁻¹⁸ to 10⁻³ rad, or well under it, then
+        // errors dead ahead, just off it, or nearly behind (where the vectors' test would
+        // mistake the angle for one beyond −π from a best under 0.01 rad): better aimed
+        // exactly when the best's |θ_e| is 0.01 rad or more and the error is ahead.
+        let error = |angle: f64, distance: f64| PoseError {
+            x: distance * angle.cos(),
+            y: distance * angle.sin(),
+            distance,
+        };
+        let (mut compared, mut aimed) = (0, 0);
+        for exponent in 3..=18 {
+            let offset = 10f64.powi(-exponent);
+            for best_angle in [
+                0.01,
+                0.01 + offset,
+                0.01 - offset,
+                0.01 + 3.0 * offset,
+                0.002,
+            ] {
+                for distance in [300.0, 0.4, 1e4] {
+                    for angle in [0.0, 1e-15, -1e-12, PI - 0.004] {
+                        let mut detector = StallDetector::new(500);
+                        let mut plain = PlainStallDetector::new();
+                        for (now, e) in [
+                            (0, error(best_angle, distance)),
+                            (1000, error(angle, distance)),
+                        ] {
+                            assert_eq!(
+                                detector.observe(now, 1, &e).map(|s| s.stalled_ms),
+                                plain.observe(now, 1, &e)
+                            );
+                            assert_eq!(
+                                best_heading(&detector).to_bits(),
+                                plain.best_heading.to_bits(),
+                                "best {best_angle}, angle {angle}"
+                            );
+                        }
+                        compared += 1;
+                        aimed += usize::from(detector.since_ms == 1000);
+                    }
+                }
+            }
+        }
+        assert!(
+            aimed > compared / 4 && aimed < compared * 3 / 4,
+            "{aimed} of {compared}"
+        );
+    }
+
     #[test]
     fn the_arctangent_skipped_near_the_bound_changes_no_decision() {
         // A best aim at each of many angles, then errors aimed at that angle less 0.01 rad,
@@ -1479,7 +1628,7 @@ mod tests {
                             plain.observe(now, 1, e)
                         );
                         assert_eq!(
-                            detector.best_heading.to_bits(),
+                            best_heading(&detector).to_bits(),
                             plain.best_heading.to_bits(),
                             "best {best_angle}, offset {offset}"
                         );
@@ -1523,19 +1672,19 @@ mod tests {
                 y: distance * libm::sin(heading),
                 distance,
             };
-            let before = detector.best_heading;
+            let before = best_heading(&detector);
             let found = detector.observe(tick, target, &error);
             assert_eq!(
                 found.map(|s| s.stalled_ms),
                 plain.observe(tick, target, &error)
             );
             assert_eq!(
-                detector.best_heading.to_bits(),
+                best_heading(&detector).to_bits(),
                 plain.best_heading.to_bits()
             );
             assert_eq!(detector.since_ms, plain.since_ms);
             stalls += usize::from(found.is_some());
-            updates += usize::from(detector.best_heading != before);
+            updates += usize::from(best_heading(&detector) != before);
         }
         assert!(
             stalls > 100 && updates > 100,
