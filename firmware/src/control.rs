@@ -112,18 +112,49 @@ pub fn wrap_angle(angle: f64) -> f64 {
 pub fn select_target<W: Waypoints + ?Sized>(
     pose: &Pose,
     path: &W,
-    mut target: usize,
+    target: usize,
     d_t: f64,
 ) -> usize {
-    let d_t2 = d_t * d_t;
+    select(pose, path, target, d_t * d_t).0
+}
+
+/// [`select_target`] with d_T² given, returning the offset to the new target too (`None`
+/// once the last waypoint is reached), which the pose error reuses.
+#[inline]
+fn select<W: Waypoints + ?Sized>(
+    pose: &Pose,
+    path: &W,
+    mut target: usize,
+    d_t_squared: f64,
+) -> (usize, Option<Offset>) {
     while let Some(p) = path.waypoint(target) {
-        let (dx, dy) = (p.x - pose.x, p.y - pose.y);
-        if dx * dx + dy * dy > d_t2 {
-            break;
+        let offset = Offset::between(pose, p);
+        if offset.squared > d_t_squared {
+            return (target, Some(offset));
         }
         target += 1;
     }
-    target
+    (target, None)
+}
+
+/// The offset from the robot to a target, mm, and its square, mm².
+#[derive(Debug, Clone, Copy)]
+struct Offset {
+    dx: f64,
+    dy: f64,
+    squared: f64,
+}
+
+impl Offset {
+    #[inline]
+    fn between(pose: &Pose, target: Point) -> Self {
+        let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+        Self {
+            dx,
+            dy,
+            squared: dx * dx + dy * dy,
+        }
+    }
 }
 
 /// Tracking error in the robot frame (eqs 5–6).
@@ -160,20 +191,62 @@ impl PoseError {
 /// Eqs 5–6, with `cos θ` and `sin θ` of the pose given (the caller keeps them cached).
 #[inline]
 pub fn pose_error(pose: &Pose, cos_theta: f64, sin_theta: f64, target: Point) -> PoseError {
-    let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+    error_at(cos_theta, sin_theta, Offset::between(pose, target))
+}
+
+/// Eqs 5–6 for the offset to the target.
+#[inline]
+fn error_at(cos_theta: f64, sin_theta: f64, offset: Offset) -> PoseError {
+    let Offset { dx, dy, squared } = offset;
     PoseError {
         x: cos_theta * dx + sin_theta * dy,
         y: -sin_theta * dx + cos_theta * dy,
-        distance: libm::sqrt(dx * dx + dy * dy),
+        distance: libm::sqrt(squared),
+    }
+}
+
+/// The parameters as steps 1–6 of a period use them, with the products of parameters they
+/// need computed once: the same bits as computing each product every period, without its
+/// cost (a software `f64` multiplication is about 90 instructions on a Cortex-M4F).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Law {
+    /// The parameters.
+    pub params: RobotParams,
+    /// d_T², mm² (eq 8).
+    d_t_squared: f64,
+    /// k2·v_r and k3·v_r (eq 7).
+    k2_v_r: f64,
+    k3_v_r: f64,
+    /// w_T/2, mm: (w_T/2)·ω is w_T·ω/2 bit for bit (halving is exact).
+    half_track_width: f64,
+    /// The motor-limited rim speed a, mm/s (eq 17).
+    motor_speed_limit: f64,
+    /// T_lag, s.
+    period: f64,
+}
+
+impl Law {
+    /// The law of `params`.
+    pub fn new(params: RobotParams) -> Self {
+        Self {
+            params,
+            d_t_squared: params.d_t * params.d_t,
+            k2_v_r: params.k2 * params.v_r,
+            k3_v_r: params.k3 * params.v_r,
+            half_track_width: params.track_width / 2.0,
+            motor_speed_limit: params.motor_speed_limit(),
+            period: params.period(),
+        }
     }
 }
 
 /// Eq 7, the Kanayama tracking law, errors in mm: returns (v_c, ω_c).
 #[inline]
-pub fn kanayama(error: &PoseError, p: &RobotParams) -> (f64, f64) {
+pub fn kanayama(error: &PoseError, law: &Law) -> (f64, f64) {
+    let p = &law.params;
     let (cos_e, sin_e) = error.cos_sin_theta();
     let v = p.v_r * cos_e + p.k1 * error.x;
-    let omega = p.omega_r + p.k2 * p.v_r * error.y + p.k3 * p.v_r * sin_e;
+    let omega = p.omega_r + law.k2_v_r * error.y + law.k3_v_r * sin_e;
     (v, omega)
 }
 
@@ -192,9 +265,9 @@ pub fn user_limits(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
 /// Eqs 17–24, the motor limit: if v + |w_T ω / 2| exceeds a, scales both by a/S, which keeps
 /// the curvature (eq 23 with "− v_im").
 #[inline]
-pub fn motor_limit(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
-    let a = p.motor_speed_limit();
-    let s = v + (p.track_width * omega / 2.0).abs();
+pub fn motor_limit(v: f64, omega: f64, law: &Law) -> (f64, f64) {
+    let a = law.motor_speed_limit;
+    let s = v + (law.half_track_width * omega).abs();
     if s > a {
         scale_to_limit(v, omega, a, s)
     } else {
@@ -259,20 +332,32 @@ pub struct WheelCommand {
 
 /// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26. Returns the
 /// command and the tracking error it answers.
-#[inline(always)]
+#[inline]
 pub fn command_for(
     pose: &Pose,
     cos_theta: f64,
     sin_theta: f64,
     target: Point,
-    p: &RobotParams,
+    law: &Law,
 ) -> (WheelCommand, PoseError) {
-    let error = pose_error(pose, cos_theta, sin_theta, target);
-    let (v, omega) = kanayama(&error, p);
+    command_at(cos_theta, sin_theta, Offset::between(pose, target), law)
+}
+
+/// [`command_for`] for the offset to the target.
+#[inline(always)]
+fn command_at(
+    cos_theta: f64,
+    sin_theta: f64,
+    offset: Offset,
+    law: &Law,
+) -> (WheelCommand, PoseError) {
+    let p = &law.params;
+    let error = error_at(cos_theta, sin_theta, offset);
+    let (v, omega) = kanayama(&error, law);
     let (v, omega) = user_limits(v, omega, p);
-    let (v, omega) = motor_limit(v, omega, p);
+    let (v, omega) = motor_limit(v, omega, law);
     let (w1, w2) = wheel_speeds(v, omega, p);
-    let period = p.period();
+    let period = law.period;
     let command = WheelCommand {
         v,
         omega,
@@ -308,7 +393,7 @@ pub struct PeriodReport {
 /// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
 #[derive(Debug, Clone)]
 pub struct Drive {
-    params: RobotParams,
+    law: Law,
     beta: f64,
     odometry: Odometry,
     target: usize,
@@ -323,7 +408,7 @@ impl Drive {
     /// A drive at `pose` (its heading wrapped to (−π, π]) with the first target P_w1.
     pub fn new(params: RobotParams, pose: Pose) -> Self {
         Self {
-            params,
+            law: Law::new(params),
             beta: params.step_angle(),
             odometry: Odometry::new(&params, wrapped(pose)),
             target: 1,
@@ -337,7 +422,7 @@ impl Drive {
 
     /// The parameters in use.
     pub fn params(&self) -> &RobotParams {
-        &self.params
+        &self.law.params
     }
 
     /// Replaces the parameters (between missions); pending motion is discarded.
@@ -391,8 +476,9 @@ impl Drive {
     pub fn begin_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
         let pose = self.pose();
         let previous_target = self.target;
-        self.target = select_target(&pose, path, self.target, self.params.d_t);
-        let Some(target_point) = path.waypoint(self.target) else {
+        let (target, offset) = select(&pose, path, self.target, self.law.d_t_squared);
+        self.target = target;
+        let Some(offset) = offset else {
             self.halt();
             return PeriodReport {
                 pose,
@@ -406,8 +492,9 @@ impl Drive {
             };
         };
         let (sin_theta, cos_theta) = self.odometry.sin_cos;
-        let (command, error) = command_for(&pose, cos_theta, sin_theta, target_point, &self.params);
-        let slots = self.params.command_delay as usize + 1;
+        let (command, error) = command_at(cos_theta, sin_theta, offset, &self.law);
+        let params = &self.law.params;
+        let slots = params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
         // The next slot of the ring, without a division: pipeline_head < slots.
         let next = if self.pipeline_head + 1 == slots {
@@ -417,14 +504,14 @@ impl Drive {
         };
         let applied = self.pipeline[next];
         self.pipeline_head = next;
-        match self.params.increment {
+        match params.increment {
             IncrementMode::PerPeriod => {
                 self.accumulators[0] += applied.dtheta_right;
                 self.accumulators[1] += applied.dtheta_left;
                 self.per_tick = [0.0; 2];
             }
             IncrementMode::PerTick => {
-                let n = f64::from(self.params.ticks_per_period);
+                let n = f64::from(params.ticks_per_period);
                 self.per_tick = [applied.dtheta_right / n, applied.dtheta_left / n];
             }
         }
@@ -441,11 +528,15 @@ impl Drive {
     }
 
     /// One stepper tick of the period begun last: eqs 27–31. Returns the steps taken, right
-    /// and left (−1, 0 or +1 each).
+    /// and left (−1, 0 or +1 each). With [`IncrementMode::PerPeriod`] the per-tick increment
+    /// is +0.0 and is not added: adding it would leave every accumulator as it is (they are
+    /// never −0.0, see [`run_period_stepped`](Self::run_period_stepped)).
     #[inline]
     pub fn tick(&mut self) -> [i32; 2] {
-        self.accumulators[0] += self.per_tick[0];
-        self.accumulators[1] += self.per_tick[1];
+        if self.law.params.increment == IncrementMode::PerTick {
+            self.accumulators[0] += self.per_tick[0];
+            self.accumulators[1] += self.per_tick[1];
+        }
         let steps = self.stepper_ticks();
         if steps != [0, 0] {
             self.take_steps(steps);
@@ -489,7 +580,7 @@ impl Drive {
         if report.completed {
             return report;
         }
-        for _ in 0..self.params.ticks_per_period {
+        for _ in 0..self.law.params.ticks_per_period {
             let [right, left] = self.tick();
             report.steps[0] += right;
             report.steps[1] += left;
@@ -518,8 +609,8 @@ impl Drive {
         if report.completed {
             return report;
         }
-        let per_period = self.params.increment == IncrementMode::PerPeriod;
-        for _ in 0..self.params.ticks_per_period {
+        let per_period = self.law.params.increment == IncrementMode::PerPeriod;
+        for _ in 0..self.law.params.ticks_per_period {
             if !per_period {
                 self.accumulators[0] += self.per_tick[0];
                 self.accumulators[1] += self.per_tick[1];
@@ -1088,7 +1179,7 @@ mod tests {
             y: 10.0 * theta_e.tan(),
             distance: 10.0 / theta_e.cos(),
         };
-        let (v, w) = kanayama(&e, &p());
+        let (v, w) = kanayama(&e, &Law::new(p()));
         // x_e = 10, y_e = 10 tan 0.1 = 1.00335, θ_e = 0.1:
         // v = 40 cos 0.1 + 0.0247·10 = 39.800 + 0.247 = 40.047
         assert!(close(v, 40.0 * 0.1f64.cos() + 0.247));
@@ -1119,9 +1210,9 @@ mod tests {
     fn eqs17_24_motor_limit_scales_both_and_keeps_curvature() {
         let params = p();
         // Paper's numbers: S = 41 + 27·0.747 = 61.17 < 65, no change.
-        assert_eq!(motor_limit(41.0, 0.747, &params), (41.0, 0.747));
+        assert_eq!(motor_limit(41.0, 0.747, &Law::new(params)), (41.0, 0.747));
         // S = 60 + 27·1 = 87 > 65: scale by 65/87.
-        let (v, w) = motor_limit(60.0, -1.0, &params);
+        let (v, w) = motor_limit(60.0, -1.0, &Law::new(params));
         assert!(close(v, 60.0 * 65.0 / 87.0));
         assert!(close(w, -65.0 / 87.0));
         assert!(close(v / w, -60.0));

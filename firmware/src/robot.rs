@@ -96,6 +96,26 @@ impl Default for FirmwareConfig {
     }
 }
 
+/// The velocities that one wheel step per control period measures (eqs 3 and 31), from the
+/// parameters in use: computed when they change, since each takes a division or two in
+/// software `f64` and the metrics and the telemetry need them every period.
+#[derive(Debug, Clone, Copy)]
+struct StepRates {
+    /// mm/s per step, both wheels summed: `RobotParams::step_velocity`.
+    linear: f64,
+    /// rad/s per step of the right wheel less the left's: step / w_T / T_lag.
+    angular: f64,
+}
+
+impl StepRates {
+    fn of(params: &RobotParams) -> Self {
+        Self {
+            linear: params.step_velocity(),
+            angular: params.step_size / params.track_width / params.period(),
+        }
+    }
+}
+
 /// A failsafe that fired and is reported again when the ground is heard from.
 #[derive(Debug, Clone, Copy)]
 struct FailsafeReport {
@@ -109,6 +129,7 @@ pub struct Firmware<const N: usize> {
     config: FirmwareConfig,
     boot_id: u32,
     drive: Drive,
+    step_rates: StepRates,
     receiver: MissionReceiver<N>,
     state: MissionState,
     deduper: CommandDeduper,
@@ -159,6 +180,7 @@ impl<const N: usize> Firmware<N> {
         Self {
             boot_id: ids.boot_id(),
             drive: Drive::new(config.params, config.start_pose),
+            step_rates: StepRates::of(&config.params),
             receiver: MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS),
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),
@@ -348,6 +370,10 @@ impl<const N: usize> Firmware<N> {
     /// resends the command and gets the same answer) and the newest telemetry, events last;
     /// the frame to be queued is the newest, and goes itself if it is needed least.
     pub fn transmit(&mut self, link: &mut impl LinkTx) {
+        if self.outbox.is_empty() {
+            // Most calls: nothing to send, and no frame buffer to clear.
+            return;
+        }
         let mut buf = [0u8; MAX_FRAME_LEN];
         while !self.outbox.is_empty() && link.ready() {
             let message = self.outbox.remove(0);
@@ -497,6 +523,7 @@ impl<const N: usize> Firmware<N> {
             (Command::SetParams(params), _) => match self.drive.params().with_controller(&params) {
                 Ok(params) => {
                     self.drive.set_params(params);
+                    self.step_rates = StepRates::of(&params);
                     self.phase = 0;
                     AckResult::Done
                 }
@@ -578,9 +605,8 @@ impl<const N: usize> Firmware<N> {
         let Some(report) = self.period.take() else {
             return;
         };
-        let params = *self.drive.params();
-        let step_velocity = params.step_velocity();
-        let v_meas = step_velocity * f64::from(report.steps[0] + report.steps[1]);
+        let v_meas = self.step_rates.linear * f64::from(report.steps[0] + report.steps[1]);
+        let v_r = self.drive.params().v_r;
         let position = crate::Point {
             x: report.pose.x,
             y: report.pose.y,
@@ -592,7 +618,7 @@ impl<const N: usize> Firmware<N> {
             report.target,
             report.applied.v,
             Some(v_meas),
-            params.v_r,
+            v_r,
         );
         self.last_period = Some(report);
         let Some(error) = report.error else {
@@ -659,12 +685,11 @@ impl<const N: usize> Firmware<N> {
 
     fn telemetry(&self) -> Telemetry {
         let pose = self.drive.pose();
-        let params = self.drive.params();
         let (command, steps) = match (&self.last_period, self.state) {
             (Some(report), MissionState::Running) => (report.applied, report.steps),
             _ => Default::default(),
         };
-        let step_velocity = params.step_velocity();
+        let rates = self.step_rates;
         let total = self.drive.steps();
         let mission = self.receiver.mission();
         Telemetry {
@@ -676,9 +701,8 @@ impl<const N: usize> Firmware<N> {
             },
             v_cmd: command.v as f32,
             omega_cmd: command.omega as f32,
-            v_meas: (step_velocity * f64::from(steps[0] + steps[1])) as f32,
-            omega_meas: (params.step_size / params.track_width / params.period()
-                * f64::from(steps[0] - steps[1])) as f32,
+            v_meas: (rates.linear * f64::from(steps[0] + steps[1])) as f32,
+            omega_meas: (rates.angular * f64::from(steps[0] - steps[1])) as f32,
             target_index: if mission.is_empty() {
                 0
             } else {
