@@ -257,7 +257,8 @@ pub fn user_limits(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
     let omega = if omega == 0.0 {
         0.0
     } else {
-        omega.signum() * omega.abs().clamp(p.omega_min, p.omega_max)
+        // signum(ω)·x is x with ω's sign, exactly: copysign, without the multiplication.
+        omega.abs().clamp(p.omega_min, p.omega_max).copysign(omega)
     };
     (v, omega)
 }
@@ -303,16 +304,20 @@ pub fn body_velocity(w1: f64, w2: f64, p: &RobotParams) -> (f64, f64) {
 
 /// Eqs 28–29, both ways: a wheel steps forward when its accumulator reaches β, backward when
 /// it reaches −β, at most once per tick. Returns the step (−1, 0, +1).
+///
+/// One comparison decides most ticks (no step): |θ_j| ≥ β, with β > 0, is θ_j ≥ β or
+/// θ_j ≤ −β, and then the sign tells which (a comparison costs about 40 instructions in
+/// software `f64`, the absolute value and the sign a bit each).
 #[inline]
 pub fn stepper_tick(accumulator: &mut f64, beta: f64) -> i32 {
-    if *accumulator >= beta {
+    if !(accumulator.abs() >= beta) {
+        0
+    } else if accumulator.is_sign_positive() {
         *accumulator -= beta;
         1
-    } else if *accumulator <= -beta {
+    } else {
         *accumulator += beta;
         -1
-    } else {
-        0
     }
 }
 
