@@ -134,6 +134,8 @@ pub struct Firmware<const N: usize> {
     state: MissionState,
     deduper: CommandDeduper,
     encoder: FrameEncoder,
+    /// The frame being handed to the link, kept so that no call begins by clearing it.
+    frame: [u8; MAX_FRAME_LEN],
     decoder: FrameDecoder<GroundMessage>,
     ground: Liveness,
     outbox: Vec<RobotMessage, { OUTBOX_LIMIT + 1 }>,
@@ -185,6 +187,7 @@ impl<const N: usize> Firmware<N> {
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),
             encoder: FrameEncoder::with_version(config.protocol_version),
+            frame: [0; MAX_FRAME_LEN],
             decoder: FrameDecoder::with_version(config.protocol_version),
             ground: Liveness::new(config.failsafe_timeout_ms),
             outbox: Vec::new(),
@@ -370,16 +373,11 @@ impl<const N: usize> Firmware<N> {
     /// resends the command and gets the same answer) and the newest telemetry, events last;
     /// the frame to be queued is the newest, and goes itself if it is needed least.
     pub fn transmit(&mut self, link: &mut impl LinkTx) {
-        if self.outbox.is_empty() {
-            // Most calls: nothing to send, and no frame buffer to clear.
-            return;
-        }
-        let mut buf = [0u8; MAX_FRAME_LEN];
         while !self.outbox.is_empty() && link.ready() {
             let message = self.outbox.remove(0);
             // Every message fits a frame (the protocol's tests check each kind at its
             // largest); one that did not would be dropped, not sent torn.
-            if let Ok(frame) = self.encoder.encode(&message, &mut buf) {
+            if let Ok(frame) = self.encoder.encode(&message, &mut self.frame) {
                 link.send(frame);
             }
         }

@@ -86,10 +86,22 @@ pub struct Frame<M> {
 }
 
 /// Builds wire frames and numbers them.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct FrameEncoder {
     version: u8,
     next_seq: u8,
+    /// Where each raw frame is built before COBS: kept, so that no frame begins by clearing
+    /// 254 bytes (about 120 instructions on a Cortex-M4).
+    raw: [u8; MAX_RAW_LEN],
+}
+
+impl core::fmt::Debug for FrameEncoder {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FrameEncoder")
+            .field("version", &self.version)
+            .field("next_seq", &self.next_seq)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Default for FrameEncoder {
@@ -109,6 +121,7 @@ impl FrameEncoder {
         Self {
             version,
             next_seq: 0,
+            raw: [0; MAX_RAW_LEN],
         }
     }
 
@@ -119,7 +132,7 @@ impl FrameEncoder {
         message: &M,
         out: &'b mut [u8; MAX_FRAME_LEN],
     ) -> Result<&'b [u8], EncodeError> {
-        let len = encode_frame(self.version, self.next_seq, message, out)?;
+        let len = encode_into(self.version, self.next_seq, message, &mut self.raw, out)?;
         self.next_seq = self.next_seq.wrapping_add(1);
         Ok(&out[..len])
     }
@@ -132,7 +145,17 @@ pub fn encode_frame<M: Serialize>(
     message: &M,
     out: &mut [u8; MAX_FRAME_LEN],
 ) -> Result<usize, EncodeError> {
-    let mut raw = [0u8; MAX_RAW_LEN];
+    encode_into(version, seq, message, &mut [0; MAX_RAW_LEN], out)
+}
+
+/// [`encode_frame`], building the raw frame in `raw`.
+fn encode_into<M: Serialize>(
+    version: u8,
+    seq: u8,
+    message: &M,
+    raw: &mut [u8; MAX_RAW_LEN],
+    out: &mut [u8; MAX_FRAME_LEN],
+) -> Result<usize, EncodeError> {
     raw[0] = version;
     raw[1] = seq;
     let body_len = postcard::to_slice(

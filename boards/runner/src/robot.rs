@@ -78,14 +78,19 @@ pub fn run(link: &mut impl Link) -> ! {
                 break;
             }
             with(|robot| robot.receive(robot.robot_ms(), &buf[..received]));
-        }
-        let now = with(|robot| robot.robot_ms());
-        if now != polled {
-            polled = now;
-            if let Some(now) = now {
-                with(|robot| robot.poll(now));
+            // Fewer than a slice: the link had no more (a byte arriving since keeps the next
+            // pass from sleeping).
+            if received < buf.len() {
+                break;
             }
         }
+        with(|robot| {
+            let now = robot.robot_ms();
+            if polled != Some(now) {
+                polled = Some(now);
+                robot.poll(now);
+            }
+        });
         with(|robot| robot.transmit(link));
         #[cfg(feature = "measure")]
         crate::meter::passed(started);
