@@ -127,7 +127,7 @@ impl waylink_board_runner::Link for Link {
         count
     }
 
-    fn pending(&self) -> bool {
-        self.written() != self.read
+    fn backlog(&self) -> bool {
+        (self.written() + RING - self.read) % RING >= RING / 2
     }
 }

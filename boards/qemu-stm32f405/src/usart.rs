@@ -9,7 +9,10 @@ use stm32f4::stm32f405::{self as pac, interrupt};
 use waylink_board_runner::firmware::LinkTx;
 
 /// Received bytes the main loop has not taken yet: 44 ms at 115200 baud.
-static RECEIVED: Mutex<RefCell<Deque<u8, 512>>> = Mutex::new(RefCell::new(Deque::new()));
+static RECEIVED: Mutex<RefCell<Deque<u8, RING>>> = Mutex::new(RefCell::new(Deque::new()));
+
+/// The ring's bytes.
+const RING: usize = 512;
 
 /// USART3, owned by the main loop (its receive interrupt reads only SR and DR).
 pub struct Link {
@@ -63,8 +66,8 @@ impl waylink_board_runner::Link for Link {
         })
     }
 
-    fn pending(&self) -> bool {
-        critical_section::with(|cs| !RECEIVED.borrow_ref(cs).is_empty())
+    fn backlog(&self) -> bool {
+        critical_section::with(|cs| RECEIVED.borrow_ref(cs).len() >= RING / 2)
     }
 }
 

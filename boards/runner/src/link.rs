@@ -8,7 +8,9 @@ pub trait Link: LinkTx {
     /// Moves received bytes into `buf`, oldest first; returns how many (0 when none wait).
     fn receive(&mut self, buf: &mut [u8]) -> usize;
 
-    /// Whether received bytes wait: the main loop sleeps only when none do. Called with
-    /// interrupts masked, so that a byte arriving after it still wakes the sleep.
-    fn pending(&self) -> bool;
+    /// Whether so many received bytes wait that they should be taken before the next tick
+    /// (the main loop otherwise takes them once per tick): a receive buffer at least half
+    /// full. Called with interrupts masked, so that a byte arriving after it still wakes
+    /// the sleep.
+    fn backlog(&self) -> bool;
 }

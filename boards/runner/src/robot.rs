@@ -1,6 +1,7 @@
 //! The firmware in its static, the tick and the main loop.
 
 use core::cell::RefCell;
+use core::sync::atomic::{AtomicBool, Ordering};
 
 use critical_section::Mutex;
 use static_cell::StaticCell;
@@ -22,6 +23,9 @@ static STORAGE: StaticCell<Robot> = StaticCell::new();
 
 /// The firmware, shared by the tick interrupt and the main loop; `None` until [`boot`].
 static ROBOT: Mutex<RefCell<Option<&'static mut Robot>>> = Mutex::new(RefCell::new(None));
+
+/// Set by every [`tick`], cleared by the main loop's pass that follows it.
+static TICKED: AtomicBool = AtomicBool::new(false);
 
 /// Boots the firmware: builds it into its static storage and shares it with [`tick`] and
 /// [`run`]. Panics, so the robot stops at boot, if a parameter of `config` is out of its
@@ -56,20 +60,28 @@ pub fn tick(steppers: &mut impl Steppers) {
     }
     #[cfg(not(feature = "measure"))]
     with(|robot| robot.tick(steppers));
+    TICKED.store(true, Ordering::Relaxed);
 }
 
-/// The main loop, forever: sleeps until an interrupt (the tick, a received byte) unless
-/// bytes wait, hands what arrived to the firmware in slices of at most one frame, polls its
-/// timers once per millisecond of robot time, and transmits what it queued.
+/// The main loop, forever: a pass after every tick (sooner if the link's received bytes
+/// cannot wait, [`Link::backlog`]) hands what arrived to the firmware in slices of at most
+/// one frame, polls its timers once per millisecond of robot time, and transmits what it
+/// queued. Between passes the core sleeps; an interrupt that neither ticked nor filled the
+/// link's buffer (a received byte) sends it back to sleep, so the bytes of a millisecond are
+/// taken in one pass, as a DMA ring gives them, not one pass each.
 pub fn run(link: &mut impl Link) -> ! {
     let mut buf = [0u8; 256];
     let mut polled = None;
     loop {
-        cortex_m::interrupt::free(|_| {
-            if !link.pending() {
+        // Checked with interrupts masked, so that one arriving after the check still ends
+        // the sleep; it runs once they are unmasked, and the loop checks again.
+        while !cortex_m::interrupt::free(|_| {
+            let due = TICKED.swap(false, Ordering::Relaxed) || link.backlog();
+            if !due {
                 cortex_m::asm::wfi();
             }
-        });
+            due
+        }) {}
         #[cfg(feature = "measure")]
         let started = crate::meter::start();
         loop {
