@@ -59,10 +59,14 @@ impl RobotClock {
 /// When telemetry is due: every `1000 / hz` ms of link time, never more than once per poll,
 /// and never catching up on frames a late poll missed. The due time is kept in `f64` as it
 /// is defined, and beside it as the first whole millisecond at or after it, so that a poll
-/// before it costs an integer comparison.
+/// before it costs an integer comparison. When the interval is a whole number of
+/// milliseconds (50 Hz: 20 ms) every due time below 2^53 is a whole number too, and the next
+/// one is found in integers.
 #[derive(Debug, Clone, Copy)]
 pub struct TelemetrySchedule {
     interval_ms: f64,
+    /// `interval_ms` when it is a whole number, else 0.
+    whole_ms: u64,
     next_ms: f64,
     /// `⌈next_ms⌉`: for a whole `now` below 2^53, `now as f64 >= next_ms` exactly when
     /// `now >= due_ms`.
@@ -72,8 +76,14 @@ pub struct TelemetrySchedule {
 impl TelemetrySchedule {
     /// Telemetry at `hz` frames per second (clamped to 1–200), the first frame due at once.
     pub fn new(hz: u16) -> Self {
+        let hz = hz.clamp(1, 200);
         Self {
-            interval_ms: 1000.0 / f64::from(hz.clamp(1, 200)),
+            interval_ms: 1000.0 / f64::from(hz),
+            whole_ms: if 1000 % hz == 0 {
+                u64::from(1000 / hz)
+            } else {
+                0
+            },
             next_ms: 0.0,
             due_ms: 0,
         }
@@ -85,6 +95,14 @@ impl TelemetrySchedule {
     pub fn poll(&mut self, now: u64) -> bool {
         if now < self.due_ms && now < EXACT {
             return false;
+        }
+        // A whole interval, and `now` and the next due time below 2^53: `next_ms` is
+        // `due_ms` (a whole number, its own ceiling), `now` is not before it, and the `f64`
+        // sum and maximum below are exact, so these integer ones are the same.
+        if self.whole_ms > 0 && now < EXACT && self.due_ms < EXACT - self.whole_ms {
+            self.due_ms = (self.due_ms + self.whole_ms).max(now);
+            self.next_ms = self.due_ms as f64;
+            return true;
         }
         let now_ms = now as f64;
         if now_ms < self.next_ms {
