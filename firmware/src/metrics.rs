@@ -10,7 +10,7 @@ use crate::control::{Point, Waypoints};
 /// Distance from `p` to the infinite line through `a` and `b` (to `a` if they coincide), mm.
 #[inline]
 pub fn cross_track_error(p: Point, a: Point, b: Point) -> f64 {
-    Segment::new(a, b).line_distance(p)
+    Line::new(a, b).distance(p)
 }
 
 #[inline]
@@ -29,17 +29,49 @@ pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
     Segment::new(a, b).distance(p)
 }
 
+/// The line from `a` to `b`, with what the distance to it needs: all a cross-track error
+/// takes of a segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Line {
+    a: Point,
+    dx: f64,
+    dy: f64,
+    length_squared: f64,
+    length: f64,
+}
+
+impl Line {
+    #[inline]
+    fn new(a: Point, b: Point) -> Self {
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        let length_squared = dx * dx + dy * dy;
+        Self {
+            a,
+            dx,
+            dy,
+            length_squared,
+            length: libm::sqrt(length_squared),
+        }
+    }
+
+    /// Distance from `p` to the infinite line (to `a` if it has no length), mm.
+    #[inline]
+    fn distance(&self, p: Point) -> f64 {
+        let (a, dx, dy) = (self.a, self.dx, self.dy);
+        if self.length == 0.0 {
+            return distance(p, a);
+        }
+        ((p.x - a.x) * dy - (p.y - a.y) * dx).abs() / self.length
+    }
+}
+
 /// A segment of a path, from `a` to `b`, with the quantities the distances to it need
 /// computed once: a caller that measures against the same path many times (the simulator)
 /// keeps its segments ready ([`Waypoints::kept_segments`]) and gets the same results as computing
 /// them per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Segment {
-    a: Point,
-    dx: f64,
-    dy: f64,
-    length_squared: f64,
-    length: f64,
+    line: Line,
     /// The corners of the box that holds every point `a + t·(dx, dy)`, 0 ≤ t ≤ 1, as
     /// computed in floating point (see [`squared_distance_bound`](Self::squared_distance_bound)).
     low: Point,
@@ -50,18 +82,13 @@ impl Segment {
     /// The segment from `a` to `b`.
     #[inline]
     pub fn new(a: Point, b: Point) -> Self {
-        let (dx, dy) = (b.x - a.x, b.y - a.y);
-        let length_squared = dx * dx + dy * dy;
+        let line = Line::new(a, b);
         let end = Point {
-            x: a.x + dx,
-            y: a.y + dy,
+            x: a.x + line.dx,
+            y: a.y + line.dy,
         };
         Self {
-            a,
-            dx,
-            dy,
-            length_squared,
-            length: libm::sqrt(length_squared),
+            line,
             low: Point {
                 x: a.x.min(end.x),
                 y: a.y.min(end.y),
@@ -77,11 +104,7 @@ impl Segment {
     /// length), mm.
     #[inline]
     pub fn line_distance(&self, p: Point) -> f64 {
-        let (a, dx, dy) = (self.a, self.dx, self.dy);
-        if self.length == 0.0 {
-            return distance(p, a);
-        }
-        ((p.x - a.x) * dy - (p.y - a.y) * dx).abs() / self.length
+        self.line.distance(p)
     }
 
     /// Distance from `p` to the segment, mm.
@@ -118,11 +141,17 @@ impl Segment {
     /// The square of [`distance`](Self::distance), before the root.
     #[inline]
     fn squared_distance(&self, p: Point) -> f64 {
-        let (a, dx, dy) = (self.a, self.dx, self.dy);
-        let t = if self.length_squared == 0.0 {
+        let Line {
+            a,
+            dx,
+            dy,
+            length_squared,
+            ..
+        } = self.line;
+        let t = if length_squared == 0.0 {
             0.0
         } else {
-            (((p.x - a.x) * dx + (p.y - a.y) * dy) / self.length_squared).clamp(0.0, 1.0)
+            (((p.x - a.x) * dx + (p.y - a.y) * dy) / length_squared).clamp(0.0, 1.0)
         };
         squared_distance(
             p,
@@ -175,16 +204,16 @@ fn distance_to_polyline_from<W: Waypoints + ?Sized>(p: Point, path: &W, hint: us
     libm::sqrt(nearest)
 }
 
-/// The segment a sample was last measured against, with the bits of its end points. A
-/// target changes once in hundreds of samples, and computing a segment, its square root
-/// included, is most of a sample's work on a processor without a double-precision FPU.
+/// The line a sample was last measured against, with the bits of its end points. A target
+/// changes once in hundreds of samples, and computing a line, its square root included, is
+/// most of a sample's work on a processor without a double-precision FPU.
 #[derive(Clone, Copy, Default)]
-struct SegmentMemo(Option<([u64; 4], Segment)>);
+struct LineMemo(Option<([u64; 4], Line)>);
 
-impl SegmentMemo {
-    /// The segment from `from` to `to`: the one kept if it joins the same points (the same
-    /// bits, so the same segment), else computed and kept.
-    fn segment(&mut self, from: Point, to: Point) -> Segment {
+impl LineMemo {
+    /// The line from `from` to `to`: the one kept if it joins the same points (the same
+    /// bits, so the same line), else computed and kept.
+    fn line(&mut self, from: Point, to: Point) -> Line {
         let ends = [
             from.x.to_bits(),
             from.y.to_bits(),
@@ -192,11 +221,11 @@ impl SegmentMemo {
             to.y.to_bits(),
         ];
         match self.0 {
-            Some((kept, segment)) if kept == ends => segment,
+            Some((kept, line)) if kept == ends => line,
             _ => {
-                let segment = Segment::new(from, to);
-                self.0 = Some((ends, segment));
-                segment
+                let line = Line::new(from, to);
+                self.0 = Some((ends, line));
+                line
             }
         }
     }
@@ -204,23 +233,23 @@ impl SegmentMemo {
 
 /// A memo is no part of the metrics' value: two metrics with the same sums are equal and
 /// print the same, whatever segment each remembers.
-impl PartialEq for SegmentMemo {
+impl PartialEq for LineMemo {
     fn eq(&self, _: &Self) -> bool {
         true
     }
 }
 
-impl core::fmt::Debug for SegmentMemo {
+impl core::fmt::Debug for LineMemo {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str("SegmentMemo")
+        f.write_str("LineMemo")
     }
 }
 
 /// Running sums of the tracking metrics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingMetrics {
-    /// The segment of the last sample measured against the path's points.
-    last_segment: SegmentMemo,
+    /// The line of the last sample measured against the path's points.
+    last_line: LineMemo,
     samples: u64,
     cross_track_sum: f64,
     cross_track_max: f64,
@@ -259,7 +288,7 @@ impl TrackingMetrics {
     /// proportional to the path's length per sample).
     pub fn new() -> Self {
         Self {
-            last_segment: SegmentMemo::default(),
+            last_line: LineMemo::default(),
             samples: 0,
             cross_track_sum: 0.0,
             cross_track_max: 0.0,
@@ -294,17 +323,17 @@ impl TrackingMetrics {
         v_r: f64,
     ) {
         let from = target.saturating_sub(1);
-        let segment = match path.kept_segments() {
-            Some(segments) if target > 0 => segments.get(from).copied(),
+        let line = match path.kept_segments() {
+            Some(segments) if target > 0 => segments.get(from).map(|segment| segment.line),
             _ => path
                 .waypoint(target)
                 .zip(path.waypoint(from))
-                .map(|(to, from)| self.last_segment.segment(from, to)),
+                .map(|(to, from)| self.last_line.line(from, to)),
         };
-        let Some(segment) = segment else {
+        let Some(line) = line else {
             return;
         };
-        let error = segment.line_distance(position);
+        let error = line.distance(position);
         self.samples += 1;
         self.cross_track_sum += error;
         self.cross_track_max = self.cross_track_max.max(error);
