@@ -310,14 +310,16 @@ pub fn body_velocity(w1: f64, w2: f64, p: &RobotParams) -> (f64, f64) {
 /// software `f64`, the absolute value and the sign a bit each).
 #[inline]
 pub fn stepper_tick(accumulator: &mut f64, beta: f64) -> i32 {
-    if !(accumulator.abs() >= beta) {
-        0
-    } else if accumulator.is_sign_positive() {
-        *accumulator -= beta;
-        1
+    if accumulator.abs() >= beta {
+        if accumulator.is_sign_positive() {
+            *accumulator -= beta;
+            1
+        } else {
+            *accumulator += beta;
+            -1
+        }
     } else {
-        *accumulator += beta;
-        -1
+        0
     }
 }
 
