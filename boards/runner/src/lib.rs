@@ -5,7 +5,7 @@
 //! ```text
 //! board main ─▶ boot(config, ids)   the firmware built into a static (nothing of it in .data)
 //! timer interrupt (1 kHz) ─▶ tick(steppers) ─▶ Firmware::tick
-//! board main ─▶ run(link) ─▶ loop { sleep until an interrupt or received bytes,
+//! board main ─▶ run(link) ─▶ loop { sleep until a tick (or a half-full receive buffer),
 //!                                   Firmware::receive, Firmware::poll (once per ms),
 //!                                   Firmware::transmit ─▶ Link }
 //! ```
