@@ -702,11 +702,11 @@ impl WheelSteps {
 ///
 /// The Euler step of eq 31 needs cos θ and sin θ of the heading at every tick with a step.
 /// They are kept with the pose and, when a tick turns the robot by ω·Δt, rotated by that
-/// angle, whose sine and cosine the [`WheelSteps`] computed once: four multiplications and
-/// two additions instead of a `sincos` (in software `f64` on a Cortex-M4F, about 600
-/// instructions against 4 800). The rotated pair follows θ to within rounding, about
-/// 10⁻¹⁶ per turn (the tests bound the drift over 10⁵ turns); [`set_pose`](Self::set_pose)
-/// computes it afresh from θ.
+/// angle, whose sine and cosine are computed once with the geometry, for each of the nine
+/// pairs of steps a tick can take: four multiplications and two additions instead of a
+/// `sincos` (in software `f64` on a Cortex-M4F, about 600 instructions against 4 800). The
+/// rotated pair follows θ to within rounding (a test finds 1.2·10⁻¹² after 355 000 turns);
+/// [`set_pose`](Self::set_pose) computes it afresh from θ.
 #[derive(Debug, Clone, Copy)]
 pub struct Odometry {
     pose: Pose,
