@@ -1062,6 +1062,32 @@ mod tests {
     }
 
     #[test]
+    fn new_parameters_rate_the_measured_turn() {
+        // A wider track turns the robot less per step: the telemetry's measured turn rate
+        // follows the parameters set.
+        let mut rig = Rig::boot(at_origin());
+        rig.load(4, &[(0.0, 0.0), (-300.0, 1.0)]);
+        let mut params = rig.fw.params().controller();
+        params.track_width = 60.0;
+        assert_eq!(rig.command(Command::SetParams(params)), AckResult::Done);
+        assert_eq!(rig.command(Command::Start), AckResult::Done);
+        let mut pulses = Pulses::default();
+        let mut turned = false;
+        for _ in 0..200 {
+            rig.ticks(5, &mut pulses);
+            let t = rig.fw.telemetry();
+            let steps = rig.fw.last_period.unwrap().steps;
+            let omega = 0.13 / 60.0 / 0.005 * f64::from(steps[0] - steps[1]);
+            assert!(
+                (f64::from(t.omega_meas) - omega).abs() < 1e-5,
+                "{t:?} {steps:?}"
+            );
+            turned |= steps[0] != steps[1];
+        }
+        assert!(turned);
+    }
+
+    #[test]
     fn telemetry_reports_the_last_completed_period_and_the_totals() {
         // The target is behind: the robot pivots (wheels opposite), then drives off.
         let path = [(0.0, 0.0), (-300.0, 1.0)];
