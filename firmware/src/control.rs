@@ -112,18 +112,49 @@ pub fn wrap_angle(angle: f64) -> f64 {
 pub fn select_target<W: Waypoints + ?Sized>(
     pose: &Pose,
     path: &W,
-    mut target: usize,
+    target: usize,
     d_t: f64,
 ) -> usize {
-    let d_t2 = d_t * d_t;
+    select(pose, path, target, d_t * d_t).0
+}
+
+/// [`select_target`] with d_T² given, returning the offset to the new target too (`None`
+/// once the last waypoint is reached), which the pose error reuses.
+#[inline]
+fn select<W: Waypoints + ?Sized>(
+    pose: &Pose,
+    path: &W,
+    mut target: usize,
+    d_t_squared: f64,
+) -> (usize, Option<Offset>) {
     while let Some(p) = path.waypoint(target) {
-        let (dx, dy) = (p.x - pose.x, p.y - pose.y);
-        if dx * dx + dy * dy > d_t2 {
-            break;
+        let offset = Offset::between(pose, p);
+        if offset.squared > d_t_squared {
+            return (target, Some(offset));
         }
         target += 1;
     }
-    target
+    (target, None)
+}
+
+/// The offset from the robot to a target, mm, and its square, mm².
+#[derive(Debug, Clone, Copy)]
+struct Offset {
+    dx: f64,
+    dy: f64,
+    squared: f64,
+}
+
+impl Offset {
+    #[inline]
+    fn between(pose: &Pose, target: Point) -> Self {
+        let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+        Self {
+            dx,
+            dy,
+            squared: dx * dx + dy * dy,
+        }
+    }
 }
 
 /// Tracking error in the robot frame (eqs 5–6).
@@ -160,20 +191,62 @@ impl PoseError {
 /// Eqs 5–6, with `cos θ` and `sin θ` of the pose given (the caller keeps them cached).
 #[inline]
 pub fn pose_error(pose: &Pose, cos_theta: f64, sin_theta: f64, target: Point) -> PoseError {
-    let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+    error_at(cos_theta, sin_theta, Offset::between(pose, target))
+}
+
+/// Eqs 5–6 for the offset to the target.
+#[inline]
+fn error_at(cos_theta: f64, sin_theta: f64, offset: Offset) -> PoseError {
+    let Offset { dx, dy, squared } = offset;
     PoseError {
         x: cos_theta * dx + sin_theta * dy,
         y: -sin_theta * dx + cos_theta * dy,
-        distance: libm::sqrt(dx * dx + dy * dy),
+        distance: libm::sqrt(squared),
+    }
+}
+
+/// The parameters as steps 1–6 of a period use them, with the products of parameters they
+/// need computed once: the same bits as computing each product every period, without its
+/// cost (a software `f64` multiplication is about 90 instructions on a Cortex-M4F).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Law {
+    /// The parameters.
+    pub params: RobotParams,
+    /// d_T², mm² (eq 8).
+    d_t_squared: f64,
+    /// k2·v_r and k3·v_r (eq 7).
+    k2_v_r: f64,
+    k3_v_r: f64,
+    /// w_T/2, mm: (w_T/2)·ω is w_T·ω/2 bit for bit (halving is exact).
+    half_track_width: f64,
+    /// The motor-limited rim speed a, mm/s (eq 17).
+    motor_speed_limit: f64,
+    /// T_lag, s.
+    period: f64,
+}
+
+impl Law {
+    /// The law of `params`.
+    pub fn new(params: RobotParams) -> Self {
+        Self {
+            params,
+            d_t_squared: params.d_t * params.d_t,
+            k2_v_r: params.k2 * params.v_r,
+            k3_v_r: params.k3 * params.v_r,
+            half_track_width: params.track_width / 2.0,
+            motor_speed_limit: params.motor_speed_limit(),
+            period: params.period(),
+        }
     }
 }
 
 /// Eq 7, the Kanayama tracking law, errors in mm: returns (v_c, ω_c).
 #[inline]
-pub fn kanayama(error: &PoseError, p: &RobotParams) -> (f64, f64) {
+pub fn kanayama(error: &PoseError, law: &Law) -> (f64, f64) {
+    let p = &law.params;
     let (cos_e, sin_e) = error.cos_sin_theta();
     let v = p.v_r * cos_e + p.k1 * error.x;
-    let omega = p.omega_r + p.k2 * p.v_r * error.y + p.k3 * p.v_r * sin_e;
+    let omega = p.omega_r + law.k2_v_r * error.y + law.k3_v_r * sin_e;
     (v, omega)
 }
 
@@ -184,7 +257,8 @@ pub fn user_limits(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
     let omega = if omega == 0.0 {
         0.0
     } else {
-        omega.signum() * omega.abs().clamp(p.omega_min, p.omega_max)
+        // signum(ω)·x is x with ω's sign, exactly: copysign, without the multiplication.
+        omega.abs().clamp(p.omega_min, p.omega_max).copysign(omega)
     };
     (v, omega)
 }
@@ -192,9 +266,9 @@ pub fn user_limits(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
 /// Eqs 17–24, the motor limit: if v + |w_T ω / 2| exceeds a, scales both by a/S, which keeps
 /// the curvature (eq 23 with "− v_im").
 #[inline]
-pub fn motor_limit(v: f64, omega: f64, p: &RobotParams) -> (f64, f64) {
-    let a = p.motor_speed_limit();
-    let s = v + (p.track_width * omega / 2.0).abs();
+pub fn motor_limit(v: f64, omega: f64, law: &Law) -> (f64, f64) {
+    let a = law.motor_speed_limit;
+    let s = v + (law.half_track_width * omega).abs();
     if s > a {
         scale_to_limit(v, omega, a, s)
     } else {
@@ -230,14 +304,20 @@ pub fn body_velocity(w1: f64, w2: f64, p: &RobotParams) -> (f64, f64) {
 
 /// Eqs 28–29, both ways: a wheel steps forward when its accumulator reaches β, backward when
 /// it reaches −β, at most once per tick. Returns the step (−1, 0, +1).
+///
+/// One comparison decides most ticks (no step): |θ_j| ≥ β, with β > 0, is θ_j ≥ β or
+/// θ_j ≤ −β, and then the sign tells which (a comparison costs about 40 instructions in
+/// software `f64`, the absolute value and the sign a bit each).
 #[inline]
 pub fn stepper_tick(accumulator: &mut f64, beta: f64) -> i32 {
-    if *accumulator >= beta {
-        *accumulator -= beta;
-        1
-    } else if *accumulator <= -beta {
-        *accumulator += beta;
-        -1
+    if accumulator.abs() >= beta {
+        if accumulator.is_sign_positive() {
+            *accumulator -= beta;
+            1
+        } else {
+            *accumulator += beta;
+            -1
+        }
     } else {
         0
     }
@@ -259,20 +339,32 @@ pub struct WheelCommand {
 
 /// Steps 2–6 of a control period for a given target: eqs 5–7, 9–24, 4 and 26. Returns the
 /// command and the tracking error it answers.
-#[inline(always)]
+#[inline]
 pub fn command_for(
     pose: &Pose,
     cos_theta: f64,
     sin_theta: f64,
     target: Point,
-    p: &RobotParams,
+    law: &Law,
 ) -> (WheelCommand, PoseError) {
-    let error = pose_error(pose, cos_theta, sin_theta, target);
-    let (v, omega) = kanayama(&error, p);
+    command_at(cos_theta, sin_theta, Offset::between(pose, target), law)
+}
+
+/// [`command_for`] for the offset to the target.
+#[inline(always)]
+fn command_at(
+    cos_theta: f64,
+    sin_theta: f64,
+    offset: Offset,
+    law: &Law,
+) -> (WheelCommand, PoseError) {
+    let p = &law.params;
+    let error = error_at(cos_theta, sin_theta, offset);
+    let (v, omega) = kanayama(&error, law);
     let (v, omega) = user_limits(v, omega, p);
-    let (v, omega) = motor_limit(v, omega, p);
+    let (v, omega) = motor_limit(v, omega, law);
     let (w1, w2) = wheel_speeds(v, omega, p);
-    let period = p.period();
+    let period = law.period;
     let command = WheelCommand {
         v,
         omega,
@@ -305,71 +397,12 @@ pub struct PeriodReport {
     pub completed: bool,
 }
 
-/// Where a [`Drive`] takes the sine and cosine of each new heading from.
-pub trait HeadingTrig {
-    /// `(sin θ, cos θ)`, bit for bit [`sin_cos`]`(theta)`.
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64);
-}
-
-/// Computes the sine and cosine at every turn: a board's choice, no memory spent.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Computed;
-
-impl HeadingTrig for Computed {
-    #[inline]
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
-        sin_cos(theta)
-    }
-}
-
-/// Slots of [`Remembered`].
-const REMEMBERED_SLOTS: usize = 64;
-
-/// Remembers the sine and cosine of recent headings, 64 slots chosen by the heading's bits
-/// (1.5 KiB): the simulator's choice. A robot holding a line turns back and forth between
-/// a few headings, and the same bits give the same [`sin_cos`], so a remembered pair is the
-/// one computing it would give. On the paper's paths about three turns in four find theirs
-/// (two in three with 16 slots; the rest are headings not met before, so more slots do not
-/// help).
-#[derive(Debug, Clone, Copy)]
-pub struct Remembered {
-    slots: [(u64, f64, f64); REMEMBERED_SLOTS],
-}
-
-impl Default for Remembered {
-    fn default() -> Self {
-        let (sin, cos) = sin_cos(0.0);
-        Self {
-            slots: [(0.0f64.to_bits(), sin, cos); REMEMBERED_SLOTS],
-        }
-    }
-}
-
-impl HeadingTrig for Remembered {
-    #[inline]
-    fn sin_cos(&mut self, theta: f64) -> (f64, f64) {
-        let bits = theta.to_bits();
-        let slot =
-            &mut self.slots[((bits ^ (bits >> 17) ^ (bits >> 31)) as usize) % REMEMBERED_SLOTS];
-        if slot.0 != bits {
-            let (sin, cos) = sin_cos(theta);
-            *slot = (bits, sin, cos);
-        }
-        (slot.1, slot.2)
-    }
-}
-
-/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose. `T`
-/// gives the sine and cosine of each new heading ([`Computed`] unless chosen otherwise).
+/// The drive: controller, command pipeline, stepper accumulators and dead-reckoned pose.
 #[derive(Debug, Clone)]
-pub struct Drive<T = Computed> {
-    trig: T,
-    params: RobotParams,
+pub struct Drive {
+    law: Law,
     beta: f64,
-    wheels: WheelSteps,
-    pose: Pose,
-    cos_theta: f64,
-    sin_theta: f64,
+    odometry: Odometry,
     target: usize,
     accumulators: [f64; 2],
     per_tick: [f64; 2],
@@ -379,60 +412,42 @@ pub struct Drive<T = Computed> {
 }
 
 impl Drive {
-    /// A drive at `pose` with the first target P_w1.
+    /// A drive at `pose` (its heading wrapped to (−π, π]) with the first target P_w1.
     pub fn new(params: RobotParams, pose: Pose) -> Self {
-        Self::with_trig(params, pose, Computed)
-    }
-}
-
-impl<T: HeadingTrig + Clone> Drive<T> {
-    /// A drive at `pose` with the first target P_w1, taking each new heading's sine and
-    /// cosine from `trig`.
-    pub fn with_trig(params: RobotParams, pose: Pose, trig: T) -> Self {
-        let mut drive = Self {
-            trig,
-            params,
+        Self {
+            law: Law::new(params),
             beta: params.step_angle(),
-            wheels: WheelSteps::new(&params),
-            pose,
-            cos_theta: 1.0,
-            sin_theta: 0.0,
+            odometry: Odometry::new(&params, wrapped(pose)),
             target: 1,
             accumulators: [0.0; 2],
             per_tick: [0.0; 2],
             pipeline: [WheelCommand::default(); MAX_COMMAND_DELAY as usize + 1],
             pipeline_head: 0,
             steps: [0; 2],
-        };
-        drive.set_pose(pose);
-        drive
+        }
     }
 
     /// The parameters in use.
     pub fn params(&self) -> &RobotParams {
-        &self.params
+        &self.law.params
     }
 
     /// Replaces the parameters (between missions); pending motion is discarded.
     pub fn set_params(&mut self, params: RobotParams) {
-        let (pose, steps, target) = (self.pose, self.steps, self.target);
-        *self = Self::with_trig(params, pose, self.trig.clone());
+        let (pose, steps, target) = (self.pose(), self.steps, self.target);
+        *self = Self::new(params, pose);
         self.steps = steps;
         self.target = target;
     }
 
     /// The dead-reckoned pose.
     pub fn pose(&self) -> Pose {
-        self.pose
+        self.odometry.pose()
     }
 
-    /// Overwrites the dead-reckoned pose.
+    /// Overwrites the dead-reckoned pose (its heading wrapped to (−π, π]).
     pub fn set_pose(&mut self, pose: Pose) {
-        self.pose = Pose {
-            theta: wrap_angle(pose.theta),
-            ..pose
-        };
-        (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
+        self.odometry.set_pose(wrapped(pose));
     }
 
     /// The current target index.
@@ -445,9 +460,12 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         self.steps
     }
 
-    /// Starts over at the first target P_w1.
+    /// Starts over at the first target P_w1, with the heading's sine and cosine computed
+    /// afresh from it (they are carried by rotation from turn to turn, see [`Odometry`]), so a
+    /// run from a pose drives the same whatever the runs before it turned.
     pub fn restart(&mut self) {
         self.target = 1;
+        self.set_pose(self.pose());
         self.halt();
     }
 
@@ -463,10 +481,11 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     /// The period's [`tick`](Self::tick)s follow; none do once the report says `completed`.
     #[inline(always)]
     pub fn begin_period<W: Waypoints + ?Sized>(&mut self, path: &W) -> PeriodReport {
-        let pose = self.pose;
+        let pose = self.pose();
         let previous_target = self.target;
-        self.target = select_target(&pose, path, self.target, self.params.d_t);
-        let Some(target_point) = path.waypoint(self.target) else {
+        let (target, offset) = select(&pose, path, self.target, self.law.d_t_squared);
+        self.target = target;
+        let Some(offset) = offset else {
             self.halt();
             return PeriodReport {
                 pose,
@@ -479,14 +498,10 @@ impl<T: HeadingTrig + Clone> Drive<T> {
                 completed: true,
             };
         };
-        let (command, error) = command_for(
-            &pose,
-            self.cos_theta,
-            self.sin_theta,
-            target_point,
-            &self.params,
-        );
-        let slots = self.params.command_delay as usize + 1;
+        let (sin_theta, cos_theta) = self.odometry.sin_cos;
+        let (command, error) = command_at(cos_theta, sin_theta, offset, &self.law);
+        let params = &self.law.params;
+        let slots = params.command_delay as usize + 1;
         self.pipeline[self.pipeline_head] = command;
         // The next slot of the ring, without a division: pipeline_head < slots.
         let next = if self.pipeline_head + 1 == slots {
@@ -496,14 +511,14 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         };
         let applied = self.pipeline[next];
         self.pipeline_head = next;
-        match self.params.increment {
+        match params.increment {
             IncrementMode::PerPeriod => {
                 self.accumulators[0] += applied.dtheta_right;
                 self.accumulators[1] += applied.dtheta_left;
                 self.per_tick = [0.0; 2];
             }
             IncrementMode::PerTick => {
-                let n = f64::from(self.params.ticks_per_period);
+                let n = f64::from(params.ticks_per_period);
                 self.per_tick = [applied.dtheta_right / n, applied.dtheta_left / n];
             }
         }
@@ -520,11 +535,15 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     }
 
     /// One stepper tick of the period begun last: eqs 27–31. Returns the steps taken, right
-    /// and left (−1, 0 or +1 each).
+    /// and left (−1, 0 or +1 each). With [`IncrementMode::PerPeriod`] the per-tick increment
+    /// is +0.0 and is not added: adding it would leave every accumulator as it is (they are
+    /// never −0.0, see [`run_period_stepped`](Self::run_period_stepped)).
     #[inline]
     pub fn tick(&mut self) -> [i32; 2] {
-        self.accumulators[0] += self.per_tick[0];
-        self.accumulators[1] += self.per_tick[1];
+        if self.law.params.increment == IncrementMode::PerTick {
+            self.accumulators[0] += self.per_tick[0];
+            self.accumulators[1] += self.per_tick[1];
+        }
         let steps = self.stepper_ticks();
         if steps != [0, 0] {
             self.take_steps(steps);
@@ -546,7 +565,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
     fn take_steps(&mut self, [right, left]: [i32; 2]) {
         self.steps[0] += i64::from(right);
         self.steps[1] += i64::from(left);
-        self.integrate(right, left);
+        self.odometry.step(right, left);
     }
 
     /// Runs one whole control period along `path`: [`begin_period`](Self::begin_period) and
@@ -568,7 +587,7 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         if report.completed {
             return report;
         }
-        for _ in 0..self.params.ticks_per_period {
+        for _ in 0..self.law.params.ticks_per_period {
             let [right, left] = self.tick();
             report.steps[0] += right;
             report.steps[1] += left;
@@ -597,8 +616,8 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         if report.completed {
             return report;
         }
-        let per_period = self.params.increment == IncrementMode::PerPeriod;
-        for _ in 0..self.params.ticks_per_period {
+        let per_period = self.law.params.increment == IncrementMode::PerPeriod;
+        for _ in 0..self.law.params.ticks_per_period {
             if !per_period {
                 self.accumulators[0] += self.per_tick[0];
                 self.accumulators[1] += self.per_tick[1];
@@ -617,60 +636,82 @@ impl<T: HeadingTrig + Clone> Drive<T> {
         }
         report
     }
+}
 
-    /// Eqs 30, 3 and 31 for one tick with the given steps: the Euler update over Δt with θ
-    /// from the start of the tick (see [`WheelSteps::motion`]).
-    #[inline]
-    fn integrate(&mut self, right: i32, left: i32) {
-        let (advance, turn) = self.wheels.motion(right, left);
-        self.pose.x += advance * self.cos_theta;
-        self.pose.y += advance * self.sin_theta;
-        if turn != 0.0 {
-            self.pose.theta = wrap_angle(self.pose.theta + turn);
-            (self.sin_theta, self.cos_theta) = self.trig.sin_cos(self.pose.theta);
-        }
+/// The pose with its heading wrapped to (−π, π].
+fn wrapped(pose: Pose) -> Pose {
+    Pose {
+        theta: wrap_angle(pose.theta),
+        ..pose
     }
 }
 
-/// What one step of each wheel moves the axle midpoint: the dead reckoning's geometry.
+/// What one tick's steps move the axle midpoint (eqs 3 and 31), for one pair of steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepMotion {
+    /// v·Δt, mm.
+    advance: f64,
+    /// ω·Δt, rad.
+    turn: f64,
+    /// sin and cos of `turn`, which rotate the heading's sine and cosine by it.
+    sin_turn: f64,
+    cos_turn: f64,
+}
+
+/// The dead reckoning's geometry: the motion of each of the nine pairs of steps a tick can
+/// take (−1, 0 or +1 a wheel), computed once.
 #[derive(Debug, Clone, Copy)]
 struct WheelSteps {
-    /// Half the rim travel per step, right and left, mm.
-    half: [f64; 2],
-    /// Turn per step, right and left: rim travel / w_T, rad.
-    turn: [f64; 2],
+    /// Indexed by `(right + 1) · 3 + (left + 1)`.
+    motions: [StepMotion; 9],
 }
 
 impl WheelSteps {
+    /// v·Δt = (s_1·n_1 + s_2·n_2)/2, ω·Δt = (s_1·n_1 − s_2·n_2)/w_T with s_j a wheel's rim
+    /// travel per step, for steps n_1, n_2 (right, left); for equal wheels step/2·(n_1+n_2)
+    /// and step·(n_1−n_2)/w_T bit for bit, since every product is ±s or 0 and the sums exact.
     fn new(params: &RobotParams) -> Self {
         let [right, left] = params.wheel_steps();
+        let half = [right / 2.0, left / 2.0];
+        let turn = [right / params.track_width, left / params.track_width];
         Self {
-            half: [right / 2.0, left / 2.0],
-            turn: [right / params.track_width, left / params.track_width],
+            motions: core::array::from_fn(|index| {
+                let right = f64::from(index as i32 / 3 - 1);
+                let left = f64::from(index as i32 % 3 - 1);
+                let turn = turn[0] * right - turn[1] * left;
+                let (sin_turn, cos_turn) = sin_cos(turn);
+                StepMotion {
+                    advance: half[0] * right + half[1] * left,
+                    turn,
+                    sin_turn,
+                    cos_turn,
+                }
+            }),
         }
     }
 
-    /// Eqs 3 and 31 for one tick's steps (−1, 0 or +1 each): the advance, mm, and the turn,
-    /// rad. (v·Δt = (s_1·n_1 + s_2·n_2)/2, ω·Δt = (s_1·n_1 − s_2·n_2)/w_T with s_j a wheel's
-    /// rim travel per step; for equal wheels step/2·(n_1+n_2) and step·(n_1−n_2)/w_T bit for
-    /// bit, since every product is ±s or 0 and the sums exact.)
+    /// The motion of one tick's steps, −1, 0 or +1 each.
     #[inline]
-    fn motion(&self, right: i32, left: i32) -> (f64, f64) {
-        let (right, left) = (f64::from(right), f64::from(left));
-        (
-            self.half[0] * right + self.half[1] * left,
-            self.turn[0] * right - self.turn[1] * left,
-        )
+    fn motion(&self, right: i32, left: i32) -> &StepMotion {
+        &self.motions[((right + 1) * 3 + left + 1) as usize]
     }
 }
 
-/// Dead reckoning from steps alone (eqs 3, 31), for a pose kept beside the drive's own, such
+/// Dead reckoning from steps (eqs 3, 31): the drive's own pose, and one kept beside it such
 /// as the true pose of a slipping robot.
+///
+/// The Euler step of eq 31 needs cos θ and sin θ of the heading at every tick with a step.
+/// They are kept with the pose and, when a tick turns the robot by ω·Δt, rotated by that
+/// angle, whose sine and cosine are computed once with the geometry, for each of the nine
+/// pairs of steps a tick can take: four multiplications and two additions instead of a
+/// `sincos` (in software `f64` on a Cortex-M4F, about 600 instructions against 4 800). The
+/// rotated pair follows θ to within rounding (a test finds 1.2·10⁻¹² after 355 000 turns);
+/// [`set_pose`](Self::set_pose) computes it afresh from θ.
 #[derive(Debug, Clone, Copy)]
 pub struct Odometry {
     pose: Pose,
     wheels: WheelSteps,
-    /// `sin_cos(pose.theta)`, recomputed when θ's bits change.
+    /// (sin θ, cos θ), carried by rotation from the last [`set_pose`](Self::set_pose).
     sin_cos: (f64, f64),
 }
 
@@ -689,21 +730,30 @@ impl Odometry {
         self.pose
     }
 
-    /// One tick with the given wheel steps.
+    /// Overwrites the pose; the heading's sine and cosine are computed from it.
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = pose;
+        self.sin_cos = sin_cos(pose.theta);
+    }
+
+    /// One tick with the given wheel steps (−1, 0 or +1 each): the position advanced along
+    /// the heading at the tick's start, then the heading turned.
     #[inline]
     pub fn step(&mut self, right: i32, left: i32) {
         if right == 0 && left == 0 {
             return;
         }
-        let (advance, turn) = self.wheels.motion(right, left);
+        let motion = self.wheels.motion(right, left);
         let (sin, cos) = self.sin_cos;
-        self.pose.x += advance * cos;
-        self.pose.y += advance * sin;
-        let theta = wrap_angle(self.pose.theta + turn);
-        if theta.to_bits() != self.pose.theta.to_bits() {
-            self.sin_cos = sin_cos(theta);
+        self.pose.x += motion.advance * cos;
+        self.pose.y += motion.advance * sin;
+        if motion.turn != 0.0 {
+            self.pose.theta = wrap_angle(self.pose.theta + motion.turn);
+            self.sin_cos = (
+                sin * motion.cos_turn + cos * motion.sin_turn,
+                cos * motion.cos_turn - sin * motion.sin_turn,
+            );
         }
-        self.pose.theta = theta;
     }
 }
 
@@ -729,14 +779,19 @@ pub struct Stall {
 ///
 /// This catches the law's singular case (docs/CONTROL.md, "Stalls"): a target exactly behind
 /// the robot gives ω = 0 and, with v_min = 0, v = 0, so the robot stands still for ever.
+///
+/// "Better aimed" compares |θ_e| = |atan2(y_e, x_e)| with the best so far, less 0.01 rad, as
+/// computed. Its decisions are made with a few products of the two errors' vectors wherever
+/// they are sure (everywhere but within about 10⁻⁹ rad of a bound), and with the arctangents
+/// only there: the same decisions as comparing the arctangents every time, without their cost
+/// (about 3 300 instructions in software `f64` on a Cortex-M4F).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StallDetector {
     timeout_ms: u64,
     target: usize,
     best_distance: f64,
-    best_heading: f64,
-    /// The heading error's vector when `best_heading` was taken from it.
-    best_aim: Option<Aim>,
+    /// The best aimed error toward this target, `None` before its first observation.
+    best: Option<BestAim>,
     since_ms: u64,
 }
 
@@ -752,6 +807,17 @@ struct Aim {
     margin: f64,
 }
 
+/// What the vectors tell of an angle against a bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    /// Surely above the bound, as computed.
+    Above,
+    /// Surely below it.
+    Below,
+    /// Within about 10⁻⁹ rad of it: the arctangents decide.
+    Unsure,
+}
+
 impl Aim {
     fn of(error: &PoseError) -> Self {
         Self {
@@ -761,20 +827,104 @@ impl Aim {
         }
     }
 
-    /// Whether |θ_e| of `error`, computed with `atan2`, is surely above this aim's |θ_e|
-    /// less [`STALL_PROGRESS_RAD`], as computed: the arctangent is not needed to know the
-    /// error is no better aimed. With δ the angle from this aim `a` to the error's
+    /// |θ_e|, as `atan2(y_e, x_e).abs()` computes it (`atan2` is odd in y, bit for bit).
+    fn heading(&self) -> f64 {
+        libm::atan2(self.y, self.x)
+    }
+
+    /// The side of |θ_e| of `error`, computed with `atan2`, against this aim's |θ_e| less
+    /// [`STALL_PROGRESS_RAD`], as computed. With δ the angle from this aim `a` to the error's
     /// `e` = (x_e, |y_e|), both in the upper half-plane, `cross + tan(0.01)·dot` is
-    /// |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to rounding (a few 10⁻¹⁶ of |a||e|); above
-    /// 10⁻⁹ |a||e|, δ is above −0.01 rad by about 10⁻⁹ rad, far more than the arctangents' and
-    /// the subtraction's errors (a few 10⁻¹⁶ rad). Closer to the bound, or at zero length, the
-    /// answer is "not sure".
+    /// |a||e|·sin(δ + 0.01 rad)/cos(0.01 rad) up to rounding (a few 10⁻¹⁶ of |a||e|). Beyond
+    /// 10⁻⁹ |a||e| either way, δ is beyond −0.01 rad by about 10⁻⁹ rad, far more than the
+    /// arctangents' and the subtraction's errors (a few 10⁻¹⁶ rad), provided δ + 0.01 stays
+    /// in (−π, π]: so it does when this aim's |θ_e| is at least 0.01 rad (the caller's
+    /// [`BestAim::improvable`]), since δ ≥ −π and |θ_e| ≤ π. Closer to the bound, or at zero
+    /// length, the answer is [`Side::Unsure`].
     #[inline]
-    fn surely_not_better(&self, error: &PoseError) -> bool {
+    fn side_of(&self, error: &PoseError) -> Side {
         let (x, y) = (error.x, error.y.abs());
         let cross = self.x * y - self.y * x;
         let dot = self.x * x + self.y * y;
-        cross + TAN_STALL_PROGRESS * dot > self.margin * error.distance
+        let sine = cross + TAN_STALL_PROGRESS * dot;
+        let margin = self.margin * error.distance;
+        if sine > margin {
+            Side::Above
+        } else if sine < -margin {
+            Side::Below
+        } else {
+            Side::Unsure
+        }
+    }
+
+    /// The side of this aim's |θ_e| against [`STALL_PROGRESS_RAD`]: `y − tan(0.01)·x` is
+    /// |a|·sin(|θ_e| − 0.01 rad)/cos(0.01 rad) up to rounding, positive for |θ_e| in
+    /// (0.01, π], negative below; sure beyond 10⁻⁹ |a|, as in [`side_of`](Self::side_of).
+    #[inline]
+    fn side_of_progress(&self) -> Side {
+        let sine = self.y - TAN_STALL_PROGRESS * self.x;
+        if sine > self.margin {
+            Side::Above
+        } else if sine < -self.margin {
+            Side::Below
+        } else {
+            Side::Unsure
+        }
+    }
+}
+
+/// The best aimed error so far.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BestAim {
+    aim: Aim,
+    /// Its |θ_e| from `atan2`, once computed (only near a bound is it needed).
+    heading: Option<f64>,
+    /// Whether its |θ_e| is at least [`STALL_PROGRESS_RAD`]: below, the bound it sets is
+    /// negative and no error can be better aimed.
+    improvable: bool,
+}
+
+impl BestAim {
+    /// `error` as the best aim, with its |θ_e| if already computed.
+    fn of(error: &PoseError, heading: Option<f64>) -> Self {
+        let aim = Aim::of(error);
+        let mut best = Self {
+            aim,
+            heading,
+            improvable: false,
+        };
+        best.improvable = match (heading, aim.side_of_progress()) {
+            (Some(heading), _) => heading >= STALL_PROGRESS_RAD,
+            (None, Side::Above) => true,
+            (None, Side::Below) => false,
+            (None, Side::Unsure) => best.heading() >= STALL_PROGRESS_RAD,
+        };
+        best
+    }
+
+    /// Its |θ_e|, computed once.
+    fn heading(&mut self) -> f64 {
+        *self.heading.get_or_insert_with(|| self.aim.heading())
+    }
+
+    /// Whether `error` is better aimed by [`STALL_PROGRESS_RAD`] (|θ_e| at most this one's
+    /// less that, as computed), and its |θ_e| if that took computing.
+    #[inline]
+    fn bettered_by(&mut self, error: &PoseError) -> (bool, Option<f64>) {
+        if !self.improvable {
+            return (false, None);
+        }
+        match self.aim.side_of(error) {
+            Side::Above => (false, None),
+            Side::Below => (true, None),
+            Side::Unsure => {
+                let heading = Aim::of(error).heading();
+                (
+                    heading <= self.heading() - STALL_PROGRESS_RAD,
+                    Some(heading),
+                )
+            }
+        }
     }
 }
 
@@ -785,8 +935,7 @@ impl StallDetector {
             timeout_ms,
             target: usize::MAX,
             best_distance: f64::INFINITY,
-            best_heading: f64::INFINITY,
-            best_aim: None,
+            best: None,
             since_ms: 0,
         }
     }
@@ -808,22 +957,14 @@ impl StallDetector {
         if closer {
             self.best_distance = error.distance;
         }
-        // Once the best heading is under STALL_PROGRESS_RAD, the bound below is negative and
-        // no |θ_e| can reach it: the answer is known without the arctangent. So it is when
-        // the error is surely no better aimed than the best by that much (a few products).
-        let aimed = self.best_heading >= STALL_PROGRESS_RAD
-            && !self
-                .best_aim
-                .is_some_and(|best| best.surely_not_better(error))
-            && {
-                let heading = error.theta().abs();
-                let aimed = heading <= self.best_heading - STALL_PROGRESS_RAD;
-                if aimed {
-                    self.best_heading = heading;
-                    self.best_aim = Some(Aim::of(error));
-                }
-                aimed
-            };
+        // The first observation is the best aim so far (the bound was +∞).
+        let (aimed, heading) = self
+            .best
+            .as_mut()
+            .map_or((true, None), |best| best.bettered_by(error));
+        if aimed {
+            self.best = Some(BestAim::of(error, heading));
+        }
         if closer || aimed {
             self.since_ms = now_ms;
             return None;
@@ -1045,7 +1186,7 @@ mod tests {
             y: 10.0 * theta_e.tan(),
             distance: 10.0 / theta_e.cos(),
         };
-        let (v, w) = kanayama(&e, &p());
+        let (v, w) = kanayama(&e, &Law::new(p()));
         // x_e = 10, y_e = 10 tan 0.1 = 1.00335, θ_e = 0.1:
         // v = 40 cos 0.1 + 0.0247·10 = 39.800 + 0.247 = 40.047
         assert!(close(v, 40.0 * 0.1f64.cos() + 0.247));
@@ -1076,9 +1217,9 @@ mod tests {
     fn eqs17_24_motor_limit_scales_both_and_keeps_curvature() {
         let params = p();
         // Paper's numbers: S = 41 + 27·0.747 = 61.17 < 65, no change.
-        assert_eq!(motor_limit(41.0, 0.747, &params), (41.0, 0.747));
+        assert_eq!(motor_limit(41.0, 0.747, &Law::new(params)), (41.0, 0.747));
         // S = 60 + 27·1 = 87 > 65: scale by 65/87.
-        let (v, w) = motor_limit(60.0, -1.0, &params);
+        let (v, w) = motor_limit(60.0, -1.0, &Law::new(params));
         assert!(close(v, 60.0 * 65.0 / 87.0));
         assert!(close(w, -65.0 / 87.0));
         assert!(close(v / w, -60.0));
@@ -1111,7 +1252,7 @@ mod tests {
         let mut drive = Drive::new(params, Pose::default());
         let mut odometry = Odometry::new(&params, Pose::default());
         for _ in 0..1000 {
-            drive.integrate(1, 1);
+            drive.odometry.step(1, 1);
             odometry.step(1, 1);
         }
         let turn = 1000.0 * 0.13 * 0.01 / 54.0;
@@ -1167,11 +1308,11 @@ mod tests {
     #[test]
     fn eq31_one_wheel_step_turns_and_advances_half_a_step() {
         let mut drive = Drive::new(p(), Pose::default());
-        drive.integrate(1, 0);
+        drive.odometry.step(1, 0);
         assert!(close(drive.pose().x, 0.065));
         assert!(close(drive.pose().theta, 0.13 / 54.0));
         // θ from the start of the tick: the next advance uses the new heading.
-        drive.integrate(1, 1);
+        drive.odometry.step(1, 1);
         assert!(close(drive.pose().y, 0.13 * (0.13f64 / 54.0).sin()));
     }
 
@@ -1278,11 +1419,11 @@ mod tests {
         ];
         let mut drive = Drive::new(p(), Pose::default());
         for _ in 0..3000 {
+            let (sin, cos) = drive.odometry.sin_cos;
             let report = drive.run_period(&path);
             if report.completed {
                 return;
             }
-            let (sin, cos) = sin_cos(report.pose.theta);
             let expected = pose_error(&report.pose, cos, sin, path[report.target]);
             assert_eq!(report.error, Some(expected));
         }
@@ -1360,7 +1501,7 @@ mod tests {
                             theta: 0.2,
                         };
                         let mut by_tick = Drive::new(params, start);
-                        let mut by_step = Drive::with_trig(params, start, Remembered::default());
+                        let mut by_step = Drive::new(params, start);
                         for _ in 0..20_000 / ticks_per_period {
                             let mut ticked = std::vec::Vec::new();
                             let a = by_tick.run_period_observed(&path[..], |right, left| {
@@ -1375,10 +1516,7 @@ mod tests {
                             assert_eq!(a, b);
                             assert_eq!(ticked, stepped);
                             assert_eq!(bits(by_tick.pose()), bits(by_step.pose()));
-                            assert_eq!(
-                                (by_tick.sin_theta, by_tick.cos_theta),
-                                (by_step.sin_theta, by_step.cos_theta)
-                            );
+                            assert_eq!(by_tick.odometry.sin_cos, by_step.odometry.sin_cos);
                             assert_eq!(by_tick.steps(), by_step.steps());
                             compared += 1;
                             if a.completed {
@@ -1394,43 +1532,65 @@ mod tests {
     }
 
     #[test]
-    fn remembered_sines_and_cosines_are_the_computed_ones() {
-        let mut remembered = Remembered::default();
-        let mut angle = -PI;
-        // Sweeps over (−π, π] several times, back and forth, in steps that collide in slots.
-        for sweep in 0..6 {
-            for i in 0..5000 {
-                let theta = if sweep % 2 == 0 {
-                    angle + f64::from(i) * 0.000_125_7
-                } else {
-                    angle - f64::from(i) * 0.000_125_7
-                };
-                let got = remembered.sin_cos(theta);
-                let want = sin_cos(theta);
-                assert_eq!(
-                    (got.0.to_bits(), got.1.to_bits()),
-                    (want.0.to_bits(), want.1.to_bits())
-                );
+    fn each_pair_of_steps_moves_as_the_formula_says() {
+        // Unequal wheels, so that no two pairs share a motion by symmetry.
+        let params = RobotParams {
+            right_wheel_diameter: 41.3,
+            left_wheel_diameter: 40.9,
+            ..p()
+        };
+        let wheels = WheelSteps::new(&params);
+        let [right_step, left_step] = params.wheel_steps();
+        for right in -1..=1 {
+            for left in -1..=1 {
+                let (r, l) = (f64::from(right), f64::from(left));
+                let motion = wheels.motion(right, left);
+                let turn = right_step / params.track_width * r - left_step / params.track_width * l;
+                assert_eq!(motion.advance, right_step / 2.0 * r + left_step / 2.0 * l);
+                assert_eq!(motion.turn, turn);
+                assert_eq!((motion.sin_turn, motion.cos_turn), sin_cos(turn));
             }
-            angle = -angle;
         }
-        assert_eq!(remembered.sin_cos(0.0), sin_cos(0.0));
-        assert_eq!(
-            remembered.sin_cos(-0.0).0.to_bits(),
-            sin_cos(-0.0).0.to_bits()
-        );
+        assert!(wheels.motion(1, 1).turn > 0.0 && wheels.motion(1, 0).advance > 0.0);
     }
 
     #[test]
-    fn the_heading_trigonometry_kept_is_that_of_the_pose() {
-        let path = [Point { x: 0.0, y: 0.0 }, Point { x: -300.0, y: 10.0 }];
-        let mut drive = Drive::new(p(), Pose::default());
-        for _ in 0..500 {
-            drive.run_period(&path);
-            let (sin, cos) = sin_cos(drive.pose().theta);
-            assert_eq!((drive.sin_theta, drive.cos_theta), (sin, cos));
+    fn the_rotated_heading_stays_with_the_pose_and_a_restart_computes_it_afresh() {
+        // 400 000 ticks of steps drawn at random (pivots, single wheels, unequal wheels so
+        // that straight steps turn too): the rotated pair and θ's sum drift apart by their
+        // rounding alone (1.2·10⁻¹² after 355 000 turns), far below anything the control law
+        // could tell (10⁻⁹ mm a metre away).
+        let params = RobotParams {
+            right_wheel_diameter: 41.3,
+            left_wheel_diameter: 40.9,
+            ..p()
+        };
+        let mut odometry = Odometry::new(&params, Pose::default());
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let (mut worst, mut turns) = (0.0f64, 0);
+        for tick in 0..400_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let (right, left) = ((state % 3) as i32 - 1, ((state >> 8) % 3) as i32 - 1);
+            let theta = odometry.pose().theta;
+            odometry.step(right, left);
+            turns += usize::from(odometry.pose().theta != theta);
+            if tick % 1000 == 0 {
+                let (sin, cos) = sin_cos(odometry.pose().theta);
+                let (kept_sin, kept_cos) = odometry.sin_cos;
+                worst = worst
+                    .max((kept_sin - sin).abs())
+                    .max((kept_cos - cos).abs());
+            }
         }
-        assert!(drive.pose().theta.abs() > 1.0, "{:?}", drive.pose());
+        assert!(turns > 300_000, "{turns} turns");
+        assert!(worst > 0.0 && worst < 1e-11, "drift {worst:e}");
+        let mut drive = Drive::new(params, odometry.pose());
+        drive.odometry = odometry;
+        drive.restart();
+        assert_eq!(drive.odometry.sin_cos, sin_cos(odometry.pose().theta));
+        assert_eq!(drive.pose(), odometry.pose());
     }
 
     /// The stall detector's test as written before the arctangent was skipped, for comparison.
@@ -1478,6 +1638,64 @@ mod tests {
         }
     }
 
+    /// The detector's best |θ_e| (+∞ before the first observation).
+    fn best_heading(detector: &StallDetector) -> f64 {
+        detector
+            .best
+            .map_or(f64::INFINITY, |mut best| best.heading())
+    }
+
+    #[test]
+    fn a_best_aim_near_the_progress_bound_decides_as_its_arctangent() {
+        // Best aims at 0.01 rad give or take from 10⁻¹⁸ to 10⁻³ rad, or well under it, then
+        // errors dead ahead, just off it, or nearly behind (where the vectors' test would
+        // mistake the angle for one beyond −π from a best under 0.01 rad): better aimed
+        // exactly when the best's |θ_e| is 0.01 rad or more and the error is ahead.
+        let error = |angle: f64, distance: f64| PoseError {
+            x: distance * angle.cos(),
+            y: distance * angle.sin(),
+            distance,
+        };
+        let (mut compared, mut aimed) = (0, 0);
+        for exponent in 3..=18 {
+            let offset = 10f64.powi(-exponent);
+            for best_angle in [
+                0.01,
+                0.01 + offset,
+                0.01 - offset,
+                0.01 + 3.0 * offset,
+                0.002,
+            ] {
+                for distance in [300.0, 0.4, 1e4] {
+                    for angle in [0.0, 1e-15, -1e-12, PI - 0.004] {
+                        let mut detector = StallDetector::new(500);
+                        let mut plain = PlainStallDetector::new();
+                        for (now, e) in [
+                            (0, error(best_angle, distance)),
+                            (1000, error(angle, distance)),
+                        ] {
+                            assert_eq!(
+                                detector.observe(now, 1, &e).map(|s| s.stalled_ms),
+                                plain.observe(now, 1, &e)
+                            );
+                            assert_eq!(
+                                best_heading(&detector).to_bits(),
+                                plain.best_heading.to_bits(),
+                                "best {best_angle}, angle {angle}"
+                            );
+                        }
+                        compared += 1;
+                        aimed += usize::from(detector.since_ms == 1000);
+                    }
+                }
+            }
+        }
+        assert!(
+            aimed > compared / 4 && aimed < compared * 3 / 4,
+            "{aimed} of {compared}"
+        );
+    }
+
     #[test]
     fn the_arctangent_skipped_near_the_bound_changes_no_decision() {
         // A best aim at each of many angles, then errors aimed at that angle less 0.01 rad,
@@ -1508,7 +1726,7 @@ mod tests {
                             plain.observe(now, 1, e)
                         );
                         assert_eq!(
-                            detector.best_heading.to_bits(),
+                            best_heading(&detector).to_bits(),
                             plain.best_heading.to_bits(),
                             "best {best_angle}, offset {offset}"
                         );
@@ -1552,19 +1770,19 @@ mod tests {
                 y: distance * libm::sin(heading),
                 distance,
             };
-            let before = detector.best_heading;
+            let before = best_heading(&detector);
             let found = detector.observe(tick, target, &error);
             assert_eq!(
                 found.map(|s| s.stalled_ms),
                 plain.observe(tick, target, &error)
             );
             assert_eq!(
-                detector.best_heading.to_bits(),
+                best_heading(&detector).to_bits(),
                 plain.best_heading.to_bits()
             );
             assert_eq!(detector.since_ms, plain.since_ms);
             stalls += usize::from(found.is_some());
-            updates += usize::from(detector.best_heading != before);
+            updates += usize::from(best_heading(&detector) != before);
         }
         assert!(
             stalls > 100 && updates > 100,

@@ -27,7 +27,7 @@ use waylink_protocol::{
 
 use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
 use crate::clock::{RobotClock, TelemetrySchedule};
-use crate::control::{Drive, PeriodReport, Pose, Remembered, Stall, StallDetector};
+use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
 use crate::params::{ParamError, RobotParams};
 
@@ -96,6 +96,26 @@ impl Default for FirmwareConfig {
     }
 }
 
+/// The velocities that one wheel step per control period measures (eqs 3 and 31), from the
+/// parameters in use: computed when they change, since each takes a division or two in
+/// software `f64` and the metrics and the telemetry need them every period.
+#[derive(Debug, Clone, Copy)]
+struct StepRates {
+    /// mm/s per step, both wheels summed: `RobotParams::step_velocity`.
+    linear: f64,
+    /// rad/s per step of the right wheel less the left's: step / w_T / T_lag.
+    angular: f64,
+}
+
+impl StepRates {
+    fn of(params: &RobotParams) -> Self {
+        Self {
+            linear: params.step_velocity(),
+            angular: params.step_size / params.track_width / params.period(),
+        }
+    }
+}
+
 /// A failsafe that fired and is reported again when the ground is heard from.
 #[derive(Debug, Clone, Copy)]
 struct FailsafeReport {
@@ -108,13 +128,14 @@ struct FailsafeReport {
 pub struct Firmware<const N: usize> {
     config: FirmwareConfig,
     boot_id: u32,
-    /// The drive, remembering recent headings' sines and cosines as the simulator does: the
-    /// same bits, a quarter of the turning ticks' `sincos` calls.
-    drive: Drive<Remembered>,
+    drive: Drive,
+    step_rates: StepRates,
     receiver: MissionReceiver<N>,
     state: MissionState,
     deduper: CommandDeduper,
     encoder: FrameEncoder,
+    /// The frame being handed to the link, kept so that no call begins by clearing it.
+    frame: [u8; MAX_FRAME_LEN],
     decoder: FrameDecoder<GroundMessage>,
     ground: Liveness,
     outbox: Vec<RobotMessage, { OUTBOX_LIMIT + 1 }>,
@@ -160,11 +181,13 @@ impl<const N: usize> Firmware<N> {
     fn built(config: FirmwareConfig, ids: &mut impl BootIdSource) -> Self {
         Self {
             boot_id: ids.boot_id(),
-            drive: Drive::with_trig(config.params, config.start_pose, Remembered::default()),
+            drive: Drive::new(config.params, config.start_pose),
+            step_rates: StepRates::of(&config.params),
             receiver: MissionReceiver::new(config.capacity, DEFAULT_STAGING_TIMEOUT_MS),
             state: MissionState::Empty,
             deduper: CommandDeduper::new(),
             encoder: FrameEncoder::with_version(config.protocol_version),
+            frame: [0; MAX_FRAME_LEN],
             decoder: FrameDecoder::with_version(config.protocol_version),
             ground: Liveness::new(config.failsafe_timeout_ms),
             outbox: Vec::new(),
@@ -350,12 +373,11 @@ impl<const N: usize> Firmware<N> {
     /// resends the command and gets the same answer) and the newest telemetry, events last;
     /// the frame to be queued is the newest, and goes itself if it is needed least.
     pub fn transmit(&mut self, link: &mut impl LinkTx) {
-        let mut buf = [0u8; MAX_FRAME_LEN];
         while !self.outbox.is_empty() && link.ready() {
             let message = self.outbox.remove(0);
             // Every message fits a frame (the protocol's tests check each kind at its
             // largest); one that did not would be dropped, not sent torn.
-            if let Ok(frame) = self.encoder.encode(&message, &mut buf) {
+            if let Ok(frame) = self.encoder.encode(&message, &mut self.frame) {
                 link.send(frame);
             }
         }
@@ -499,6 +521,7 @@ impl<const N: usize> Firmware<N> {
             (Command::SetParams(params), _) => match self.drive.params().with_controller(&params) {
                 Ok(params) => {
                     self.drive.set_params(params);
+                    self.step_rates = StepRates::of(&params);
                     self.phase = 0;
                     AckResult::Done
                 }
@@ -580,9 +603,8 @@ impl<const N: usize> Firmware<N> {
         let Some(report) = self.period.take() else {
             return;
         };
-        let params = *self.drive.params();
-        let step_velocity = params.step_velocity();
-        let v_meas = step_velocity * f64::from(report.steps[0] + report.steps[1]);
+        let v_meas = self.step_rates.linear * f64::from(report.steps[0] + report.steps[1]);
+        let v_r = self.drive.params().v_r;
         let position = crate::Point {
             x: report.pose.x,
             y: report.pose.y,
@@ -594,7 +616,7 @@ impl<const N: usize> Firmware<N> {
             report.target,
             report.applied.v,
             Some(v_meas),
-            params.v_r,
+            v_r,
         );
         self.last_period = Some(report);
         let Some(error) = report.error else {
@@ -661,12 +683,11 @@ impl<const N: usize> Firmware<N> {
 
     fn telemetry(&self) -> Telemetry {
         let pose = self.drive.pose();
-        let params = self.drive.params();
         let (command, steps) = match (&self.last_period, self.state) {
             (Some(report), MissionState::Running) => (report.applied, report.steps),
             _ => Default::default(),
         };
-        let step_velocity = params.step_velocity();
+        let rates = self.step_rates;
         let total = self.drive.steps();
         let mission = self.receiver.mission();
         Telemetry {
@@ -678,9 +699,8 @@ impl<const N: usize> Firmware<N> {
             },
             v_cmd: command.v as f32,
             omega_cmd: command.omega as f32,
-            v_meas: (step_velocity * f64::from(steps[0] + steps[1])) as f32,
-            omega_meas: (params.step_size / params.track_width / params.period()
-                * f64::from(steps[0] - steps[1])) as f32,
+            v_meas: (rates.linear * f64::from(steps[0] + steps[1])) as f32,
+            omega_meas: (rates.angular * f64::from(steps[0] - steps[1])) as f32,
             target_index: if mission.is_empty() {
                 0
             } else {
@@ -1039,6 +1059,32 @@ mod tests {
         assert_eq!(rig.fw.pose(), paused_at, "no motion was pending");
         rig.ticks(5, &mut pulses);
         assert_eq!(rig.fw.last_period.unwrap().applied.v, 20.0);
+    }
+
+    #[test]
+    fn new_parameters_rate_the_measured_turn() {
+        // A wider track turns the robot less per step: the telemetry's measured turn rate
+        // follows the parameters set.
+        let mut rig = Rig::boot(at_origin());
+        rig.load(4, &[(0.0, 0.0), (-300.0, 1.0)]);
+        let mut params = rig.fw.params().controller();
+        params.track_width = 60.0;
+        assert_eq!(rig.command(Command::SetParams(params)), AckResult::Done);
+        assert_eq!(rig.command(Command::Start), AckResult::Done);
+        let mut pulses = Pulses::default();
+        let mut turned = false;
+        for _ in 0..200 {
+            rig.ticks(5, &mut pulses);
+            let t = rig.fw.telemetry();
+            let steps = rig.fw.last_period.unwrap().steps;
+            let omega = 0.13 / 60.0 / 0.005 * f64::from(steps[0] - steps[1]);
+            assert!(
+                (f64::from(t.omega_meas) - omega).abs() < 1e-5,
+                "{t:?} {steps:?}"
+            );
+            turned |= steps[0] != steps[1];
+        }
+        assert!(turned);
     }
 
     #[test]
