@@ -14,7 +14,7 @@ use rumqttc::{Client, QoS};
 use serde_json::{Value, json};
 use waylink_e2e::broker::{Broker, Heard, listen};
 use waylink_e2e::vda5050::{Version, validate_published};
-use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_until};
+use waylink_e2e::{Daemon, DaemonOptions, TempDir, bin, wait_seeing, wait_until};
 
 /// Robot time per wall time of the emulated robots.
 const SPEED: &str = "20";
@@ -176,9 +176,13 @@ impl Master {
 
     /// Waits until the latest state of `serial` satisfies `condition`.
     fn wait_state(&self, serial: &str, what: &str, condition: impl Fn(&Value) -> bool) -> Value {
-        wait_until(STEP, &format!("{serial}: {what}"), || {
+        wait_seeing(STEP, &format!("{serial}: {what}"), || {
             let seen = self.seen.lock().unwrap();
-            seen.states.get(serial).filter(|s| condition(s)).cloned()
+            match seen.states.get(serial) {
+                Some(state) if condition(state) => Ok(state.clone()),
+                Some(state) => Err(state.to_string()),
+                None => Err("no state".to_string()),
+            }
         })
     }
 
@@ -430,15 +434,32 @@ fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() 
             &format!("{order_id} finished"),
             finished(&order_id, "n2"),
         );
-        let action_id = format!("state-{index}");
-        master.instant("r1", "stateRequest", &action_id);
-        master.wait_state("r1", "the stateRequest finished", |s| {
-            s["actionStates"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|a| a["actionId"] == action_id.as_str() && a["actionStatus"] == "FINISHED")
-        });
+        // The robot stops within d_T of the order's last node, but the state that says the
+        // order finished can carry a pose a telemetry period (200 ms at 5 Hz, 1 s of the
+        // robot's time at speed 5) older than the stop. The next order starts at that node, so
+        // the master asks for states until one has the standing pose, as a master would.
+        let end = nodes[2];
+        let deadline = Instant::now() + STEP;
+        for request in 0.. {
+            let action_id = format!("state-{index}-{request}");
+            master.instant("r1", "stateRequest", &action_id);
+            let state =
+                master.wait_state("r1", "the stateRequest finished", |s| {
+                    s["actionStates"].as_array().unwrap().iter().any(|a| {
+                        a["actionId"] == action_id.as_str() && a["actionStatus"] == "FINISHED"
+                    })
+                });
+            let position = &state["agvPosition"];
+            let off = (position["x"].as_f64().unwrap() - end.0)
+                .hypot(position["y"].as_f64().unwrap() - end.1);
+            if off <= deviation {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "row-{index}: the robot is reported {off:.3} m from its last node"
+            );
+        }
     }
     let seen = master.seen.lock().unwrap();
     for state in seen.history.iter().filter(|s| s["serialNumber"] == "r1") {
