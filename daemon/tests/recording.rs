@@ -167,15 +167,22 @@ async fn a_run_is_recorded_with_foxglove_schemas_and_reads_back() {
             "sample {i}"
         );
     }
-    // The rectangle's second leg drives up (+y): the heading there is about π/2.
-    let up = (0..samples)
-        .find(|&i| (x[i] - 600.0).abs() < 3.0 && y[i] > 300.0 && y[i] < 400.0)
-        .expect("a sample on the second leg");
-    assert!(
-        (theta[up] - std::f64::consts::FRAC_PI_2).abs() < 0.2,
-        "θ {}",
-        theta[up]
-    );
+    // The rectangle's second leg drives up (+y): along its middle third, where the robot has
+    // settled after the corner (it runs a few millimetres right of the line), the heading is
+    // about π/2.
+    let up: Vec<usize> = (0..samples)
+        .filter(|&i| (x[i] - 600.0).abs() < 10.0 && y[i] > 300.0 && y[i] < 400.0)
+        .collect();
+    assert!(!up.is_empty(), "no sample on the second leg's middle third");
+    for i in up {
+        assert!(
+            (theta[i] - std::f64::consts::FRAC_PI_2).abs() < 0.2,
+            "θ {} at ({}, {})",
+            theta[i],
+            x[i],
+            y[i]
+        );
+    }
     assert!(v_cmd.iter().any(|v| *v > 30.0));
     assert_eq!(
         got["cross_track_error_mm"].as_array().unwrap().len(),
