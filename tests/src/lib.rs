@@ -226,6 +226,8 @@ pub struct Daemon {
     pub process: Process,
     /// `127.0.0.1:PORT`.
     pub addr: String,
+    /// Where its standard error goes.
+    pub log: PathBuf,
 }
 
 /// How a [`Daemon`] starts, past its data directory and robots.
@@ -276,20 +278,22 @@ impl Daemon {
             command.args(["--robot", robot]);
         }
         command.args(options.args);
-        let log = std::fs::OpenOptions::new()
+        let log = data_dir.join(format!("waylinkd-{port}.log"));
+        let stderr = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
-            .open(data_dir.join(format!("waylinkd-{port}.log")))
+            .open(&log)
             .unwrap();
         let child = command
             .env("RUST_LOG", options.log_level)
             .stdout(Stdio::null())
-            .stderr(log)
+            .stderr(stderr)
             .spawn()
             .unwrap();
         let daemon = Self {
             process: Process(child),
             addr: format!("127.0.0.1:{port}"),
+            log,
         };
         wait_until(options.ready_within, "waylinkd to answer /healthz", || {
             daemon
@@ -299,6 +303,13 @@ impl Daemon {
                 .map(|_| ())
         });
         daemon
+    }
+
+    /// The last `lines` lines of its log, for a failure to show what the daemon saw.
+    pub fn log_tail(&self, lines: usize) -> String {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let all: Vec<&str> = text.lines().collect();
+        all[all.len().saturating_sub(lines)..].join("\n")
     }
 
     /// `GET path`.

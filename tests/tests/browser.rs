@@ -1284,13 +1284,7 @@ async fn link_loss(page: &Page, far: &mut FarRobot) {
     page.click("#start").await;
     page.wait_text("#mission-state", 10, "far running", |t| t == "running")
         .await;
-    page.wait_js(
-        "return window.waylink.robot('far').trailPoints",
-        10,
-        "far's trail",
-        |v| num(v) >= 2.0,
-    )
-    .await;
+    wait_trail(page, "far", 1.0, "far's trail").await;
     far.kill();
     let text = page
         .wait_text("#mission-state", 10, "the last known state", |t| {
@@ -1807,6 +1801,17 @@ async fn stop_stays_reachable_in_an_outage_and_the_mission_follows_a_reboot() {
     page.close().await;
 }
 
+/// Waits up to 10 s until `robot`'s trail on the page has more than `points` points.
+async fn wait_trail(page: &Page, robot: &str, points: f64, what: &str) {
+    page.wait_js(
+        &format!("return window.waylink.robot('{robot}').trailPoints"),
+        10,
+        what,
+        |v| v.as_f64().unwrap_or(0.0) > points,
+    )
+    .await;
+}
+
 /// Runs the rectangle on `emu` (10 times real time) from (200, 200) to completion.
 async fn run_rectangle(page: &Page) {
     let rectangle = json!({ "waypoints": [{"x":200,"y":200},{"x":600,"y":200},{"x":600,"y":500},{"x":200,"y":500},{"x":200,"y":200}] });
@@ -1843,13 +1848,7 @@ async fn obstacles_placed_after_a_run_clear_the_idle_robots_trails() {
     )
     .await;
     run_rectangle(page).await;
-    page.wait_js(
-        "return window.waylink.robot('emu').trailPoints",
-        10,
-        "the run's trail",
-        |v| v.as_f64().unwrap_or(0.0) > 10.0,
-    )
-    .await;
+    wait_trail(page, "emu", 10.0, "the run's trail").await;
     // The paper's obstacles put in: the finished run's trail goes (the robot standing there
     // starts a new one at its spot).
     page.click("#example-plan").await;
@@ -1872,13 +1871,7 @@ async fn obstacles_placed_after_a_run_clear_the_idle_robots_trails() {
         });
     let (code, answer) = page.daemon.post("/api/robots/emu/start");
     assert_eq!(code, 200, "{answer}");
-    page.wait_js(
-        "return window.waylink.robot('emu').trailPoints",
-        10,
-        "a live trail",
-        |v| v.as_f64().unwrap_or(0.0) > 3.0,
-    )
-    .await;
+    wait_trail(page, "emu", 3.0, "a live trail").await;
     let (code, answer) = page.daemon.post("/api/robots/emu/pause");
     assert_eq!(code, 200, "{answer}");
     page.wait_text("#mission-state", 10, "paused", |t| t == "paused")

@@ -37,7 +37,7 @@ fn vda_5050_lib_master_controller_drives_two_robots() {
         args: &["--vda5050-version", "2.0.0"],
         ..DaemonOptions::default()
     };
-    let _daemon = Daemon::start_with(&dir.0, &robots, options);
+    let daemon = Daemon::start_with(&dir.0, &robots, options);
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("vda5050/master.js");
     let log = dir.0.join("master.log");
     let child = Command::new("node")
@@ -55,7 +55,11 @@ fn vda_5050_lib_master_controller_drives_two_robots() {
     });
     let output = std::fs::read_to_string(&log).unwrap();
     eprintln!("{output}");
-    assert!(status.success(), "the master failed ({status}):\n{output}");
+    assert!(
+        status.success(),
+        "the master failed ({status}):\n{output}\nthe daemon's log ends:\n{}",
+        daemon.log_tail(40)
+    );
     assert!(output.contains("all steps passed"), "{output}");
     eprintln!(
         "vda-5050-lib test: {:.1} s",
