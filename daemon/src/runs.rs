@@ -211,8 +211,9 @@ impl RunScorer {
     }
 
     /// Adds a telemetry sample taken while the robot drives this run and says whether it was
-    /// scored: a sample no later than the last one is left out, and one with a non-finite value
-    /// is counted and left out.
+    /// scored: a sample no later than the last one is left out, one with a non-finite value
+    /// is counted and left out, and so is one with a target past the path's end (the robot's
+    /// last frame of a completed mission, sent with the pose it stopped at).
     pub fn on_telemetry(&mut self, t: &Telemetry) -> bool {
         if self.first_t_ms.is_some_and(|_| t.time_ms <= self.last_t_ms) {
             return false;
@@ -221,21 +222,23 @@ impl RunScorer {
             self.non_finite_samples += 1;
             return false;
         }
-        self.first_t_ms.get_or_insert(t.time_ms);
-        self.last_t_ms = t.time_ms;
         let position = Point {
             x: f64::from(t.pose.x),
             y: f64::from(t.pose.y),
         };
         let target = usize::from(t.target_index);
-        self.metrics.add(
+        if !self.metrics.add(
             position,
             self.path.as_slice(),
             target,
             f64::from(t.v_cmd),
             Some(f64::from(t.v_meas)),
             self.v_r,
-        );
+        ) {
+            return false;
+        }
+        self.first_t_ms.get_or_insert(t.time_ms);
+        self.last_t_ms = t.time_ms;
         self.reached = self.reached.max(target.saturating_sub(1));
         if self.track.len() < MAX_TRACK_POINTS
             && self

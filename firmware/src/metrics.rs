@@ -312,6 +312,8 @@ impl TrackingMetrics {
 
     /// Adds one sample: the robot at `position`, heading for `path[target]` (target ≥ 1) with
     /// commanded linear velocity `v_cmd` and, if known, measured `v_meas`, reference `v_r`.
+    /// False, and nothing added, if the path has no waypoint `target` (as after the mission
+    /// completed, when the target index is the path's length).
     #[inline]
     pub fn add<W: Waypoints + ?Sized>(
         &mut self,
@@ -321,7 +323,7 @@ impl TrackingMetrics {
         v_cmd: f64,
         v_meas: Option<f64>,
         v_r: f64,
-    ) {
+    ) -> bool {
         let from = target.saturating_sub(1);
         let line = match path.kept_segments() {
             Some(segments) if target > 0 => segments.get(from).map(|segment| segment.line),
@@ -331,7 +333,7 @@ impl TrackingMetrics {
                 .map(|(to, from)| self.last_line.line(from, to)),
         };
         let Some(line) = line else {
-            return;
+            return false;
         };
         let error = line.distance(position);
         self.samples += 1;
@@ -345,6 +347,7 @@ impl TrackingMetrics {
             self.measured_error_sum += (v - v_r).abs();
             self.measured_samples += 1;
         }
+        true
     }
 
     /// Samples so far.

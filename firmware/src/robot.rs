@@ -459,6 +459,17 @@ impl<const N: usize> Firmware<N> {
         self.period = None;
     }
 
+    /// Halts at the end of a mission and queues a telemetry frame of the pose the robot
+    /// stopped at, still in the state it drove in: the run's last sample. It goes out before
+    /// the event that ends the mission, so the ground knows where the robot stands when it
+    /// hears that the mission ended; the last scheduled frame can be a telemetry period old,
+    /// and a next mission must not be checked against it.
+    fn halt_at_end(&mut self) {
+        self.halt();
+        let telemetry = self.telemetry();
+        self.queue(RobotMessage::Telemetry(telemetry));
+    }
+
     fn execute(&mut self, command: Command) -> AckResult {
         use MissionState::*;
         let refuse = |reason| AckResult::Refused(reason);
@@ -480,7 +491,7 @@ impl<const N: usize> Firmware<N> {
                 AckResult::Done
             }
             (Command::Stop, Running | Paused) => {
-                self.halt();
+                self.halt_at_end();
                 self.state = Aborted;
                 let metrics = self.run_metrics();
                 self.event(MissionEvent::Aborted {
@@ -585,7 +596,7 @@ impl<const N: usize> Firmware<N> {
             });
         }
         if report.completed {
-            self.halt();
+            self.halt_at_end();
             self.state = MissionState::Completed;
             let metrics = self.run_metrics();
             self.event(MissionEvent::Completed {
@@ -629,7 +640,7 @@ impl<const N: usize> Firmware<N> {
     }
 
     fn stalled(&mut self, stall: Stall) {
-        self.halt();
+        self.halt_at_end();
         self.state = MissionState::Stalled;
         self.last_stall = Some(stall);
         let metrics = self.run_metrics();
@@ -665,7 +676,7 @@ impl<const N: usize> Firmware<N> {
         }
         let stopped = self.config.failsafe_action == FailsafeAction::Stop;
         if stopped {
-            self.halt();
+            self.halt_at_end();
             self.state = MissionState::Failsafe;
         }
         let event = MissionEvent::Failsafe {
@@ -1248,6 +1259,60 @@ mod tests {
         );
         // Once complete, the target index stays at the mission's length.
         assert_eq!(rig.fw.telemetry().target_index, 2);
+    }
+
+    /// The frames that end a mission, in order: telemetry first, with the pose the robot
+    /// stopped at, still in the state it drove in, then the event (and the ack, for a stop).
+    fn ending(frames: &[RobotMessage], fw: &Firmware<32>) -> Option<MissionEvent> {
+        let at = frames
+            .iter()
+            .position(|m| matches!(m, RobotMessage::Event(e) if !matches!(e, MissionEvent::WaypointReached { .. })))?;
+        let RobotMessage::Event(event) = frames[at] else {
+            unreachable!()
+        };
+        match frames[..at].last() {
+            Some(RobotMessage::Telemetry(t)) => {
+                let pose = fw.pose();
+                assert_eq!(
+                    [t.pose.x, t.pose.y, t.pose.theta],
+                    [pose.x as f32, pose.y as f32, pose.theta as f32],
+                    "the telemetry has the standing pose"
+                );
+                assert_eq!(t.time_ms, fw.robot_ms() as u32);
+                assert_eq!(t.state, MissionState::Running);
+            }
+            other => panic!("{other:?} before {event:?}, not telemetry"),
+        }
+        Some(event)
+    }
+
+    #[test]
+    fn a_mission_ends_with_telemetry_of_the_standing_pose_then_its_event() {
+        let mut rig = running(at_origin());
+        let mut pulses = Pulses::default();
+        let mut frames = StdVec::new();
+        for _ in 0..200_000 {
+            rig.ticks(1, &mut pulses);
+            frames.extend(rig.take());
+            if rig.fw.state() != MissionState::Running {
+                break;
+            }
+        }
+        assert_eq!(rig.fw.state(), MissionState::Completed);
+        assert!(matches!(
+            ending(&frames, &rig.fw),
+            Some(MissionEvent::Completed { .. })
+        ));
+
+        let mut rig = running(at_origin());
+        rig.ticks(1_000, &mut pulses);
+        rig.take();
+        assert_eq!(rig.command(Command::Stop), AckResult::Done);
+        assert!(rig.fw.pose().x > 0.0, "it had moved");
+        assert!(matches!(
+            ending(&rig.take(), &rig.fw),
+            Some(MissionEvent::Aborted { .. })
+        ));
     }
 
     #[test]

@@ -429,37 +429,19 @@ fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() 
     for (index, nodes) in path.windows(3).step_by(2).enumerate() {
         let order_id = format!("row-{index}");
         master.order("r1", &order_id, nodes);
-        master.wait_state(
+        // The state that says the order finished has the pose the robot stopped at, within
+        // d_T of the last node (the robot sends that pose before it says the mission ended),
+        // so the next order, which starts at that node, is taken at once.
+        let state = master.wait_state(
             "r1",
             &format!("{order_id} finished"),
             finished(&order_id, "n2"),
         );
-        // The robot stops within d_T of the order's last node, but the state that says the
-        // order finished can carry a pose a telemetry period (200 ms at 5 Hz, 1 s of the
-        // robot's time at speed 5) older than the stop. The next order starts at that node, so
-        // the master asks for states until one has the standing pose, as a master would.
-        let end = nodes[2];
-        let deadline = Instant::now() + STEP;
-        for request in 0.. {
-            let action_id = format!("state-{index}-{request}");
-            master.instant("r1", "stateRequest", &action_id);
-            let state =
-                master.wait_state("r1", "the stateRequest finished", |s| {
-                    s["actionStates"].as_array().unwrap().iter().any(|a| {
-                        a["actionId"] == action_id.as_str() && a["actionStatus"] == "FINISHED"
-                    })
-                });
-            let position = &state["agvPosition"];
-            let off = (position["x"].as_f64().unwrap() - end.0)
-                .hypot(position["y"].as_f64().unwrap() - end.1);
-            if off <= deviation {
-                break;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "row-{index}: the robot is reported {off:.3} m from its last node"
-            );
-        }
+        let off = distance_to(&state, nodes[2]);
+        assert!(
+            off <= deviation,
+            "{order_id} finished with the robot reported {off:.3} m from its last node: {state}"
+        );
     }
     let seen = master.seen.lock().unwrap();
     for state in seen.history.iter().filter(|s| s["serialNumber"] == "r1") {
@@ -469,15 +451,20 @@ fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() 
         else {
             continue;
         };
-        // Once the robot has completed the order's mission, its own word is the progress; the
-        // pose beside it can be a telemetry period (200 ms at 5 Hz) old.
+        let first = 2 * index.parse::<usize>().unwrap();
+        // A finished order's states show the robot where it stopped, at the last node.
         let finished =
             state["nodeStates"].as_array().is_some_and(Vec::is_empty) && state["driving"] == false;
         if finished {
+            let off = distance_to(state, path[first + 2]);
+            assert!(
+                off <= deviation,
+                "finished {off:.3} m from the last node: {state}"
+            );
             continue;
         }
         let node: usize = state["lastNodeId"].as_str().unwrap()[1..].parse().unwrap();
-        let node_at = path[2 * index.parse::<usize>().unwrap() + node];
+        let node_at = path[first + node];
         let position = &state["agvPosition"];
         let robot = (
             position["x"].as_f64().unwrap(),
@@ -492,6 +479,12 @@ fn orders_in_a_row_report_no_node_before_the_robot_reaches_it_to_a_2_0_master() 
     }
     seen.assert_conform(Version::V2_0);
     drop(daemon);
+}
+
+/// How far from `point` a state's `agvPosition` is, m.
+fn distance_to(state: &Value, point: (f64, f64)) -> f64 {
+    let position = &state["agvPosition"];
+    (position["x"].as_f64().unwrap() - point.0).hypot(position["y"].as_f64().unwrap() - point.1)
 }
 
 /// A short tag that makes an action id unique.

@@ -58,4 +58,7 @@ test('an added start is "start" and the operator keeps their numbers', () => {
   const running = { mission: { state: 'running', target: 2, count: 6 } };
   assert.equal(progressText(running), 'waypoint 2 of 5');
   assert.equal(progressText(running, true), 'waypoint 1 of 4');
+  const stopping = { mission: { state: 'running', target: 6, count: 6 } };
+  assert.equal(progressText(stopping), 'waypoint 5 of 5');
+  assert.equal(progressText(stopping, true), 'waypoint 4 of 4');
 });

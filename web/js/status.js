@@ -68,11 +68,13 @@ export function waypointLabel(i, startAdded = false) {
 
 /** "waypoint 3 of 12" while a mission runs or is paused (the target, counting the start as
  * waypoint 0, of the waypoints after the start; in the operator's numbering if the start was
- * added, see `waypointLabel`), else ''. */
+ * added, see `waypointLabel`), else ''. The robot's last frame of a mission, sent as it stops
+ * at the last waypoint, names the target past it: that is the last waypoint too. */
 export function progressText(status, startAdded = false) {
   const m = status?.mission;
   if (!m || !['running', 'paused'].includes(m.state) || m.target == null || !m.count) return '';
-  return `waypoint ${waypointLabel(m.target, startAdded)} of ${m.count - (startAdded ? 2 : 1)}`;
+  const target = Math.min(m.target, m.count - 1);
+  return `waypoint ${waypointLabel(target, startAdded)} of ${m.count - (startAdded ? 2 : 1)}`;
 }
 
 /** Which commands the mission buttons (and their keys) allow now. Stop is allowed whenever the

@@ -231,6 +231,12 @@ fn an_order_is_uploaded_from_the_robot_started_and_tracked_to_its_last_node() {
     );
     assert_eq!(node_ids(&state), ["n3"]);
     assert_eq!(state.edge_states[0].edge_id, "e-n2-n3");
+    // The robot's last frame while driving (the pose it stopped at) names no target: the last
+    // node waits for the robot's word that the mission completed.
+    rig.status(|v| v.target = Some(3));
+    let state = rig.state();
+    assert_eq!(node_ids(&state), ["n3"]);
+    assert!(state.driving);
     rig.status(|v| {
         v.mission_state = MissionStateView::Completed;
         v.target = None;
@@ -1323,4 +1329,27 @@ fn a_next_order_progresses_only_with_the_robot_on_its_own_mission() {
             state.last_node_id, state.order_id
         );
     }
+}
+
+/// A master that sends the next order as soon as a state says the last one finished, from the
+/// node it finished at: the robot's standing pose is known by then (the robot sends it before
+/// it says the mission ended), so the order is taken even with the robot's own d_T as the
+/// allowed deviation and telemetry once a second, 40 mm of driving apart.
+#[test]
+fn the_next_order_from_the_node_an_order_finished_at_is_taken_at_once() {
+    let mut rig = Driven::new(1);
+    rig.run_until(2_000, |r| r.core.status().pose.is_some());
+    rig.order(&order_json(
+        "o-1",
+        0,
+        &[("n1", 0.2, 0.2, true), ("n2", 0.5, 0.2, true)],
+    ));
+    rig.run_until(60_000, |r| r.finished("o-1"));
+    let mut second = order_json("o-2", 0, &[("n2", 0.5, 0.2, true), ("n3", 0.5, 0.4, true)]);
+    second["nodes"][0]["nodePosition"]["allowedDeviationXY"] = json!(0.0);
+    rig.order(&second);
+    let state = rig.state();
+    assert!(state.errors.is_empty(), "{:?}", state.errors);
+    assert_eq!(state.order_id, "o-2");
+    rig.run_until(60_000, |r| r.finished("o-2"));
 }

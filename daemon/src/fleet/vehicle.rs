@@ -1113,8 +1113,10 @@ impl Vehicle {
         }
         let last = segment.traversed_at.len() - 1;
         let reached = match view.mission_state {
+            // The last node is traversed when the robot says the mission completed: its
+            // last frame while driving, with the pose it stopped at, already names no target.
             MissionStateView::Running | MissionStateView::Paused => {
-                let target = usize::from(view.target.unwrap_or(1)).clamp(1, last + 1);
+                let target = usize::from(view.target.unwrap_or(1)).clamp(1, last);
                 segment.traversed_at[target - 1]
             }
             MissionStateView::Completed => segment.traversed_at[last],
