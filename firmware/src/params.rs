@@ -433,13 +433,6 @@ impl RobotParams {
         self.wheel_diameter * self.max_motor_speed / 2.0
     }
 
-    /// Linear velocity of the axle midpoint that one wheel step per control period makes,
-    /// mm/s: (step / 2) / T_lag (eqs 3 and 31); a period's measured velocity is this times its
-    /// steps, both wheels summed.
-    pub fn step_velocity(&self) -> f64 {
-        self.step_size / 2.0 / self.period()
-    }
-
     /// Rim travel per step of the right and the left wheel, mm: `step_size · d_j / d_w` (the
     /// nominal step for a wheel of the nominal diameter, bit for bit).
     pub fn wheel_steps(&self) -> [f64; 2] {
@@ -552,6 +545,54 @@ impl RobotParams {
             right_wheel_diameter: self.right_wheel_diameter as f32,
             left_wheel_diameter: self.left_wheel_diameter as f32,
         }
+    }
+}
+
+/// The velocities that a control period's wheel steps measure (eqs 3 and 31), from the
+/// parameters in use. The firmware computes them when the parameters change, since each takes
+/// a division or two in software `f64` and the metrics and the telemetry need them every
+/// period; the simulator measures with the same.
+///
+/// Each wheel has its own step ([`RobotParams::wheel_steps`], which UMBmark corrects), written
+/// as their mean m and half-difference d: s_r = m + d, s_l = m − d. Then v = (s_r·n_r +
+/// s_l·n_l) / 2 / T_lag = (m·(n_r + n_l) + d·(n_r − n_l)) / 2 / T_lag and ω = (m·(n_r − n_l) +
+/// d·(n_r + n_l)) / w_T / T_lag. For wheels of one diameter d is 0 and m the nominal step, so
+/// the figures are bit for bit those of the nominal step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRates {
+    /// mm/s per step of the wheels' sum: m / 2 / T_lag (the nominal step / 2 / T_lag for
+    /// wheels of one diameter).
+    linear: f64,
+    /// mm/s per step of the right wheel less the left's: d / 2 / T_lag.
+    linear_skew: f64,
+    /// rad/s per step of the right wheel less the left's: m / w_T / T_lag.
+    angular: f64,
+    /// rad/s per step of the wheels' sum: d / w_T / T_lag.
+    angular_skew: f64,
+}
+
+impl StepRates {
+    /// The rates of `params`.
+    pub fn of(params: &RobotParams) -> Self {
+        let [right, left] = params.wheel_steps();
+        let (mean, half_difference) = ((right + left) / 2.0, (right - left) / 2.0);
+        let period = params.period();
+        Self {
+            linear: mean / 2.0 / period,
+            linear_skew: half_difference / 2.0 / period,
+            angular: mean / params.track_width / period,
+            angular_skew: half_difference / params.track_width / period,
+        }
+    }
+
+    /// The linear velocity of a period's `[right, left]` steps, mm/s.
+    pub fn linear(&self, [right, left]: [i32; 2]) -> f64 {
+        self.linear * f64::from(right + left) + self.linear_skew * f64::from(right - left)
+    }
+
+    /// The angular velocity of a period's `[right, left]` steps, rad/s.
+    pub fn angular(&self, [right, left]: [i32; 2]) -> f64 {
+        self.angular * f64::from(right - left) + self.angular_skew * f64::from(right + left)
     }
 }
 

@@ -29,7 +29,7 @@ use crate::board::{BootIdSource, Direction, LinkTx, Steppers, Wheel};
 use crate::clock::{RobotClock, TelemetrySchedule};
 use crate::control::{Drive, PeriodReport, Pose, Stall, StallDetector};
 use crate::metrics::TrackingMetrics;
-use crate::params::{ParamError, RobotParams};
+use crate::params::{ParamError, RobotParams, StepRates};
 
 /// Telemetry frames allowed to wait for the wire; older ones are dropped for newer.
 const TELEMETRY_BACKLOG: usize = 4;
@@ -92,26 +92,6 @@ impl Default for FirmwareConfig {
             failsafe_action: FailsafeAction::Stop,
             stall_timeout_ms: DEFAULT_STALL_TIMEOUT_MS,
             protocol_version: PROTOCOL_VERSION,
-        }
-    }
-}
-
-/// The velocities that one wheel step per control period measures (eqs 3 and 31), from the
-/// parameters in use: computed when they change, since each takes a division or two in
-/// software `f64` and the metrics and the telemetry need them every period.
-#[derive(Debug, Clone, Copy)]
-struct StepRates {
-    /// mm/s per step, both wheels summed: `RobotParams::step_velocity`.
-    linear: f64,
-    /// rad/s per step of the right wheel less the left's: step / w_T / T_lag.
-    angular: f64,
-}
-
-impl StepRates {
-    fn of(params: &RobotParams) -> Self {
-        Self {
-            linear: params.step_velocity(),
-            angular: params.step_size / params.track_width / params.period(),
         }
     }
 }
@@ -614,7 +594,7 @@ impl<const N: usize> Firmware<N> {
         let Some(report) = self.period.take() else {
             return;
         };
-        let v_meas = self.step_rates.linear * f64::from(report.steps[0] + report.steps[1]);
+        let v_meas = self.step_rates.linear(report.steps);
         let v_r = self.drive.params().v_r;
         let position = crate::Point {
             x: report.pose.x,
@@ -710,8 +690,8 @@ impl<const N: usize> Firmware<N> {
             },
             v_cmd: command.v as f32,
             omega_cmd: command.omega as f32,
-            v_meas: (rates.linear * f64::from(steps[0] + steps[1])) as f32,
-            omega_meas: (rates.angular * f64::from(steps[0] - steps[1])) as f32,
+            v_meas: rates.linear(steps) as f32,
+            omega_meas: rates.angular(steps) as f32,
             target_index: if mission.is_empty() {
                 0
             } else {
@@ -1259,6 +1239,47 @@ mod tests {
         );
         // Once complete, the target index stays at the mission's length.
         assert_eq!(rig.fw.telemetry().target_index, 2);
+    }
+
+    #[test]
+    fn measured_velocities_use_each_wheels_step() {
+        // Wheels of one diameter: bit for bit the nominal step's figures.
+        let nominal = RobotParams::default();
+        let rates = StepRates::of(&nominal);
+        let period = nominal.period();
+        for steps in [[0, 0], [1, 0], [0, 1], [2, 1], [-1, 2], [3, 3]] {
+            let (sum, difference) = (
+                f64::from(steps[0] + steps[1]),
+                f64::from(steps[0] - steps[1]),
+            );
+            assert_eq!(rates.linear(steps), nominal.step_size / 2.0 / period * sum);
+            assert_eq!(
+                rates.angular(steps),
+                nominal.step_size / nominal.track_width / period * difference
+            );
+        }
+        // A right wheel 1 % larger than the left: each wheel's steps at its own size.
+        let corrected = RobotParams {
+            right_wheel_diameter: nominal.wheel_diameter * 1.01,
+            ..nominal
+        };
+        let rates = StepRates::of(&corrected);
+        let [right, left] = corrected.wheel_steps();
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12 * b.abs().max(1.0);
+        assert!(close(rates.linear([1, 0]), right / 2.0 / period));
+        assert!(close(rates.linear([0, 1]), left / 2.0 / period));
+        assert!(close(
+            rates.angular([1, 0]),
+            right / corrected.track_width / period
+        ));
+        assert!(close(
+            rates.angular([0, 1]),
+            -left / corrected.track_width / period
+        ));
+        assert!(close(
+            rates.linear([2, 3]),
+            (2.0 * right + 3.0 * left) / 2.0 / period
+        ));
     }
 
     /// The frames that end a mission, in order: telemetry first, with the pose the robot

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 
 use waylink_firmware::control::{Drive, Odometry, Stall, StallDetector, Waypoints};
 use waylink_firmware::metrics::{MetricsSummary, Segment, TrackingMetrics};
-use waylink_firmware::params::RobotParams;
+use waylink_firmware::params::{RobotParams, StepRates};
 use waylink_firmware::robot::DEFAULT_STALL_TIMEOUT_MS;
 use waylink_firmware::{Point, Pose};
 use waylink_host::umbmark::Geometry;
@@ -245,11 +245,12 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
     } else {
         TrackingMetrics::without_path_distance()
     };
-    let step_velocity = params.step_velocity();
-    let mut window = [0i32; WINDOW_PERIODS];
+    let rates = StepRates::of(params);
+    // Each wheel's steps in the window's periods, and their sums.
+    let mut window = [[0i32; 2]; WINDOW_PERIODS];
     // The window's slot of this period: periods % WINDOW_PERIODS, without the division.
     let mut slot = 0;
-    let (mut window_sum, mut window_error_sum, mut window_samples) = (0i32, 0.0, 0u64);
+    let (mut window_sum, mut window_error_sum, mut window_samples) = ([0i32; 2], 0.0, 0u64);
     let mut trajectory = Vec::new();
     let mut driven = 0.0;
     let mut periods = 0u64;
@@ -291,12 +292,13 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             stalled = stall.observe(now_ms, report.target, &error);
         }
         let sample_pose = if ideal { report.pose } else { before };
-        let steps = report.steps[0] + report.steps[1];
-        let v_meas = step_velocity * f64::from(steps);
+        let v_meas = rates.linear(report.steps);
         let mut v_window = 0.0;
         if full {
-            window_sum += steps - window[slot];
-            window[slot] = steps;
+            for wheel in 0..2 {
+                window_sum[wheel] += report.steps[wheel] - window[slot][wheel];
+            }
+            window[slot] = report.steps;
             slot = if slot + 1 == WINDOW_PERIODS {
                 0
             } else {
@@ -305,7 +307,7 @@ pub fn simulate(path: &[Point], config: &SimConfig) -> SimResult {
             // The window fills over the first 100 ms: until then it averages the periods so
             // far.
             let filled = (periods + 1).min(WINDOW_PERIODS as u64) as f64;
-            v_window = step_velocity * f64::from(window_sum) / filled;
+            v_window = rates.linear(window_sum) / filled;
             window_error_sum += (v_window - params.v_r).abs();
             window_samples += 1;
         }
