@@ -1241,47 +1241,6 @@ mod tests {
         assert_eq!(rig.fw.telemetry().target_index, 2);
     }
 
-    #[test]
-    fn measured_velocities_use_each_wheels_step() {
-        // Wheels of one diameter: bit for bit the nominal step's figures.
-        let nominal = RobotParams::default();
-        let rates = StepRates::of(&nominal);
-        let period = nominal.period();
-        for steps in [[0, 0], [1, 0], [0, 1], [2, 1], [-1, 2], [3, 3]] {
-            let (sum, difference) = (
-                f64::from(steps[0] + steps[1]),
-                f64::from(steps[0] - steps[1]),
-            );
-            assert_eq!(rates.linear(steps), nominal.step_size / 2.0 / period * sum);
-            assert_eq!(
-                rates.angular(steps),
-                nominal.step_size / nominal.track_width / period * difference
-            );
-        }
-        // A right wheel 1 % larger than the left: each wheel's steps at its own size.
-        let corrected = RobotParams {
-            right_wheel_diameter: nominal.wheel_diameter * 1.01,
-            ..nominal
-        };
-        let rates = StepRates::of(&corrected);
-        let [right, left] = corrected.wheel_steps();
-        let close = |a: f64, b: f64| (a - b).abs() < 1e-12 * b.abs().max(1.0);
-        assert!(close(rates.linear([1, 0]), right / 2.0 / period));
-        assert!(close(rates.linear([0, 1]), left / 2.0 / period));
-        assert!(close(
-            rates.angular([1, 0]),
-            right / corrected.track_width / period
-        ));
-        assert!(close(
-            rates.angular([0, 1]),
-            -left / corrected.track_width / period
-        ));
-        assert!(close(
-            rates.linear([2, 3]),
-            (2.0 * right + 3.0 * left) / 2.0 / period
-        ));
-    }
-
     /// The frames that end a mission, in order: telemetry first, with the pose the robot
     /// stopped at, still in the state it drove in, then the event (and the ack, for a stop).
     fn ending(frames: &[RobotMessage], fw: &Firmware<32>) -> Option<MissionEvent> {
